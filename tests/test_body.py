@@ -1,0 +1,62 @@
+"""Body facts: joint order and ranges (Table A.1) and the 42 regions (Table B.1)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bodyschema import body
+
+
+def test_joint_order_and_ranges() -> None:
+    assert len(body.JOINTS) == 14
+    assert body.JOINT_NAMES[0] == "left_shoulder_pitch"
+    assert body.JOINT_NAMES[3] == "left_elbow"
+    assert body.JOINT_NAMES[7] == "right_shoulder_pitch"
+    assert body.JOINT_NAMES[-1] == "right_wrist_yaw"
+    elbow = body.JOINTS[3]
+    assert (elbow.lo, elbow.hi, elbow.range) == (15.5, 106.0, 90.5)
+    # Table A.1's printed ranges, except the elbow slip (122) and the code's 160.8 shoulder roll.
+    assert [j.range for j in body.JOINTS[:7]] == [105, 160.8, 117, 90.5, 180, 90, 60]
+    np.testing.assert_array_equal(body.JOINT_LO[:7], body.JOINT_LO[7:])
+    assert np.all((body.HOME_DEG >= body.JOINT_LO) & (body.HOME_DEG <= body.JOINT_HI))
+
+
+def test_regions_match_table_b1() -> None:
+    assert body.N_REGIONS == 42
+    assert [r.number for r in body.REGIONS] == list(range(1, 43))
+    assert body.region(1).name == "left_index_tip"
+    assert body.region(22).name == "right_index_tip"
+    assert body.region("left_palm_1").taxels == (96, 97, 98, 99, 102, 103, 120, 129, 130)
+    assert body.region(27).taxels == (96, 97, 98, 100, 101, 110, 111, 112)
+    # Region 11 (hand-copied from Table B.1, not from the module rule).
+    expected_11 = [288, 289, 290, 291, 292, 293, 295, 296, 297, 299, 300, 301, 302, 303, 304, 305]
+    expected_11 += [307, 308, 309, 311, 348, 349, 350, 351, 352, 353, 355, 356, 357, 359]
+    assert sorted(body.region(11).taxels) == expected_11
+    assert body.region(17).taxels[:10] == (132, 133, 134, 135, 136, 137, 139, 140, 141, 143)
+    assert body.region(32).taxels == body.region(11).taxels
+    kinds = [r.kind for r in body.REGIONS[:21]]
+    assert kinds == ["fingertip"] * 5 + ["palm"] * 5 + ["forearm"] * 11
+    assert {r.skin_part for r in body.REGIONS[21:]} == {body.SkinPart.RIGHT_HAND, body.SkinPart.RIGHT_FOREARM}
+
+
+def test_regions_are_disjoint_within_a_skin_part() -> None:
+    for part in body.REGION_SKIN_PARTS:
+        taxels = [t for r in body.REGIONS if r.skin_part == part for t in r.taxels]
+        assert len(taxels) == len(set(taxels))
+
+
+def test_vectorised_lookup() -> None:
+    parts = np.array([1, 1, 2, 4, 5, 3, 2, 1, 1, 2])
+    taxels = np.array([0, 130, 187, 140, 359, 0, 10000, 139, -1, 186])
+    np.testing.assert_array_equal(body.region_numbers(parts, taxels), [1, 6, 14, 31, 32, 0, 0, 0, 0, 0])
+    vec = body.touch_vector(4, np.arange(12, 24))
+    assert vec.sum() == 1 and vec[22] == 1  # right middle fingertip is region 23
+    assert body.region_numbers(1, np.arange(5)).tolist() == [1] * 5
+
+
+def test_bad_region_lookup_names_what_was_expected() -> None:
+    with pytest.raises(body.BodyError, match=r"1\.\.42"):
+        body.region(43)
+    with pytest.raises(body.BodyError, match="left_index_tip"):
+        body.region("left_pinky")
