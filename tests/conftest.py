@@ -20,3 +20,27 @@ def real_recording() -> Path:
     if not (REAL_RECORDING / "skin_events" / "data.log").is_file():
         pytest.skip(f"shared iCub_SIM recording not found at {REAL_RECORDING}")
     return REAL_RECORDING
+
+
+_MEASUREMENTS: list[tuple[str, str]] = []
+
+
+@pytest.fixture(scope="session")
+def measure():
+    """Record a measured number so that it is printed in the test run's summary.
+
+    Usage: ``measure("sim/real-recording balanced accuracy", 0.83)``. The values appear under
+    "bodyschema measurements" at the end of ``pytest`` output, whatever the verbosity.
+    """
+
+    def _record(name: str, value: object) -> None:
+        _MEASUREMENTS.append((name, f"{value:.4g}" if isinstance(value, float) else str(value)))
+
+    return _record
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    if _MEASUREMENTS:
+        terminalreporter.section("bodyschema measurements")
+        for name, value in _MEASUREMENTS:
+            terminalreporter.write_line(f"{name}: {value}")
