@@ -1,0 +1,56 @@
+"""Run every benchmark (``benchmarks/bench_*.py``) and print their results.
+
+Each benchmark module exposes ``run()`` returning one result dict or a list of them. A result names
+what it measured, the numbers, the target and, where there is one, the peer measured in the same run and
+the ratio against it. Results are printed as a table and written to ``runs/bench.json``.
+
+Usage: ``make bench`` or ``python benchmarks/run.py [NAME ...]`` (e.g. ``prepare sim model``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main(names: list[str]) -> int:
+    files = sorted(HERE.glob("bench_*.py"))
+    if names:
+        files = [f for f in files if f.stem.removeprefix("bench_") in names]
+    results: list[dict] = []
+    failed = 0
+    for path in files:
+        print(f"== {path.stem}", flush=True)
+        t0 = time.perf_counter()
+        try:
+            out = _load(path).run()
+        except Exception as exc:  # a broken benchmark is reported, and the others still run
+            failed += 1
+            out = {"name": path.stem, "error": f"{type(exc).__name__}: {exc}"}
+        for r in out if isinstance(out, list) else [out]:
+            r.setdefault("benchmark", path.stem)
+            results.append(r)
+            print(json.dumps(r, default=str), flush=True)
+        print(f"   ({time.perf_counter() - t0:.1f} s)", flush=True)
+    out_path = Path("runs") / "bench.json"
+    out_path.parent.mkdir(exist_ok=True)
+    out_path.write_text(json.dumps(results, indent=2, default=str) + "\n")
+    print(f"\nwrote {out_path}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

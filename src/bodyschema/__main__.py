@@ -1,0 +1,7 @@
+"""``python -m bodyschema``: the same as the ``bodyschema`` command."""
+
+import sys
+
+from bodyschema.cli import main
+
+sys.exit(main())
