@@ -1,0 +1,87 @@
+"""The CLI: every command parses, errors are one clear line, and the whole chain runs end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from bodyschema import body, cli
+
+
+def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "bodyschema", *args], capture_output=True, text=True, cwd=cwd, check=False
+    )
+
+
+@pytest.mark.parametrize("command", ["simulate", "prepare", "inspect", "train", "evaluate", "demo"])
+def test_every_command_has_help(command: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main([command, "--help"])
+    assert exc.value.code == 0
+
+
+def test_missing_input_is_one_clear_error(tmp_path: Path) -> None:
+    missing = tmp_path / "no_such_recording"
+    res = _run("prepare", str(missing), "-o", str(tmp_path / "d.parquet"), "-q")
+    assert res.returncode == 2
+    assert res.stderr.startswith("bodyschema: error:")
+    assert str(missing) in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not (tmp_path / "d.parquet").exists()
+
+
+def test_inspect_real_skin_dump_prints_json(real_recording: Path) -> None:
+    res = _run("inspect", str(real_recording / "skin_events"), "-q")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    with open(real_recording / "skin_events" / "data.log", encoding="utf-8") as fh:
+        lines = [ln for ln in fh.read().splitlines() if ln.strip()]
+    assert summary["lines"] == len(lines)
+    assert set(map(int, summary["region_counts"])) == set(range(1, body.N_REGIONS + 1))
+
+
+def _finite_or_null(obj: object) -> bool:
+    if isinstance(obj, dict):
+        return all(_finite_or_null(v) for v in obj.values())
+    if isinstance(obj, list):
+        return all(_finite_or_null(v) for v in obj)
+    if isinstance(obj, float):
+        return math.isfinite(obj)
+    return True
+
+
+@pytest.mark.slow
+def test_demo_chain_end_to_end(tmp_path: Path) -> None:
+    """``bodyschema demo`` at tiny scale: every artefact exists and every metric is finite."""
+    out = tmp_path / "demo"
+    res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
+    assert res.returncode == 0, res.stderr[-3000:]
+    report = out / "report" / "report.html"
+    assert f"report: {report}" in res.stdout
+    for port in ("joints_leftArm", "joints_rightArm", "skin_events"):
+        assert (out / "recording" / port / "data.log").stat().st_size > 0
+        assert (out / "recording" / port / "info.log").is_file()
+    manifest = json.loads((out / "recording" / "manifest.json").read_text())
+    assert len(manifest["trajectories"]) == 4
+    df = pd.read_parquet(out / "dataset.parquet")
+    assert list(df.columns[3:17]) == list(body.JOINT_NAMES)
+    assert set(df["trajectory"]) == {0, 1, 2, 3}
+    for name in ("thesis", "fast", *cli.DEMO_VARIANTS):
+        assert (out / "models" / name / "model.json").is_file()
+        assert (out / "models" / name / "history.csv").is_file()
+    metrics = json.loads((out / "report" / "metrics.json").read_text())
+    for key in ("test_mse", "joint_rmse_deg", "touch_auroc_macro", "touch_f1_macro"):
+        assert key in metrics
+    assert "anticipation_ms_median" in metrics and "baselines" in metrics
+    assert _finite_or_null(metrics)
+    assert math.isfinite(metrics["test_mse"]["all"])
+    html = report.read_text(encoding="utf-8")
+    assert html.count("data:image/png;base64,") >= 8
+    assert len(list((out / "report").glob("*.png"))) >= 8

@@ -1,0 +1,183 @@
+"""Property tests of the skin-event parser and the dump writers/readers.
+
+Only :class:`YarpError` may escape the parser, whatever the text; what the writer writes reads back as
+the same contacts (floats compared after formatting in the written style).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bodyschema import yarp
+from bodyschema.yarp import Contact, YarpError
+
+SETTINGS = settings(max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+VALID_LINE = (
+    "((10367 4 6 4) (0.05478 -0.016621 0.005421) (-36.109324 173.224348 -40.33275) "
+    "(-0.731571 0.149861 -1.786777) (0.05478 -0.016621 0.005421) (0.189562 0.550594 -1.000573) "
+    "(12 13 14 15 16 17 18 19 20 21 22 23) 180.799847) ((10368 3 6 1) (-0.056906 -0.019599 -0.006548) "
+    "(166.265873 -67.992315 12.126566) (-1.872899 -1.26136 7.393757) (-0.056906 -0.019599 -0.006548) "
+    "(-0.730163 0.123835 -0.943604) (10000) 180.799847)"
+)
+SKIN_ALPHABET = st.sampled_from(list("()  0123456789.-+eE\n\tnaifx")) | st.characters()
+
+
+def _parse_only_yarp_errors(text: str) -> tuple[Contact, ...] | None:
+    try:
+        out = yarp.parse_skin_payload(text, path="fuzz.log", line=7)
+    except YarpError as exc:
+        assert exc.path == "fuzz.log" and exc.line == 7
+        assert "fuzz.log, line 7" in str(exc)
+        return None
+    assert isinstance(out, tuple) and all(isinstance(c, Contact) for c in out)
+    return out
+
+
+@SETTINGS
+@given(st.text(alphabet=SKIN_ALPHABET, max_size=300))
+def test_random_text_raises_only_yarp_errors(text: str) -> None:
+    _parse_only_yarp_errors(text)
+
+
+@st.composite
+def mutated(draw: st.DrawFn) -> str:
+    text = VALID_LINE
+    for _ in range(draw(st.integers(1, 4))):
+        pos = draw(st.integers(0, len(text)))
+        op = draw(st.sampled_from(["delete", "insert", "replace", "cut"]))
+        ch = draw(SKIN_ALPHABET)
+        if op == "delete":
+            text = text[:pos] + text[pos + 1 :]
+        elif op == "insert":
+            text = text[:pos] + ch + text[pos:]
+        elif op == "replace":
+            text = text[:pos] + ch + text[pos + 1 :]
+        else:
+            text = text[:pos]
+    return text
+
+
+@SETTINGS
+@given(mutated())
+def test_mutated_valid_lines_raise_only_yarp_errors(text: str) -> None:
+    out = _parse_only_yarp_errors(text)
+    if out is not None:
+        assert len(out) <= 2 + text.count("((")
+
+
+def test_valid_line_parses() -> None:
+    out = _parse_only_yarp_errors(VALID_LINE)
+    assert out is not None and [c.taxels for c in out] == [tuple(range(12, 24)), (10000,)]
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(mutated(), min_size=1, max_size=4), st.booleans(), st.booleans())
+def test_mutated_dump_files_raise_only_yarp_errors(
+    payloads: list[str], skip_bad: bool, newline: bool
+) -> None:
+    text = "\n".join(f"{i} {1.0 + i:.6f} {1.0 + i:.6f} {p}" for i, p in enumerate(payloads))
+    lines = [line for line in text.split("\n") if line.strip()]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "data.log"
+        path.write_bytes((text + ("\n" if newline else "")).encode("utf-8", errors="surrogatepass"))
+        try:
+            d = yarp.read_skin_dump(path, skip_bad=skip_bad)
+        except YarpError:
+            assert not skip_bad
+            return
+        assert len(d) + d.skipped == len(lines)
+        assert len(d.events) == len(d)
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+anyfloat = st.floats(width=64)
+vec3 = st.tuples(anyfloat, anyfloat, anyfloat)
+ints = st.integers(-(2**31), 2**31 - 1)
+contacts = st.builds(
+    Contact,
+    ints,
+    ints,
+    ints,
+    ints,
+    vec3,
+    vec3,
+    vec3,
+    vec3,
+    vec3,
+    st.lists(ints, max_size=14).map(tuple),
+    anyfloat,
+)
+
+
+def _formatted(c: Contact, style: str) -> tuple:
+    f = lambda v: tuple(yarp.format_float(x, style) for x in v)  # noqa: E731
+    return (
+        (c.contact_id, c.body_part, c.link, c.skin_part),
+        f(c.cop), f(c.force), f(c.moment), f(c.geo_center), f(c.normal),
+        c.taxels, yarp.format_float(c.pressure, style),
+    )  # fmt: skip
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.lists(contacts, max_size=3), min_size=1, max_size=5),
+    st.sampled_from(["yarp2", "yarp3"]),
+    st.sampled_from(["tx", "rx", "both"]),
+)
+def test_skin_write_read_round_trip(events: list[list[Contact]], style: str, stamps: str) -> None:
+    n = len(events)
+    t = 1000.0 + 0.05 * np.arange(n)
+    tx = t if stamps in ("tx", "both") else None
+    rx = t + 0.001 if stamps in ("rx", "both") else None
+    with tempfile.TemporaryDirectory() as tmp:
+        yarp.write_skin_dump(tmp, np.arange(n) - 1, tx, rx, events, port="/fuzz:o", float_style=style)
+        d = yarp.read_skin_dump(tmp)
+    assert d.skipped == 0 and d.seq.tolist() == list(range(-1, n - 1))
+    assert d.stamps == (("tx", "rx") if stamps == "both" else (stamps,))
+    assert [[_formatted(c, style) for c in line] for line in d.events] == [
+        [_formatted(c, style) for c in line] for line in events
+    ]
+    if style == "yarp3":  # 21 significant digits: every finite double comes back exactly
+        got = np.array([c.pressure for line in d.events for c in line])
+        want = np.array([c.pressure for line in events for c in line])
+        assert np.array_equal(got, want, equal_nan=True)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.integers(1, 6).flatmap(
+        lambda m: st.lists(st.lists(finite, min_size=m, max_size=m), min_size=1, max_size=6)
+    ),
+    st.sampled_from(["yarp2", "yarp3"]),
+)
+def test_vector_write_read_round_trip(rows: list[list[float]], style: str) -> None:
+    values = np.array(rows)
+    t = 5.0 + 0.02 * np.arange(len(rows))
+    with tempfile.TemporaryDirectory() as tmp:
+        yarp.write_vector_dump(tmp, np.arange(len(rows)), t, t + 1e-3, values, port="/v:o", float_style=style)
+        d = yarp.read_vector_dump(tmp, expected_size=values.shape[1])
+    assert d.values.shape == values.shape
+    got = [[yarp.format_float(x, style) for x in r] for r in d.values.tolist()]
+    assert got == [[yarp.format_float(x, style) for x in r] for r in rows]
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=400) | st.text(alphabet=st.sampled_from(list("0123456789. -\n()e")), max_size=400))
+def test_readers_raise_only_yarp_errors_on_any_file(content: bytes | str) -> None:
+    data = content if isinstance(content, bytes) else content.encode()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "data.log"
+        path.write_bytes(data)
+        for reader in (yarp.read_vector_dump, yarp.read_skin_dump):
+            for skip_bad in (False, True):
+                try:
+                    d = reader(path, skip_bad=skip_bad)
+                except YarpError:
+                    continue
+                assert len(d) + d.skipped <= data.count(b"\n") + 1
