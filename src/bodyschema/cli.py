@@ -198,6 +198,7 @@ def run_demo(
                 data,
                 report_dir,
                 variants=variant_dirs,
+                train_variants=variants,
                 others={"fast": models / "fast"},
                 progress=progress,
             ),

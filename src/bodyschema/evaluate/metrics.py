@@ -1,0 +1,411 @@
+"""Metrics of the forward model, as plain functions of numpy arrays.
+
+Every function returns Python floats (or ``None`` where a metric is undefined, for example the AUROC of a
+region that never touches), so that the results go into JSON unchanged: never NaN.
+
+Conventions: ``scores`` are predicted touch probabilities in [0, 1], shape (N, 42) or (N,); ``labels``
+are the binary targets of the same shape. Joint angles are in degrees. Times are in seconds, leads are
+reported in milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.stats import rankdata
+
+from bodyschema.errors import BodyschemaError
+
+
+class EvaluateError(BodyschemaError):
+    """The evaluation stage got inputs that it cannot evaluate (missing files, mismatched shapes, ...)."""
+
+
+def finite_or_none(x: Any) -> float | None:
+    """``float(x)`` when it is finite, else ``None`` (JSON has no NaN)."""
+    if x is None:
+        return None
+    v = float(x)
+    return v if math.isfinite(v) else None
+
+
+def _check_same_shape(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    if a.shape != b.shape:
+        raise EvaluateError(f"{what}: shapes differ, {a.shape} vs {b.shape}; expected equal shapes")
+
+
+# ---------------------------------------------------------------------------------------------------
+# errors of the network's outputs
+
+
+def mse(y: np.ndarray, d: np.ndarray) -> float | None:
+    """Mean squared error per output neuron, thesis eq. 4.2: ``MSE = 1/n sum_i (y_i - d_i)^2``.
+
+    Averaged over all neurons and all records (unitless activations). ``None`` for empty input.
+    """
+    y = np.asarray(y, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    _check_same_shape(y, d, "mse")
+    if y.size == 0:
+        return None
+    return finite_or_none(np.mean((y - d) ** 2))
+
+
+def output_mse(y: np.ndarray, d: np.ndarray, n_joint: int) -> dict[str, float | None]:
+    """Eq. 4.2 on the whole output (``all``), its first ``n_joint`` columns (``joints``) and the rest
+    (``touch``)."""
+    y = np.asarray(y, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
+    _check_same_shape(y, d, "output_mse")
+    return {
+        "all": mse(y, d),
+        "joints": mse(y[:, :n_joint], d[:, :n_joint]),
+        "touch": mse(y[:, n_joint:], d[:, n_joint:]),
+    }
+
+
+def joint_errors(q_pred: np.ndarray, q_true: np.ndarray, names: Sequence[str]) -> dict[str, Any]:
+    """Decoded joint-angle errors, deg: per joint ``MAE = mean|e|`` and ``RMSE = sqrt(mean e^2)`` with
+    ``e = q_pred - q_true``; plus their means over the joints (``mae_mean``, ``rmse_mean``)."""
+    q_pred = np.asarray(q_pred, dtype=np.float64)
+    q_true = np.asarray(q_true, dtype=np.float64)
+    _check_same_shape(q_pred, q_true, "joint_errors")
+    if q_pred.ndim != 2 or q_pred.shape[1] != len(names):
+        raise EvaluateError(f"joint_errors: expected shape (N, {len(names)}), got {q_pred.shape}")
+    if q_pred.shape[0] == 0:
+        none = {n: None for n in names}
+        return {"mae_deg": none, "rmse_deg": dict(none), "mae_mean": None, "rmse_mean": None}
+    e = q_pred - q_true
+    mae = np.mean(np.abs(e), axis=0)
+    rmse = np.sqrt(np.mean(e**2, axis=0))
+    return {
+        "mae_deg": {n: finite_or_none(v) for n, v in zip(names, mae, strict=True)},
+        "rmse_deg": {n: finite_or_none(v) for n, v in zip(names, rmse, strict=True)},
+        "mae_mean": finite_or_none(np.mean(mae)),
+        "rmse_mean": finite_or_none(np.mean(rmse)),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------
+# touch as a classification
+
+
+def auroc(scores: np.ndarray, labels: np.ndarray) -> float | None:
+    """Area under the ROC curve of one region, by the Mann-Whitney U statistic.
+
+    ``AUROC = (sum of the ranks of the positives - P(P+1)/2) / (P N)`` with average ranks for ties, i.e.
+    the probability that a random positive scores above a random negative (ties count 1/2). ``None``
+    when there are no positives or no negatives.
+    """
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    y = np.asarray(labels).ravel() > 0.5
+    _check_same_shape(s, y, "auroc")
+    n_pos = int(y.sum())
+    n_neg = y.size - n_pos
+    if n_pos == 0 or n_neg == 0:
+        return None
+    ranks = rankdata(s)
+    u = ranks[y].sum() - n_pos * (n_pos + 1) / 2.0
+    return finite_or_none(u / (n_pos * n_neg))
+
+
+def average_precision(scores: np.ndarray, labels: np.ndarray) -> float | None:
+    """Average precision of one region: ``AP = sum_k (R_k - R_{k-1}) P_k`` over the distinct score
+    thresholds from high to low (precision P_k and recall R_k of "score >= threshold k"), the step
+    definition that scikit-learn uses. ``None`` when there are no positives."""
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    y = (np.asarray(labels).ravel() > 0.5).astype(np.float64)
+    _check_same_shape(s, y, "average_precision")
+    n_pos = y.sum()
+    if n_pos == 0:
+        return None
+    order = np.argsort(-s, kind="mergesort")
+    s, y = s[order], y[order]
+    tp = np.cumsum(y)
+    fp = np.cumsum(1.0 - y)
+    # the last index of each run of equal scores is where a threshold takes effect
+    last = np.r_[np.nonzero(np.diff(s))[0], s.size - 1]
+    tp, fp = tp[last], fp[last]
+    precision = tp / (tp + fp)
+    recall = tp / n_pos
+    d_recall = np.diff(np.r_[0.0, recall])
+    return finite_or_none(np.sum(d_recall * precision))
+
+
+def _f1(tp: np.ndarray | float, fp: np.ndarray | float, fn: np.ndarray | float) -> np.ndarray:
+    """``F1 = 2 TP / (2 TP + FP + FN)``; NaN where the denominator is 0."""
+    tp, fp, fn = (np.asarray(v, dtype=np.float64) for v in (tp, fp, fn))
+    den = 2 * tp + fp + fn
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, 2 * tp / np.where(den > 0, den, 1.0), np.nan)
+
+
+def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: float = 0.5) -> dict[str, Any]:
+    """F1 of "score > threshold" against the labels, per region (columns) and pooled.
+
+    ``micro``: F1 of the pooled counts over all regions, ``2 TP / (2 TP + FP + FN)``. ``macro``: the mean
+    of the per-region F1 over the regions with at least one positive label (``n_defined`` of them);
+    regions without positives get ``None`` per region and are left out of the mean.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    y = np.asarray(labels) > 0.5
+    _check_same_shape(s, y, "f1_scores")
+    if s.ndim == 1:
+        s, y = s[:, None], y[:, None]
+    p = s > threshold
+    tp = (p & y).sum(axis=0)
+    fp = (p & ~y).sum(axis=0)
+    fn = (~p & y).sum(axis=0)
+    per = _f1(tp, fp, fn)
+    defined = y.sum(axis=0) > 0
+    per_list = [finite_or_none(v) if d else None for v, d in zip(per, defined, strict=True)]
+    macro = finite_or_none(np.mean(per[defined])) if defined.any() else None
+    micro = finite_or_none(_f1(tp.sum(), fp.sum(), fn.sum()))
+    return {
+        "threshold": float(threshold),
+        "micro": micro,
+        "macro": macro,
+        "per_region": per_list,
+        "n_defined": int(defined.sum()),
+    }
+
+
+def best_threshold(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray | None = None) -> float:
+    """The one threshold (shared by all regions) that maximises micro F1 of "score > t" on the given
+    (training) records; ``grid`` defaults to 0.02, 0.04, ..., 0.98. Ties go to the threshold nearest 0.5."""
+    grid = np.arange(0.02, 0.99, 0.02) if grid is None else np.asarray(grid, dtype=np.float64)
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    y = np.asarray(labels).ravel() > 0.5
+    _check_same_shape(s, y, "best_threshold")
+    if not y.any():
+        return 0.5
+    # counts for every threshold at once from the sorted scores
+    pos_scores = np.sort(s[y])
+    all_scores = np.sort(s)
+    n_pred = all_scores.size - np.searchsorted(all_scores, grid, side="right")
+    tp = pos_scores.size - np.searchsorted(pos_scores, grid, side="right")
+    fp = n_pred - tp
+    fn = pos_scores.size - tp
+    f1 = np.nan_to_num(_f1(tp, fp, fn), nan=-1.0)
+    best = np.flatnonzero(f1 == f1.max())
+    return float(grid[best[np.argmin(np.abs(grid[best] - 0.5))]])
+
+
+def per_region_table(
+    scores: np.ndarray, labels: np.ndarray, names: Sequence[str], threshold: float = 0.5
+) -> list[dict[str, Any]]:
+    """One row per region: ``name``, actual ``rate`` (fraction of records touching), ``predicted_rate``
+    (mean score), ``auroc``, ``ap`` (average precision) and ``f1`` at ``threshold``; ``None`` where
+    undefined."""
+    s = np.asarray(scores, dtype=np.float64)
+    y = np.asarray(labels) > 0.5
+    _check_same_shape(s, y, "per_region_table")
+    f1 = f1_scores(s, y, threshold)["per_region"]
+    rows = []
+    for j, name in enumerate(names):
+        rows.append(
+            {
+                "region": j + 1,
+                "name": name,
+                "positives": int(y[:, j].sum()),
+                "rate": finite_or_none(y[:, j].mean()) if len(y) else None,
+                "predicted_rate": finite_or_none(s[:, j].mean()) if len(s) else None,
+                "auroc": auroc(s[:, j], y[:, j]),
+                "ap": average_precision(s[:, j], y[:, j]),
+                "f1": f1[j],
+            }
+        )
+    return rows
+
+
+def macro(values: Sequence[float | None]) -> tuple[float | None, int]:
+    """Mean of the defined (non-None) values and how many there were."""
+    ok = [v for v in values if v is not None]
+    return (finite_or_none(np.mean(ok)) if ok else None), len(ok)
+
+
+def touch_metrics(
+    scores: np.ndarray,
+    labels: np.ndarray,
+    names: Sequence[str],
+    *,
+    train_scores: np.ndarray | None = None,
+    train_labels: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """Touch classification metrics on test records.
+
+    Per-region AUROC and AP with their macro means over the regions where they are defined; micro and
+    macro F1 at 0.5; and at the best threshold, chosen on the *training* records (``train_scores``,
+    ``train_labels``: :func:`best_threshold`) and applied to test. Without training records the best
+    threshold is ``None``.
+    """
+    table = per_region_table(scores, labels, names)
+    auc_macro, n_auc = macro([r["auroc"] for r in table])
+    ap_macro, n_ap = macro([r["ap"] for r in table])
+    f05 = f1_scores(scores, labels, 0.5)
+    out: dict[str, Any] = {
+        "auroc_macro": auc_macro,
+        "auroc_defined_regions": n_auc,
+        "ap_macro": ap_macro,
+        "ap_defined_regions": n_ap,
+        "f1_micro_at_0.5": f05["micro"],
+        "f1_macro_at_0.5": f05["macro"],
+        "f1_defined_regions": f05["n_defined"],
+        "best_threshold_from_train": None,
+        "f1_micro_at_best": None,
+        "f1_macro_at_best": None,
+        "touch_mse": mse(scores, np.asarray(labels, dtype=np.float64)),
+        "per_region": table,
+    }
+    if train_scores is not None and train_labels is not None and np.size(train_labels):
+        t = best_threshold(train_scores, train_labels)
+        fb = f1_scores(scores, labels, t)
+        out.update(best_threshold_from_train=t, f1_micro_at_best=fb["micro"], f1_macro_at_best=fb["macro"])
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# anticipation of touch (thesis Fig. 5.4, measured)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the runs of True in a 1-D boolean array (stop exclusive)."""
+    m = np.r_[False, np.asarray(mask, dtype=bool), False]
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def touch_onset_leads(
+    actual: np.ndarray,
+    predicted: np.ndarray,
+    trajectory: np.ndarray,
+    time_s: np.ndarray,
+    threshold: float = 0.5,
+) -> dict[str, Any]:
+    """How long before each actual touch onset the predicted touch began, in ms.
+
+    ``actual`` (N, 42) binary and ``predicted`` (N, 42) probabilities are reduced to "any region":
+    actual ``a_t = max_j actual_tj > 0.5``, predicted ``p_t = max_j predicted_tj > threshold``. Records
+    are taken in their order, grouped by ``trajectory``. An onset is a 0 -> 1 step of ``a`` inside a
+    trajectory (a trajectory that starts touching has no onset there). For an onset at record i:
+
+    * if ``p_i``: the predicted run holding i is followed back to its first record k (not past the end of
+      the previous actual touch, nor the trajectory start); lead = ``time_i - time_k`` >= 0;
+    * else the first record k >= i of the same actual touch with ``p_k``; lead = ``time_i - time_k`` < 0
+      (late);
+    * if there is no such k, the onset is "never predicted" and has no lead.
+
+    Returns ``leads_ms`` (list, rounded to 1e-3 ms), ``median_ms``, ``q25_ms``, ``q75_ms``, ``iqr_ms``,
+    ``n_onsets``,
+    ``n_predicted``, ``n_never_predicted``, ``n_early`` (lead > 0), ``n_late`` (lead < 0).
+    """
+    a = np.asarray(actual, dtype=np.float64)
+    p = np.asarray(predicted, dtype=np.float64)
+    _check_same_shape(a, p, "touch_onset_leads")
+    a_any = (a.max(axis=1) > 0.5) if a.ndim == 2 and a.shape[1] else a.ravel() > 0.5
+    p_any = (p.max(axis=1) > threshold) if p.ndim == 2 and p.shape[1] else p.ravel() > threshold
+    traj = np.asarray(trajectory)
+    t = np.asarray(time_s, dtype=np.float64)
+    if traj.shape[0] != a_any.shape[0] or t.shape[0] != a_any.shape[0]:
+        raise EvaluateError(
+            f"touch_onset_leads: trajectory ({traj.shape[0]}) and time ({t.shape[0]}) need one entry per "
+            f"record ({a_any.shape[0]})"
+        )
+    leads: list[float] = []
+    never = 0
+    # contiguous blocks of one trajectory, in record order
+    if traj.size:
+        change = np.flatnonzero(traj[1:] != traj[:-1]) + 1
+        bounds = zip(np.r_[0, change], np.r_[change, traj.size], strict=True)
+    else:
+        bounds = iter(())
+    for lo, hi in bounds:
+        a_seg, p_seg, t_seg = a_any[lo:hi], p_any[lo:hi], t[lo:hi]
+        prev_end = 0  # first record after the previous actual touch run
+        for start, stop in _runs(a_seg):
+            if start == 0:  # touching from the first record: no onset observed
+                prev_end = stop
+                continue
+            if p_seg[start]:
+                k = start
+                while k - 1 >= prev_end and p_seg[k - 1]:
+                    k -= 1
+                leads.append((t_seg[start] - t_seg[k]) * 1000.0)
+            else:
+                hits = np.flatnonzero(p_seg[start:stop])
+                if hits.size:
+                    leads.append((t_seg[start] - t_seg[start + hits[0]]) * 1000.0)
+                else:
+                    never += 1
+            prev_end = stop
+    arr = np.round(np.asarray(leads, dtype=np.float64), 3)  # to the microsecond: clock rounding aside
+    q25, med, q75 = np.percentile(arr, [25, 50, 75]) if arr.size else (None, None, None)
+    return {
+        "leads_ms": [float(v) for v in arr],
+        "median_ms": finite_or_none(med),
+        "q25_ms": finite_or_none(q25),
+        "q75_ms": finite_or_none(q75),
+        "iqr_ms": finite_or_none(q75 - q25) if arr.size else None,
+        "n_onsets": int(arr.size + never),
+        "n_predicted": int(arr.size),
+        "n_never_predicted": int(never),
+        "n_early": int((arr > 0).sum()),
+        "n_late": int((arr < 0).sum()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------
+# touch from posture alone (thesis Fig. 5.5, measured)
+
+
+def zero_action_metrics(scores: np.ndarray, actual: np.ndarray, threshold: float = 0.5) -> dict[str, Any]:
+    """Touch predicted with a zero action at touching postures, against the posture's actual touch.
+
+    ``scores`` (M, 42) are the predictions with action = 0, ``actual`` (M, 42) the touch of the same
+    posture. ``region_accuracy``: fraction of the M*42 region decisions "score > threshold" that match;
+    ``exact_match``: fraction of postures with all 42 right; ``any_touch_hit_rate``: fraction of postures
+    (all of which touch) where some region scores > threshold; ``touched_region_recall``: fraction of the
+    actually touched regions that score > threshold; ``f1_micro``.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    y = np.asarray(actual) > 0.5
+    _check_same_shape(s, y, "zero_action_metrics")
+    n = int(s.shape[0])
+    if n == 0:
+        return {
+            "n_postures": 0,
+            "region_accuracy": None,
+            "exact_match": None,
+            "any_touch_hit_rate": None,
+            "touched_region_recall": None,
+            "f1_micro": None,
+        }
+    p = s > threshold
+    return {
+        "n_postures": n,
+        "region_accuracy": finite_or_none(np.mean(p == y)),
+        "exact_match": finite_or_none(np.mean(np.all(p == y, axis=1))),
+        "any_touch_hit_rate": finite_or_none(np.mean(p.any(axis=1))),
+        "touched_region_recall": finite_or_none(p[y].mean()) if y.any() else None,
+        "f1_micro": f1_scores(s, y, threshold)["micro"],
+    }
+
+
+def sanitize(obj: Any) -> Any:
+    """A copy of ``obj`` fit for JSON: numpy scalars/arrays to Python, non-finite floats to ``None``."""
+    if isinstance(obj, dict):
+        return {str(k): sanitize(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [sanitize(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return sanitize(obj.tolist())
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return finite_or_none(obj)
+    return obj

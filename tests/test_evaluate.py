@@ -1,0 +1,284 @@
+"""evaluate() end to end: a small dataset, a briefly trained model, every artefact and every metric.
+
+Two datasets: one written here in the dataset stage's Parquet format from a documented kinematic rule
+(several trajectories, so that touch onsets exist), and one prepared from the genuine iCub_SIM
+recording (skipped when it is absent).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from bodyschema import body, dataset, model
+from bodyschema.evaluate import FIGURES, EvaluateError, evaluate, load_metrics
+from bodyschema.evaluate.core import recipe_config, untrained_network
+
+REQUIRED = (
+    "test_mse",
+    "joint_rmse_deg",
+    "touch_auroc_macro",
+    "touch_f1_macro",
+    "anticipation_ms_median",
+    "baselines",
+)
+
+
+def synthetic_dataset(path: Path, *, trajectories: int = 12, records: int = 40, seed: int = 0) -> Path:
+    """Write a dataset of ``trajectories`` reach-and-touch trajectories, 0.1 s per record.
+
+    Rule: each trajectory moves from home (body.HOME_DEG) to a random target posture inside the joint
+    limits along a minimum-jerk profile s(u) = 10u^3 - 15u^4 + 6u^5 over the first 60 % of its records,
+    holds it, and returns over the last 20 %. While s > 0.85 the left index fingertip (region 1) and one
+    of the right forearm regions (32..42, by trajectory) touch. Every 4th trajectory is "test".
+    """
+    rng = np.random.default_rng(seed)
+    rows = []
+    t0 = 0.0
+    for k in range(trajectories):
+        target = body.JOINT_LO + rng.uniform(0.2, 0.8, 14) * (body.JOINT_HI - body.JOINT_LO)
+        u = np.linspace(0.0, 1.0, records)
+        go = np.clip(u / 0.6, 0, 1)
+        back = np.clip((u - 0.8) / 0.2, 0, 1)
+        mj = lambda x: 10 * x**3 - 15 * x**4 + 6 * x**5  # noqa: E731
+        s = mj(go) * (1 - mj(back))
+        q = body.HOME_DEG + s[:, None] * (target - body.HOME_DEG)
+        touch = np.zeros((records, 42), dtype=np.uint8)
+        touching = s > 0.85
+        touch[touching, 0] = 1
+        touch[touching, 31 + k % 11] = 1
+        for i in range(records):
+            rows.append(
+                {
+                    "time": t0 + 0.1 * i,
+                    "trajectory": k,
+                    "split": "test" if k % 4 == 1 else "train",
+                    **dict(zip(body.JOINT_NAMES, q[i], strict=True)),
+                    **dict(zip(body.REGION_COLUMNS, touch[i], strict=True)),
+                }
+            )
+        t0 += 0.1 * records + 1.5
+    df = pd.DataFrame(rows)
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = {"format": "bodyschema dataset 1", "every": 5, "touch_target": "next", "rule": "synthetic (tests)"}
+    table = table.replace_schema_metadata(
+        {**(table.schema.metadata or {}), b"bodyschema": json.dumps(meta).encode()}
+    )
+    pq.write_table(table, path)
+    return path
+
+
+def _numbers(obj: Any, where: str = "") -> list[tuple[str, Any]]:
+    """Every leaf of a JSON tree with its path."""
+    if isinstance(obj, dict):
+        return [x for k, v in obj.items() for x in _numbers(v, f"{where}.{k}")]
+    if isinstance(obj, list):
+        return [x for i, v in enumerate(obj) for x in _numbers(v, f"{where}[{i}]")]
+    return [(where, obj)]
+
+
+def _check_artefacts(out: Path, metrics: dict[str, Any]) -> None:
+    on_disk = json.loads((out / "metrics.json").read_text(encoding="utf-8"), parse_constant=pytest.fail)
+    assert on_disk == metrics
+    for key in REQUIRED:
+        assert key in on_disk, key
+    for where, v in _numbers(on_disk):
+        if isinstance(v, float):
+            assert math.isfinite(v), where
+    # every thesis figure and the skin map are written, PNG, and embedded in the report
+    html = (out / "report.html").read_text(encoding="utf-8")
+    for key, (fname, _) in FIGURES.items():
+        assert on_disk["figures"][key] == fname, (key, on_disk["unavailable"].get(key))
+        data = (out / fname).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        assert base64.b64encode(data).decode("ascii") in html
+    # self-contained: no reference to a file outside the document
+    assert not re.search(r'src="(?!data:)', html)
+    assert "Per-region touch" in html and "left_index_tip" in html
+    assert len(on_disk["touch_per_region"]) == 42
+
+
+@pytest.fixture(scope="module")
+def synthetic_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, Any]]:
+    root = tmp_path_factory.mktemp("evaluate")
+    data = synthetic_dataset(root / "synthetic.parquet")
+    model.train(data, root / "thesis", recipe="thesis", epochs=30, progress=False)
+    model.train(data, root / "fast", recipe="fast", epochs=5, progress=False)
+    out = root / "report"
+    metrics = evaluate(
+        root / "thesis",
+        data,
+        out,
+        others={"fast": root / "fast"},
+        variant_epochs=5,
+        mlp_max_iter=5,
+        progress=False,
+    )
+    return root, out, metrics
+
+
+def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> None:
+    root, out, m = synthetic_run
+    _check_artefacts(out, m)
+    assert set(m["test_mse"]) == {"all", "joints", "touch"}
+    assert all(0.0 <= m["test_mse"][k] <= 1.0 for k in m["test_mse"])
+    # the thesis recipe logs the test MSE of its final weights: the evaluation must agree
+    assert m["test_mse"]["all"] == pytest.approx(m["history_final_test_mse"], rel=1e-9)
+    assert set(m["joint_rmse_deg"]) == {*body.JOINT_NAMES, "mean"}
+    assert set(m["baselines"]) == {"no_touch", "knn", "sklearn_mlp", "sim_oracle"}
+    for name in ("no_touch", "knn", "sklearn_mlp"):
+        assert m["baselines"][name]["available"], name
+    oracle = m["baselines"]["sim_oracle"]
+    assert oracle["available"] or oracle["reason"]  # the simulator may be absent: then the reason is kept
+    assert m["others"]["fast"]["available"] and m["others"]["fast"]["recipe"] == "fast"
+    # three test trajectories with one onset each
+    assert m["anticipation"]["n_onsets"] == 3
+    assert m["zero_action"]["n_postures"] == m["zero_action_postures"] > 0
+    # the variants were trained here, 5 epochs each, with the main recipe
+    for name in ("gaussian", "bias_both", "bias_none"):
+        v = m["variants"][name]
+        assert v["trained"] and v["epochs"] == 5 and v["recipe"] == "thesis"
+        assert (root / "report" / "variants" / name / "model.json").is_file()
+
+
+def test_evaluate_scores_the_no_touch_baseline_by_hand(synthetic_run) -> None:
+    root, _, m = synthetic_run
+    pairs = dataset.learning_pairs(dataset.load(root / "synthetic.parquet"))
+    test = pairs.split == "test"
+    err = pairs.q[test] - pairs.q_next[test]
+    nt = m["baselines"]["no_touch"]
+    assert nt["joint_rmse_deg_mean"] == pytest.approx(np.mean(np.sqrt(np.mean(err**2, axis=0))))
+    assert nt["test_mse"]["touch"] == pytest.approx(np.mean(pairs.touch[test].astype(float) ** 2))
+    assert nt["touch_auroc_macro"] == pytest.approx(0.5)  # constant scores: every pair is a tie
+    assert nt["touch_f1_micro_at_0.5"] == 0.0
+
+
+def test_untrained_network_is_the_recipes_initial_draw(synthetic_run) -> None:
+    root, _, _ = synthetic_run
+    fm = model.load(root / "thesis")
+    net = untrained_network(fm)
+    assert recipe_config(fm)["name"] == "thesis"
+    # the thesis recipe draws U(-1, 1) with RandomState(seed), input layer (bias row first) first
+    first = np.random.RandomState(recipe_config(fm)["seed"]).uniform(-1, 1, size=net.weights[0].shape)
+    np.testing.assert_array_equal(net.weights[0], first)
+    assert [w.shape for w in net.weights] == [w.shape for w in fm.network.weights]
+    assert not np.allclose(net.weights[1], fm.network.weights[1])
+
+
+def test_evaluate_without_variants_baselines_or_renders(synthetic_run, tmp_path: Path) -> None:
+    root, _, _ = synthetic_run
+    m = evaluate(
+        root / "thesis",
+        root / "synthetic.parquet",
+        tmp_path,
+        baselines=False,
+        render=False,
+        train_variants=False,
+        progress=False,
+    )
+    assert m["baselines"] == {}
+    assert m["variants"]["gaussian"]["error"] == "variants not trained"
+    assert m["figures"]["fig4_3"] == FIGURES["fig4_3"][0]  # drawn, with the empty panel labelled
+    assert m["renders"] == [] and "renders" in m["unavailable"]
+    assert load_metrics(tmp_path / "metrics.json") == m
+
+
+def test_evaluate_given_variants_are_plotted_not_retrained(synthetic_run, tmp_path: Path) -> None:
+    root, out, _ = synthetic_run
+    given = {name: out / "variants" / name for name in ("gaussian", "bias_both", "bias_none")}
+    m = evaluate(
+        root / "thesis",
+        root / "synthetic.parquet",
+        tmp_path,
+        variants=given,
+        baselines=False,
+        render=False,
+        progress=False,
+    )
+    assert {v["source"] for v in m["variants"].values()} == {"given"}
+    assert not (tmp_path / "variants").exists()
+
+
+def test_evaluate_errors_name_the_file(tmp_path: Path, synthetic_run) -> None:
+    root, _, _ = synthetic_run
+    with pytest.raises(EvaluateError, match="does-not-exist"):
+        evaluate(tmp_path / "does-not-exist", root / "synthetic.parquet", tmp_path / "o", progress=False)
+    with pytest.raises(EvaluateError, match=r"nothing\.parquet"):
+        evaluate(root / "thesis", tmp_path / "nothing.parquet", tmp_path / "o", progress=False)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}", encoding="utf-8")
+    with pytest.raises(EvaluateError, match=r"bad\.json"):
+        load_metrics(bad)
+
+
+def test_evaluate_on_the_real_recording(real_recording: Path, tmp_path: Path, measure) -> None:
+    data = tmp_path / "real.parquet"
+    dataset.prepare(real_recording, data, every=5)
+    model.train(data, tmp_path / "thesis", recipe="thesis", epochs=50, progress=False)
+    m = evaluate(
+        tmp_path / "thesis", data, tmp_path / "out", variant_epochs=3, mlp_max_iter=5, progress=False
+    )
+    _check_artefacts(tmp_path / "out", m)
+    measure("evaluate/real recording (thesis, 50 epochs): test MSE", m["test_mse"]["all"])
+    measure("evaluate/real recording: touch AUROC macro", m["touch_auroc_macro"])
+
+
+def test_evaluate_on_simulated_data_the_oracle_is_the_upper_bound(tmp_path: Path) -> None:
+    sim = pytest.importorskip("bodyschema.sim")
+    rec = tmp_path / "rec"
+    sim.simulate(rec, trajectories=8, seed=3, workers=1, progress=False)
+    data = tmp_path / "sim.parquet"
+    dataset.prepare(rec, data, every=5)
+    model.train(data, tmp_path / "fast", recipe="fast", epochs=5, progress=False)
+    m = evaluate(
+        tmp_path / "fast", data, tmp_path / "out", train_variants=False, mlp_max_iter=5, progress=False
+    )
+    _check_artefacts(tmp_path / "out", m)
+    oracle = m["baselines"]["sim_oracle"]
+    assert oracle["available"], oracle["reason"]
+    # the simulator's own geometry labelled this data: its oracle must beat every learnt predictor
+    assert oracle["touch_auroc_macro"] > 0.9
+    assert oracle["touch_auroc_macro"] >= max(
+        m["touch_auroc_macro"], m["baselines"]["knn"]["touch_auroc_macro"]
+    )
+    try:  # renders appear exactly when this machine can render
+        sim.render(body.HOME_DEG[:7], body.HOME_DEG[7:], tmp_path / "probe.png", width=64, height=48)
+    except sim.SimError:
+        assert m["renders"] == [] and "sim.render failed" in m["unavailable"]["renders"]
+    else:
+        assert m["renders"], m["unavailable"].get("renders")
+    for r in m["renders"]:
+        assert (tmp_path / "out" / r["file"]).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_evaluate_wraps_bad_model_and_dataset_files(tmp_path: Path, synthetic_run) -> None:
+    root, _, _ = synthetic_run
+    broken = tmp_path / "broken-model"
+    broken.mkdir()
+    (broken / "model.json").write_text("not json", encoding="utf-8")
+    with pytest.raises(EvaluateError, match="broken-model"):
+        evaluate(broken, root / "synthetic.parquet", tmp_path / "o", progress=False)
+    not_parquet = tmp_path / "table.parquet"
+    not_parquet.write_text("time,trajectory\n0,1\n", encoding="utf-8")
+    with pytest.raises(EvaluateError, match=r"table\.parquet"):
+        evaluate(root / "thesis", not_parquet, tmp_path / "o", progress=False)
+    # a dataset without test records
+    df = dataset.load(root / "synthetic.parquet")
+    df["split"] = "train"
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    meta = json.dumps(df.attrs["bodyschema"]).encode()
+    pq.write_table(
+        table.replace_schema_metadata({**table.schema.metadata, b"bodyschema": meta}), tmp_path / "t.parquet"
+    )
+    with pytest.raises(EvaluateError, match=r"t\.parquet.*no test records"):
+        evaluate(root / "thesis", tmp_path / "t.parquet", tmp_path / "o", progress=False)
