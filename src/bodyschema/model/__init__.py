@@ -1,0 +1,189 @@
+"""The thesis's forward model (ch. 3-4): a multilayer perceptron from population-coded joint angles and
+actions to the next joint state and touch on 42 skin regions.
+
+Network (Fig. 4.4): 490 inputs (+ a bias unit), 50 logistic hidden units, 322 logistic outputs
+(14 x 20 joint codes, sigmoidal by default, then 42 touch). Recipes (:mod:`bodyschema.model.recipes`):
+``thesis`` (the thesis code's full-batch gradient descent, 301 epochs, alpha 0.001), ``thesis-online``
+(per-pair updates) and ``fast`` (minibatch Adam with early stopping).
+
+    summary = train("dataset.parquet", "runs/thesis", recipe="thesis")
+    model = load("runs/thesis")
+    pred = model.predict(left_q, right_q, left_action, right_action)   # (N, 7) deg each
+    pred.q_next, pred.touch, pred.raw                                   # (N, 14) deg, (N, 42), (N, 322)
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from bodyschema.coding import CodingError, NetworkCodec
+from bodyschema.model.data import Encoded, encode_dataset, learning_arrays
+from bodyschema.model.forward import ForwardModel, Prediction
+from bodyschema.model.io import FORMAT, VERSION, load, save
+from bodyschema.model.network import BIAS_MODES, ModelError, Network
+from bodyschema.model.recipes import FITTERS, RECIPE_SETTINGS, RECIPES, TOUCH_LOSSES, mse
+
+__all__ = [
+    "BIAS_MODES",
+    "FORMAT",
+    "RECIPES",
+    "VERSION",
+    "Encoded",
+    "ForwardModel",
+    "ModelError",
+    "Network",
+    "Prediction",
+    "learning_arrays",
+    "load",
+    "train",
+    "untrained",
+]
+
+#: Settings of the codec that ``train(**kw)`` passes to :class:`bodyschema.coding.NetworkCodec`.
+CODEC_SETTINGS = ("joint_neurons", "action_neurons", "action_range", "slope")
+
+
+def _json_safe(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float | int | str | bool) or obj is None:
+        return obj
+    return str(obj)
+
+
+def untrained(fm: ForwardModel) -> Network:
+    """The network of ``fm``'s recipe and seed as drawn before any training (thesis Fig. 5.1a).
+
+    ``thesis``/``thesis-online``: U(-1, 1) from ``np.random.RandomState(seed)`` (float64); ``fast``:
+    Glorot-uniform from ``np.random.default_rng(seed)`` (float32), before its ridge warm start (which
+    already fits the output layer to the data). Layer sizes and bias units as in ``fm``.
+    """
+    rc = fm.config.get("recipe", {}) if isinstance(fm.config.get("recipe"), dict) else {}
+    name, seed = rc.get("name", "thesis"), int(rc.get("seed", 1))
+    bias = rc.get("bias", "input")
+    if name == "fast":
+        return Network.glorot(fm.network.sizes, bias, np.random.default_rng(seed), dtype=np.float32)
+    return Network.uniform(fm.network.sizes, bias, np.random.RandomState(seed))
+
+
+def train(
+    dataset: str | os.PathLike[str] | pd.DataFrame,
+    out: str | os.PathLike[str],
+    *,
+    recipe: str = "thesis",
+    hidden: int = 50,
+    seed: int = 1,
+    epochs: int | None = None,
+    bias: str = "input",
+    joint_target: str = "sigmoid",
+    touch_loss: str = "mse",
+    progress: bool = True,
+    **kw: Any,
+) -> dict[str, Any]:
+    """Train the forward model on ``dataset`` (Parquet path or DataFrame) and write it to directory ``out``.
+
+    ``recipe``: ``"thesis"``, ``"thesis-online"`` or ``"fast"`` (see :mod:`bodyschema.model.recipes`);
+    ``epochs=None`` takes the recipe's default (301, 20, and at most 200 with early stopping).
+    ``bias``: ``"input"`` (thesis), ``"both"`` or ``"none"``. ``joint_target``: ``"sigmoid"`` (thesis) or
+    ``"gaussian"`` (Fig. 4.3a). ``touch_loss``: ``"mse"`` (eq. 4.2) or ``"bce"`` (``fast`` only).
+    Further settings: codec (``joint_neurons``, ``action_neurons``, ``action_range``, ``slope``),
+    ``touch_target`` (passed to :func:`bodyschema.dataset.learning_pairs`), and the recipe's own
+    (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast: ``lr``, ``batch_size``,
+    ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``; any:
+    ``callback(epoch, network, row)``, called after every epoch).
+
+    Returns a summary: recipe, epochs run, final ``train_mse`` and ``test_mse`` (MSE per output neuron,
+    eq. 4.2), the test joint error in deg (thesis decoder), wall time in s, sizes and the model path.
+    """
+    if recipe not in RECIPES:
+        raise ModelError(f"unknown recipe {recipe!r}; expected one of {RECIPES}")
+    if touch_loss not in TOUCH_LOSSES:
+        raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
+    if touch_loss != "mse" and recipe != "fast":
+        raise ModelError(
+            f"recipe {recipe!r} uses the thesis's MSE (eq. 4.2); touch_loss='bce' needs recipe 'fast'"
+        )
+    if bias not in BIAS_MODES:
+        raise ModelError(f"unknown bias mode {bias!r}; expected one of {BIAS_MODES}")
+    if epochs is not None and int(epochs) < 1:
+        raise ModelError(f"expected epochs >= 1; got {epochs}")
+    codec_kw = {k: kw.pop(k) for k in CODEC_SETTINGS if k in kw}
+    touch_target = kw.pop("touch_target", None)
+    unknown = sorted(set(kw) - set(RECIPE_SETTINGS[recipe]))
+    if unknown:
+        raise ModelError(
+            f"recipe {recipe!r} got unknown setting(s) {unknown}; it accepts "
+            f"{sorted(RECIPE_SETTINGS[recipe])} and the codec settings {list(CODEC_SETTINGS)}"
+        )
+    try:
+        codec = NetworkCodec(joint_target=joint_target, **codec_kw)
+    except (CodingError, TypeError) as exc:
+        raise ModelError(f"bad codec settings: {exc}") from exc
+    dtype = np.float32 if recipe == "fast" else np.float64
+    t0 = time.perf_counter()
+    enc = encode_dataset(dataset, codec, dtype=dtype, touch_target=touch_target)
+    encode_s = time.perf_counter() - t0
+    fit_kw: dict[str, Any] = {
+        "hidden": hidden,
+        "seed": seed,
+        "epochs": epochs,
+        "bias": bias,
+        "progress": progress,
+    }
+    if recipe == "fast":
+        fit_kw["touch_loss"] = touch_loss
+    callback = kw.pop("callback", None)
+    fit = FITTERS[recipe](enc, **fit_kw, callback=callback, **kw)
+    train_s = time.perf_counter() - t0 - encode_s
+    fm = ForwardModel(fit.network, codec, history=fit.history)
+    raw_test = fm.forward(enc.X_test)
+    test_mse = mse(raw_test, enc.Y_test.astype(fm.dtype, copy=False))
+    q_true = np.clip(enc.q_next_test, codec.joint_out.lo, codec.joint_out.hi)
+    q_pred = codec.decode_joints(raw_test, "thesis")
+    last = fit.history.iloc[-1]
+    summary = {
+        "recipe": recipe,
+        "path": str(Path(out)),
+        "epochs": int(fit.history["epoch"].iloc[-1]),
+        "train_mse": float(last["train_mse"]),
+        "test_mse": float(test_mse),
+        "test_joint_mae_deg": float(np.mean(np.abs(q_pred - q_true))),
+        "n_train": len(enc.X_train),
+        "n_test": len(enc.X_test),
+        "encode_s": encode_s,
+        "train_s": train_s,
+        **{k: _json_safe(v) for k, v in fit.info.items()},
+    }
+    config = {
+        "recipe": {
+            "name": recipe,
+            "hidden": _json_safe(hidden),
+            "seed": int(seed),
+            "bias": bias,
+            "joint_target": joint_target,
+            "touch_loss": touch_loss,
+            "hyperparameters": _json_safe(fit.hyperparameters),
+        },
+        "dataset": {
+            "fingerprint": enc.fingerprint,
+            "source": enc.source,
+            "touch_target": touch_target,
+            "n_train": len(enc.X_train),
+            "n_test": len(enc.X_test),
+            "clipped": enc.clipped,
+            "attrs": _json_safe(enc.attrs),
+        },
+        "summary": _json_safe(summary),
+    }
+    save(fm, out, config)
+    return summary

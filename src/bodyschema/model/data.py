@@ -1,0 +1,138 @@
+"""From a dataset to the network's arrays, encoded exactly as the trainers see them.
+
+A dataset (Parquet path or DataFrame, see :mod:`bodyschema.dataset`) gives learning pairs
+``(q, action) -> (q_next, touch)`` (deg; action = next - current, eq. 4.1). They are encoded by a
+:class:`bodyschema.coding.NetworkCodec`: inputs (N, 490), targets (N, 322).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from bodyschema import body
+from bodyschema import dataset as ds
+from bodyschema.coding import CodingError, NetworkCodec
+from bodyschema.errors import BodyschemaError
+from bodyschema.model.network import ModelError
+
+
+@dataclass
+class Encoded:
+    """Encoded learning pairs of one dataset, split into train and test rows."""
+
+    X_train: np.ndarray
+    Y_train: np.ndarray
+    X_test: np.ndarray
+    Y_test: np.ndarray
+    #: Trajectory id and time (s) of each training row (for a validation split by trajectory).
+    trajectory_train: np.ndarray
+    time_train: np.ndarray
+    #: Next joint angles (deg) of the test rows, before encoding.
+    q_next_test: np.ndarray
+    fingerprint: str
+    source: str
+    attrs: dict[str, Any]
+    clipped: dict[str, int]
+
+
+def read_dataset(dataset: str | os.PathLike[str] | pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """The dataset as a DataFrame and a description of where it came from."""
+    if isinstance(dataset, pd.DataFrame):
+        return dataset, "DataFrame"
+    path = Path(dataset)
+    if not path.exists():
+        raise ModelError(f"dataset {path} does not exist; expected a Parquet dataset or a DataFrame")
+    try:
+        return ds.load(path), str(path)
+    except BodyschemaError:
+        raise
+    except Exception as exc:
+        raise ModelError(f"cannot read dataset {path}: {exc}") from exc
+
+
+def _fingerprint(pairs: Any) -> str:
+    """SHA-256 of the learning pairs (q, action, q_next, touch as float64; split labels)."""
+    h = hashlib.sha256()
+    for name in ("q", "action", "q_next", "touch"):
+        h.update(np.ascontiguousarray(np.asarray(getattr(pairs, name), dtype=np.float64)).tobytes())
+    h.update("\n".join(map(str, np.asarray(pairs.split))).encode())
+    return h.hexdigest()
+
+
+def encode_dataset(
+    dataset: str | os.PathLike[str] | pd.DataFrame,
+    codec: NetworkCodec,
+    *,
+    dtype: Any = np.float64,
+    touch_target: str | None = None,
+) -> Encoded:
+    """Learning pairs of ``dataset`` encoded by ``codec``; train and test rows by the ``split`` column."""
+    df, source = read_dataset(dataset)
+    pairs = ds.learning_pairs(df, touch_target=touch_target)
+    split = np.asarray(pairs.split).astype(str)
+    train, test = split == "train", split == "test"
+    if not train.any() or not test.any():
+        raise ModelError(
+            f"dataset {source} has {int(train.sum())} training and {int(test.sum())} test pairs; "
+            "expected both splits to be non-empty"
+        )
+    for name in ("q", "q_next"):
+        bad = ~np.isfinite(np.asarray(getattr(pairs, name), dtype=np.float64))
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise ModelError(
+                f"dataset {source}: learning pair {i} (trajectory {pairs.trajectory[i]}, time "
+                f"{pairs.time[i]:.3f} s) has a non-finite {name} for joint {body.JOINT_NAMES[j]}; "
+                "expected finite angles in deg"
+            )
+    try:
+        X = codec.encode_inputs(pairs.q, pairs.action, dtype)
+        clipped = {"q": codec.joint_in.clipped, "action": codec.action_in.clipped}
+        Y = codec.encode_targets(pairs.q_next, pairs.touch, dtype)
+        clipped["q_next"] = codec.joint_out.clipped
+    except CodingError as exc:
+        raise ModelError(f"dataset {source}: {exc}") from exc
+    attrs = df.attrs.get("bodyschema", {}) if isinstance(df.attrs, dict) else {}
+    return Encoded(
+        X_train=X[train],
+        Y_train=Y[train],
+        X_test=X[test],
+        Y_test=Y[test],
+        trajectory_train=np.asarray(pairs.trajectory)[train],
+        time_train=np.asarray(pairs.time, dtype=np.float64)[train],
+        q_next_test=np.asarray(pairs.q_next, dtype=np.float64)[test],
+        fingerprint=_fingerprint(pairs),
+        source=source,
+        attrs=attrs if isinstance(attrs, dict) else {},
+        clipped=clipped,
+    )
+
+
+def learning_arrays(
+    df: str | os.PathLike[str] | pd.DataFrame,
+    *,
+    joint_target: str = "sigmoid",
+    dtype: Any = np.float64,
+    touch_target: str | None = None,
+    **codec_kw: Any,
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``((X_train, Y_train), (X_test, Y_test))``: inputs (N, 490) and targets (N, 322) of a dataset.
+
+    Encoded exactly as :func:`bodyschema.model.train` encodes them (default: the thesis codec, 20 Gaussian
+    neurons per joint, 15 per action over [-25, 25] deg, 20 sigmoidal neurons per target joint, slope
+    1/deg). ``codec_kw`` goes to :class:`bodyschema.coding.NetworkCodec`. ``dtype``: float64 as the thesis
+    recipes see them, ``np.float32`` as ``fast`` sees them. ``df`` may also be a Parquet path.
+    """
+    try:
+        codec = NetworkCodec(joint_target=joint_target, **codec_kw)
+    except (CodingError, TypeError) as exc:
+        raise ModelError(f"bad codec settings: {exc}") from exc
+    enc = encode_dataset(df, codec, dtype=dtype, touch_target=touch_target)
+    return (enc.X_train, enc.Y_train), (enc.X_test, enc.Y_test)

@@ -1,0 +1,142 @@
+"""The model directory: ``model.json``, ``weights.npz`` and ``history.csv``.
+
+* ``weights.npz``: arrays ``W0``, ``W1``, ... (layer l's weights, shape ``(bias_l + n_l, n_{l+1})``, bias row
+  first), saved without pickles.
+* ``history.csv``: one row per epoch (epoch, train_mse, test_mse, wall_s, ...).
+* ``model.json``: ``format`` (:data:`FORMAT`) and ``version`` (:data:`VERSION`), the package version that
+  wrote it, the codec configuration, the network (layer sizes, bias flags, dtype), the recipe and its
+  hyperparameters, the dataset fingerprint, the training summary, and the SHA-256 of the weights file.
+
+Every file is written through :mod:`bodyschema._io` (temporary file, then rename), ``model.json`` last: a
+directory without it is not a model. :func:`load` checks all of this and raises :class:`ModelError` naming
+the file and what it expected.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from bodyschema import __version__
+from bodyschema._io import atomic_open, atomic_path, write_json
+from bodyschema.coding import CodingError, NetworkCodec
+from bodyschema.model.forward import ForwardModel
+from bodyschema.model.network import ModelError, Network
+
+FORMAT = "bodyschema-forward-model"
+VERSION = 1
+MODEL_JSON = "model.json"
+WEIGHTS = "weights.npz"
+HISTORY = "history.csv"
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def save(model: ForwardModel, out: str | os.PathLike[str], config: dict[str, Any]) -> Path:
+    """Write ``model`` to directory ``out`` (created if needed); ``config`` fills ``model.json``."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ModelError(f"model path {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    net = model.network
+    with atomic_path(out / WEIGHTS) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **{f"W{li}": w for li, w in enumerate(net.weights)})
+    with atomic_open(out / HISTORY) as fh:
+        model.history.to_csv(fh, index=False, lineterminator="\n")
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "bodyschema_version": __version__,
+        **config,
+        "codec": model.codec.config(),
+        "network": {
+            "sizes": net.sizes,
+            "layer_bias": list(net.biases),
+            "activation": "logistic",
+            "dtype": str(net.dtype),
+        },
+        "files": {"weights": WEIGHTS, "weights_sha256": _sha256(out / WEIGHTS), "history": HISTORY},
+    }
+    write_json(out / MODEL_JSON, doc)
+    model.config = doc
+    return out
+
+
+def _read_config(path: Path) -> dict[str, Any]:
+    if not path.is_dir():
+        raise ModelError(
+            f"model {path} is not a directory; expected one holding {MODEL_JSON}, {WEIGHTS}, {HISTORY}"
+        )
+    cfg_path = path / MODEL_JSON
+    if not cfg_path.is_file():
+        raise ModelError(f"{cfg_path} is missing; expected a bodyschema model directory")
+    try:
+        doc = json.loads(cfg_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelError(f"{cfg_path} is not valid JSON ({exc}); expected a {FORMAT} description") from exc
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise ModelError(f"{cfg_path}: format is {got!r}; expected {FORMAT!r}")
+    if doc.get("version") != VERSION:
+        raise ModelError(
+            f"{cfg_path}: {FORMAT} version {doc.get('version')!r} (written by bodyschema "
+            f"{doc.get('bodyschema_version', '?')}); this bodyschema {__version__} reads version {VERSION}"
+        )
+    for key in ("codec", "network", "files"):
+        if not isinstance(doc.get(key), dict):
+            raise ModelError(f"{cfg_path}: missing the {key!r} section")
+    return doc
+
+
+def load(path: str | os.PathLike[str]) -> ForwardModel:
+    """Read a model directory written by :func:`bodyschema.model.train`."""
+    path = Path(path)
+    doc = _read_config(path)
+    cfg_path = path / MODEL_JSON
+    try:
+        codec = NetworkCodec.from_config(doc["codec"])
+    except CodingError as exc:
+        raise ModelError(f"{cfg_path}: {exc}") from exc
+    files, netcfg = doc["files"], doc["network"]
+    wpath = path / str(files.get("weights", WEIGHTS))
+    if not wpath.is_file():
+        raise ModelError(f"{wpath} is missing; expected the model's weights")
+    if files.get("weights_sha256") and _sha256(wpath) != files["weights_sha256"]:
+        raise ModelError(
+            f"{wpath} does not match the SHA-256 recorded in {cfg_path}; the file is corrupt or replaced"
+        )
+    try:
+        sizes = [int(s) for s in netcfg["sizes"]]
+        biases = [bool(b) for b in netcfg["layer_bias"]]
+        with np.load(wpath, allow_pickle=False) as z:
+            weights = [z[f"W{li}"] for li in range(len(biases))]
+    except (KeyError, TypeError, ValueError, OSError, zipfile.BadZipFile) as exc:
+        raise ModelError(
+            f"{wpath}: cannot read the weights ({exc}); expected arrays W0..W{len(biases) - 1}"
+        ) from exc
+    for li, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        want = (sizes[li] + b, sizes[li + 1])
+        if w.shape != want:
+            raise ModelError(f"{wpath}: W{li} has shape {w.shape}; expected {want} from {cfg_path}")
+        if not np.all(np.isfinite(w)):
+            raise ModelError(f"{wpath}: W{li} holds NaN or infinite weights")
+    network = Network(weights, biases)
+    hpath = path / str(files.get("history", HISTORY))
+    try:
+        history = pd.read_csv(hpath) if hpath.is_file() else pd.DataFrame()
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise ModelError(f"{hpath}: cannot read the training history ({exc}); expected a CSV") from exc
+    return ForwardModel(network, codec, doc, history)

@@ -1,0 +1,464 @@
+"""Training recipes: the thesis's full-batch gradient descent, its online form, and a fast one.
+
+Every recipe logs, per epoch, the training and testing MSE per output neuron (eq. 4.2, averaged over rows
+and the 322 output neurons) and the wall time (s) since the start of training, including the per-epoch
+test evaluations. A tqdm bar on stderr shows progress unless ``progress=False``.
+
+* ``thesis``: the thesis code's training loop. Weights from U(-1, 1) drawn with
+  ``np.random.RandomState(seed)`` (input layer first, bias row first); each epoch one forward pass over the
+  whole training set, the delta rule in batch form (eqs. 3.4-3.7 with the updates summed over all rows),
+  ``W += alpha * sum_n h_n delta_n`` with ``alpha = 0.001``, 301 epochs, float64. As in the thesis code, the
+  epoch's ``train_mse`` is that of the forward pass the update was computed from (before the update), and
+  ``test_mse`` is measured after the update. ``momentum`` (default 0, as in the thesis) adds
+  ``momentum * previous step`` to each step.
+* ``thesis-online``: eqs. 3.4-3.7 applied one training pair at a time (the hidden deltas of eq. 3.6 use
+  the weights before this pair's update), pairs in a fresh random order each epoch, ``alpha = 0.001``,
+  float64, same initial weights as ``thesis``. One online epoch makes as many updates as there are pairs,
+  so it needs far fewer epochs than the batch form; the default is :data:`ONLINE_EPOCHS` (20; one epoch
+  over 12,800 pairs takes about 2.5 s here). ``train_mse`` is
+  the mean of the per-pair errors seen during the epoch (each before its update).
+* ``fast``: the same network (or ``layers=(h1, h2, ...)`` hidden layers), float32 numpy. Glorot-uniform
+  initial weights, then (``warm_start="ridge"``, default) the output layer set by ridge regression of the
+  target logits on the initial hidden activations (:func:`ridge_output_layer`; ``ridge = 1e-3``). Shuffled
+  minibatches (``batch_size``; default ``min(128, max(8, n // 16))`` for n fitting pairs), Adam (``lr`` =
+  3e-3, betas 0.9/0.999, eps 1e-8) on the MSE (or, with ``touch_loss="bce"``, binary cross-entropy on the
+  42 touch outputs, the joint outputs keeping the squared error), early stopping on a validation split
+  carved from the training pairs (whole trajectories when there are at least two, else the last
+  ``val_fraction`` = 15 % of the training rows in time): training stops after ``patience`` = 10 epochs
+  without a better validation MSE, at most 200 epochs, and keeps the best weights. ``train_mse`` is the
+  mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
+  history starts with epoch 0: the initial (warm-started) network, before any update.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from bodyschema.model.data import Encoded
+from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads, layer_biases
+
+RECIPES = ("thesis", "thesis-online", "fast")
+TOUCH_LOSSES = ("mse", "bce")
+#: Thesis recipe: epochs and learning rate (§4.2.2).
+THESIS_EPOCHS = 301
+THESIS_ALPHA = 0.001
+#: Default epochs of ``thesis-online``: each makes one update per training pair.
+ONLINE_EPOCHS = 20
+#: ``fast`` defaults.
+FAST_MAX_EPOCHS = 200
+FAST_DEFAULTS: dict[str, Any] = {
+    "lr": 3e-3,
+    "batch_size": None,
+    "patience": 10,
+    "val_fraction": 0.15,
+    "layers": None,
+    "warm_start": "ridge",
+    "ridge": 1e-3,
+}
+#: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
+RIDGE_CLIP = 0.02
+
+
+@dataclass
+class Fit:
+    """A trained network with its per-epoch history and the recipe's settings."""
+
+    network: Network
+    history: pd.DataFrame
+    hyperparameters: dict[str, Any]
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def squared_error_sum(out: np.ndarray, target: np.ndarray) -> float:
+    """``sum (out - target)^2`` over all entries, in blocks (no large temporaries), as float64."""
+    total = 0.0
+    for s in range(0, len(out), CHUNK):
+        d = out[s : s + CHUNK] - target[s : s + CHUNK]
+        total += float(np.vdot(d, d))
+    return total
+
+
+def mse(out: np.ndarray, target: np.ndarray) -> float:
+    """MSE per output neuron (eq. 4.2, ``1/n sum_i (y_i - d_i)^2``), averaged over the rows."""
+    return squared_error_sum(out, target) / max(out.size, 1)
+
+
+class _Evaluator:
+    """Test (or validation) MSE of a network, reusing one output buffer."""
+
+    def __init__(self, X: np.ndarray, Y: np.ndarray, dtype: Any) -> None:
+        self.X = np.ascontiguousarray(X, dtype=dtype)
+        self.Y = np.ascontiguousarray(Y, dtype=dtype)
+        self.out = np.empty(self.Y.shape, dtype=dtype)
+
+    def __call__(self, net: Network) -> float:
+        if not len(self.X):
+            return float("nan")
+        return mse(net.forward(self.X, out=self.out), self.Y)
+
+
+def _bar(epochs: int, recipe: str, progress: bool) -> Any:
+    return tqdm(
+        total=epochs, desc=f"train {recipe}", unit="epoch", file=sys.stderr, disable=not progress, leave=False
+    )
+
+
+def _sizes(enc: Encoded, hidden: int | Sequence[int]) -> list[int]:
+    hs = [int(hidden)] if np.isscalar(hidden) else [int(h) for h in hidden]
+    if not hs or min(hs) < 1:
+        raise ModelError(f"expected hidden layer sizes >= 1; got {hidden!r}")
+    return [enc.X_train.shape[1], *hs, enc.Y_train.shape[1]]
+
+
+def fit_thesis(
+    enc: Encoded,
+    *,
+    hidden: int = 50,
+    seed: int = 1,
+    epochs: int | None = None,
+    bias: str = "input",
+    progress: bool = True,
+    alpha: float = THESIS_ALPHA,
+    momentum: float = 0.0,
+    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+) -> Fit:
+    """The thesis's full-batch gradient descent (module docstring), float64."""
+    epochs = THESIS_EPOCHS if epochs is None else int(epochs)
+    sizes = _sizes(enc, hidden)
+    net = Network.uniform(sizes, bias, np.random.RandomState(seed))
+    X = np.ascontiguousarray(enc.X_train, dtype=np.float64)
+    Y = np.ascontiguousarray(enc.Y_train, dtype=np.float64)
+    n = len(X)
+    buffers = [np.empty((n, k)) for k in sizes[1:]]
+    scratch = [np.empty((n, k)) for k in sizes[1:-1]]
+    delta = np.empty_like(Y)
+    one_minus = np.empty_like(Y)
+    grads = [np.zeros_like(w) for w in net.weights]
+    steps = [np.zeros_like(w) for w in net.weights]
+    test = _Evaluator(enc.X_test, enc.Y_test, np.float64)
+    rows: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+    with _bar(epochs, "thesis", progress) as bar:
+        for epoch in range(1, epochs + 1):
+            acts = net.forward_all(X, buffers)
+            y = acts[-1]
+            np.subtract(Y, y, out=delta)  # d - y
+            train_mse = float(np.vdot(delta, delta)) / delta.size
+            delta *= y
+            np.subtract(1.0, y, out=one_minus)
+            delta *= one_minus  # eq. 3.4: (d - y) f'
+            net.backward(acts, delta, grads, scratch)
+            for w, g, s in zip(net.weights, grads, steps, strict=True):
+                s *= momentum
+                s += alpha * g  # eqs. 3.5, 3.7 summed over the training set
+                w += s
+            row = {
+                "epoch": epoch,
+                "train_mse": train_mse,
+                "test_mse": test(net),
+                "wall_s": time.perf_counter() - t0,
+            }
+            rows.append(row)
+            if callback is not None:
+                callback(epoch, net, row)
+            bar.update(1)
+            bar.set_postfix(train=f"{train_mse:.4f}", test=f"{row['test_mse']:.4f}")
+    return Fit(
+        net,
+        pd.DataFrame(rows),
+        {"epochs": epochs, "alpha": alpha, "momentum": momentum, "init": "uniform(-1, 1), RandomState(seed)"},
+    )
+
+
+def fit_thesis_online(
+    enc: Encoded,
+    *,
+    hidden: int = 50,
+    seed: int = 1,
+    epochs: int | None = None,
+    bias: str = "input",
+    progress: bool = True,
+    alpha: float = THESIS_ALPHA,
+    shuffle: bool = True,
+    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+) -> Fit:
+    """Per-pair online updates (eqs. 3.4-3.7), float64; see the module docstring."""
+    epochs = ONLINE_EPOCHS if epochs is None else int(epochs)
+    sizes = _sizes(enc, hidden)
+    rng = np.random.RandomState(seed)
+    net = Network.uniform(sizes, bias, rng)
+    X = np.ascontiguousarray(enc.X_train, dtype=np.float64)
+    Y = np.ascontiguousarray(enc.Y_train, dtype=np.float64)
+    buffers = [np.empty((1, k)) for k in sizes[1:]]
+    scratch = [np.empty((1, k)) for k in sizes[1:-1]]
+    delta = np.empty((1, sizes[-1]))
+    grads = [np.zeros_like(w) for w in net.weights]
+    test = _Evaluator(enc.X_test, enc.Y_test, np.float64)
+    rows: list[dict[str, float]] = []
+    t0 = time.perf_counter()
+    with _bar(epochs, "thesis-online", progress) as bar:
+        for epoch in range(1, epochs + 1):
+            order = rng.permutation(len(X)) if shuffle else np.arange(len(X))
+            sq = 0.0
+            for i in order:
+                acts = net.forward_all(X[i : i + 1], buffers)
+                y = acts[-1]
+                np.subtract(Y[i : i + 1], y, out=delta)
+                sq += float(np.vdot(delta, delta))
+                delta *= y * (1.0 - y)
+                net.backward(acts, delta, grads, scratch)
+                for w, g in zip(net.weights, grads, strict=True):
+                    g *= alpha
+                    w += g
+            row = {
+                "epoch": epoch,
+                "train_mse": sq / Y.size,
+                "test_mse": test(net),
+                "wall_s": time.perf_counter() - t0,
+            }
+            rows.append(row)
+            if callback is not None:
+                callback(epoch, net, row)
+            bar.update(1)
+            bar.set_postfix(train=f"{row['train_mse']:.4f}", test=f"{row['test_mse']:.4f}")
+    return Fit(
+        net,
+        pd.DataFrame(rows),
+        {"epochs": epochs, "alpha": alpha, "shuffle": shuffle, "init": "uniform(-1, 1), RandomState(seed)"},
+    )
+
+
+def validation_mask(trajectory: np.ndarray, time_s: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """Training rows held out for early stopping: whole trajectories if there are >= 2, else the last rows.
+
+    With ``k`` training trajectories, ``max(1, round(fraction * k))`` of them (at most ``k - 1``), drawn with
+    ``np.random.default_rng(seed)``; with one trajectory, the last ``fraction`` of its rows in time.
+    """
+    n = len(trajectory)
+    if not 0.0 < fraction < 1.0:
+        raise ModelError(f"expected a validation fraction in (0, 1); got {fraction!r}")
+    ids = pd.unique(np.asarray(trajectory))
+    if len(ids) >= 2:
+        k = min(len(ids) - 1, max(1, round(fraction * len(ids))))
+        held = np.random.default_rng(seed).choice(ids, size=k, replace=False)
+        return np.isin(trajectory, held)
+    mask = np.zeros(n, dtype=bool)
+    n_val = max(1, round(fraction * n)) if n >= 2 else 0
+    mask[np.argsort(np.asarray(time_s), kind="stable")[n - n_val :]] = True
+    return mask
+
+
+def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float) -> None:
+    """Set the last layer's weights by ridge regression of the target logits on the last hidden layer.
+
+    ``H`` (N, q) = the last hidden activations of ``X`` (with a leading column of ones when that layer has
+    a bias unit), ``Z = logit(clip(Y, c, 1 - c))`` with c = :data:`RIDGE_CLIP`, and
+    ``W = (H^T H + ridge * N * I)^-1 H^T Z`` (float64): the least-squares output weights for the network's
+    current hidden features, so that training starts from a good fit of the output layer.
+    """
+    if len(X) == 0:
+        return
+    h = net.forward_all(X)[-2].astype(np.float64)
+    if net.biases[-1]:
+        h = np.concatenate([np.ones((len(h), 1)), h], axis=1)
+    y = np.clip(np.asarray(Y, dtype=np.float64), RIDGE_CLIP, 1.0 - RIDGE_CLIP)
+    z = np.log(y / (1.0 - y))
+    a = h.T @ h + ridge * len(h) * np.eye(h.shape[1])
+    net.weights[-1][...] = np.linalg.solve(a, h.T @ z)
+
+
+def fit_fast(
+    enc: Encoded,
+    *,
+    hidden: int = 50,
+    seed: int = 1,
+    epochs: int | None = None,
+    bias: str = "input",
+    progress: bool = True,
+    touch_loss: str = "mse",
+    lr: float = FAST_DEFAULTS["lr"],
+    batch_size: int | None = FAST_DEFAULTS["batch_size"],
+    patience: int = FAST_DEFAULTS["patience"],
+    val_fraction: float = FAST_DEFAULTS["val_fraction"],
+    layers: Sequence[int] | None = None,
+    warm_start: str | None = FAST_DEFAULTS["warm_start"],
+    ridge: float = FAST_DEFAULTS["ridge"],
+    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+) -> Fit:
+    """Minibatch Adam with early stopping, float32 numpy; see the module docstring."""
+    if touch_loss not in TOUCH_LOSSES:
+        raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
+    max_epochs = FAST_MAX_EPOCHS if epochs is None else int(epochs)
+    patience = int(patience)
+    if patience < 1 or max_epochs < 1 or not lr > 0:
+        raise ModelError("fast recipe: expected patience, epochs >= 1 and lr > 0")
+    sizes = _sizes(enc, hidden if layers is None else layers)
+    layer_biases(bias, len(sizes) - 1)
+    f32 = np.float32
+    t0 = time.perf_counter()  # wall_s includes the warm start
+    rng = np.random.default_rng(seed)
+    val = validation_mask(enc.trajectory_train, enc.time_train, val_fraction, seed)
+    Xf = np.ascontiguousarray(enc.X_train[~val], dtype=f32)
+    Yf = np.ascontiguousarray(enc.Y_train[~val], dtype=f32)
+    init = Network.glorot(sizes, bias, rng, dtype=f32)
+    if warm_start == "ridge":
+        ridge_output_layer(init, Xf, Yf, ridge)
+    elif warm_start is not None:
+        raise ModelError(f"fast recipe: unknown warm start {warm_start!r}; expected 'ridge' or None")
+    # all weights (and their gradients, Adam moments) live in flat vectors: one update per step
+    theta = np.concatenate([w.ravel() for w in init.weights])
+    gflat, mflat, vflat, uflat = (np.zeros_like(theta) for _ in range(4))
+
+    def views(flat: np.ndarray) -> list[np.ndarray]:
+        out, at = [], 0
+        for w in init.weights:
+            out.append(flat[at : at + w.size].reshape(w.shape))
+            at += w.size
+        return out
+
+    net = Network(views(theta), init.biases)
+    grads = views(gflat)
+    validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
+    test = _Evaluator(enc.X_test, enc.Y_test, f32)
+    n, n_out = len(Xf), sizes[-1]
+    n_joint = n_out - 42  # the touch outputs are the last 42
+    if batch_size is None:
+        batch_size = min(128, max(8, n // 16))
+    batch_size = int(batch_size)
+    if batch_size < 1:
+        raise ModelError(f"fast recipe: expected batch_size >= 1; got {batch_size}")
+    b = min(batch_size, n)
+    Xs, Ys = np.empty_like(Xf), np.empty_like(Yf)
+    buffers = [np.empty((b, k), dtype=f32) for k in sizes[1:]]
+    scratch = [np.empty((b, k), dtype=f32) for k in sizes[1:-1]]
+    delta = np.empty((b, n_out), dtype=f32)
+    tmp = np.empty((b, n_out), dtype=f32)
+    beta1, beta2, eps = 0.9, 0.999, 1e-8
+    step = 0
+    # epoch 0: the network as initialised (after the warm start), before any update
+    fit_eval = _Evaluator(Xf, Yf, f32)
+    val0 = validate(net) if len(validate.X) else fit_eval(net)
+    rows: list[dict[str, float]] = [
+        {
+            "epoch": 0,
+            "train_mse": fit_eval(net),
+            "val_mse": val0,
+            "test_mse": test(net),
+            "wall_s": time.perf_counter() - t0,
+        }
+    ]
+    del fit_eval
+    best = (val0, 0, net.copy())
+    with _bar(max_epochs, "fast", progress) as bar:
+        for epoch in range(1, max_epochs + 1):
+            perm = rng.permutation(n)
+            np.take(Xf, perm, axis=0, out=Xs)
+            np.take(Yf, perm, axis=0, out=Ys)
+            sq = 0.0
+            for s in range(0, n, b):
+                e = min(s + b, n)
+                k = e - s
+                acts = net.forward_all(Xs[s:e], buffers)
+                y = acts[-1]
+                d = np.subtract(y, Ys[s:e], out=delta[:k])  # y - d: the gradient direction of the loss
+                sq += float(np.vdot(d, d))
+                t = np.subtract(1.0, y, out=tmp[:k])
+                t *= y
+                if touch_loss == "bce":
+                    d[:, :n_joint] *= t[:, :n_joint]  # BCE on a logistic unit: dL/dnet = y - d
+                else:
+                    d *= t
+                d *= 1.0 / k
+                net.backward(acts, d, grads, scratch)
+                step += 1
+                c1, c2 = 1.0 - beta1**step, 1.0 - beta2**step
+                a_t = lr * np.sqrt(c2) / c1
+                # Adam (Kingma and Ba, 2015) on the flat parameter vector
+                mflat *= beta1
+                np.multiply(gflat, 1.0 - beta1, out=uflat)
+                mflat += uflat
+                np.multiply(gflat, gflat, out=uflat)
+                uflat *= 1.0 - beta2
+                vflat *= beta2
+                vflat += uflat
+                np.sqrt(vflat, out=uflat)
+                uflat += eps * np.sqrt(c2)
+                np.divide(mflat, uflat, out=uflat)
+                uflat *= -a_t
+                theta += uflat
+            val_mse = validate(net) if len(validate.X) else sq / Yf.size
+            row = {
+                "epoch": epoch,
+                "train_mse": sq / Yf.size,
+                "val_mse": val_mse,
+                "test_mse": test(net),
+                "wall_s": time.perf_counter() - t0,
+            }
+            rows.append(row)
+            if callback is not None:
+                callback(epoch, net, row)
+            bar.update(1)
+            bar.set_postfix(
+                train=f"{row['train_mse']:.4f}", val=f"{val_mse:.4f}", test=f"{row['test_mse']:.4f}"
+            )
+            if val_mse < best[0]:
+                best = (val_mse, epoch, net.copy())
+            elif epoch - best[1] >= patience:
+                break
+    net = best[2]
+    return Fit(
+        net,
+        pd.DataFrame(rows),
+        {
+            "max_epochs": max_epochs,
+            "lr": lr,
+            "batch_size": batch_size,
+            "patience": patience,
+            "val_fraction": val_fraction,
+            "layers": list(sizes[1:-1]),
+            "touch_loss": touch_loss,
+            "optimizer": "adam(beta1=0.9, beta2=0.999, eps=1e-8)",
+            "init": "glorot-uniform, default_rng(seed)",
+            "warm_start": warm_start,
+            "ridge": ridge,
+            "dtype": "float32",
+        },
+        {
+            "best_epoch": best[1],
+            "best_val_mse": float(best[0]),
+            "stopped_early": len(rows) - 1 < max_epochs,
+            "n_fit": int(n),
+            "n_val": int(val.sum()),
+        },
+    )
+
+
+def _limited(fit: Callable[..., Fit]) -> Callable[..., Fit]:
+    def run(enc: Encoded, **kw: Any) -> Fit:
+        with blas_threads():
+            return fit(enc, **kw)
+
+    run.__doc__ = fit.__doc__
+    return run
+
+
+#: The recipes, each run with BLAS limited to :data:`bodyschema.model.network.BLAS_THREADS` threads.
+FITTERS: dict[str, Callable[..., Fit]] = {
+    "thesis": _limited(fit_thesis),
+    "thesis-online": _limited(fit_thesis_online),
+    "fast": _limited(fit_fast),
+}
+#: Extra settings each recipe accepts through ``train(**kw)``.
+RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
+    "thesis": ("alpha", "momentum", "callback"),
+    "thesis-online": ("alpha", "shuffle", "callback"),
+    "fast": ("lr", "batch_size", "patience", "val_fraction", "layers", "warm_start", "ridge", "callback"),
+}

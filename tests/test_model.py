@@ -1,0 +1,420 @@
+"""The forward model: network formulas (eqs. 3.1-3.7), recipes, model files, prediction, real data."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import bodyschema
+from bodyschema import body, dataset, model
+from bodyschema.coding import NetworkCodec
+from bodyschema.model import recipes
+from bodyschema.model.network import Network, layer_biases, sigmoid_
+
+# ---------------------------------------------------------------------------------------- data
+
+
+def _frame(n_traj: int = 8, per: int = 30, seed: int = 0) -> pd.DataFrame:
+    """Small dataset of the dataset stage's shape: minimum-jerk reaches from home to a goal posture;
+    region 1 and region 27 are touched within 8 deg (2-norm over the joints) of the trajectory's goal."""
+    rng = np.random.default_rng(seed)
+    lo, hi = body.JOINT_LO, body.JOINT_HI
+    frames = []
+    for k in range(n_traj):
+        goal = rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo))
+        s = np.linspace(0.0, 1.0, per)[:, None]
+        q = body.HOME_DEG + (goal - body.HOME_DEG) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        f = pd.DataFrame(q, columns=list(body.JOINT_NAMES))
+        f.insert(0, "split", "test" if k >= n_traj - 2 else "train")
+        f.insert(0, "trajectory", k)
+        f.insert(0, "time", 100.0 * k + 0.2 * np.arange(per))
+        near = np.linalg.norm(q - goal, axis=1) < 8.0
+        for i, col in enumerate(body.REGION_COLUMNS):
+            f[col] = (near & (i in (0, 26))).astype(np.uint8)
+        frames.append(f)
+    df = pd.concat(frames, ignore_index=True)
+    df.attrs["bodyschema"] = {"source": "test"}
+    return df
+
+
+@pytest.fixture(scope="module")
+def frame() -> pd.DataFrame:
+    return _frame()
+
+
+# ---------------------------------------------------------------------------------------- network
+
+
+def test_forward_matches_eqs_3_1_to_3_3() -> None:
+    # 2 inputs + bias -> 2 hidden -> 1 output (bias on the input layer only)
+    V = np.array([[0.1, -0.2], [0.5, 0.3], [-0.4, 0.8]])  # rows: bias, x1, x2
+    W = np.array([[1.5], [-2.0]])
+    net = Network([V, W], layer_biases("input", 2))
+    x = np.array([[1.0, 2.0]])
+    f = lambda z: 1 / (1 + math.exp(-z))  # noqa: E731
+    h1 = f(0.1 + 0.5 * 1 - 0.4 * 2)
+    h2 = f(-0.2 + 0.3 * 1 + 0.8 * 2)
+    assert net.forward(x)[0, 0] == pytest.approx(f(1.5 * h1 - 2.0 * h2), rel=1e-12)
+    assert sigmoid_(np.array([0.0, 2.0]))[1] == pytest.approx(1 / (1 + math.exp(-2)))
+
+
+@pytest.mark.parametrize("bias", ["input", "both", "none"])
+def test_backward_is_the_delta_rule(bias: str) -> None:
+    """grads = -dE/dW for E = 1/2 sum (d - y)^2, checked against central differences."""
+    rng = np.random.RandomState(0)
+    net = Network.uniform([4, 3, 2], bias, rng)
+    x, d = rng.rand(5, 4), rng.rand(5, 2)
+
+    def energy(n: Network) -> float:
+        return 0.5 * float(np.sum((d - n.forward(x)) ** 2))
+
+    acts = net.forward_all(x)
+    y = acts[-1]
+    delta = (d - y) * y * (1 - y)  # eq. 3.4
+    grads = [np.zeros_like(w) for w in net.weights]
+    net.backward(acts, delta, grads, [np.empty((5, 3))])
+    for li, w in enumerate(net.weights):
+        num = np.zeros_like(w)
+        for idx in np.ndindex(w.shape):
+            old = w[idx]
+            w[idx] = old + 1e-6
+            up = energy(net)
+            w[idx] = old - 1e-6
+            down = energy(net)
+            w[idx] = old
+            num[idx] = -(up - down) / 2e-6
+        assert np.allclose(grads[li], num, atol=1e-7)
+    assert [w.shape for w in net.weights] == {
+        "input": [(5, 3), (3, 2)],
+        "both": [(5, 3), (4, 2)],
+        "none": [(4, 3), (3, 2)],
+    }[bias]
+
+
+def test_uniform_init_draws_like_the_thesis_code() -> None:
+    net = Network.uniform([490, 50, 322], "input", np.random.RandomState(1))
+    ref = np.random.RandomState(1)
+    assert np.array_equal(net.weights[0], 2 * ref.random_sample((491, 50)) - 1)
+    assert np.array_equal(net.weights[1], 2 * ref.random_sample((50, 322)) - 1)
+
+
+# ---------------------------------------------------------------------------------------- arrays
+
+
+def test_learning_arrays_encode_learning_pairs(frame: pd.DataFrame) -> None:
+    (X_tr, Y_tr), (X_te, Y_te) = model.learning_arrays(frame)
+    pairs = dataset.learning_pairs(frame)
+    train = pairs.split == "train"
+    assert X_tr.shape == (int(train.sum()), 490) and Y_tr.shape == (int(train.sum()), 322)
+    assert X_te.shape == (int((~train).sum()), 490) and Y_te.shape[1] == 322
+    codec = NetworkCodec()
+    assert np.array_equal(X_tr, codec.encode_inputs(pairs.q[train], pairs.action[train]))
+    assert np.array_equal(Y_te, codec.encode_targets(pairs.q_next[~train], pairs.touch[~train]))
+    (_, Yg), _ = model.learning_arrays(frame, joint_target="gaussian")
+    assert np.allclose(
+        NetworkCodec(joint_target="gaussian").decode_joints(Yg), pairs.q_next[train], atol=1e-9
+    )
+
+
+def test_dataset_problems_raise_model_error(tmp_path: Path, frame: pd.DataFrame) -> None:
+    with pytest.raises(model.ModelError, match="does not exist"):
+        model.train(tmp_path / "nothing.parquet", tmp_path / "m", progress=False)
+    holed = frame.copy()
+    holed.loc[5, "right_elbow"] = np.nan
+    with pytest.raises(model.ModelError, match=r"learning pair \d+ .* right_elbow"):
+        model.train(holed, tmp_path / "m", progress=False)
+    only_train = frame.assign(split="train")
+    with pytest.raises(model.ModelError, match="0 test pairs"):
+        model.train(only_train, tmp_path / "m", progress=False)
+
+
+# ---------------------------------------------------------------------------------------- recipes
+
+
+def _reference_thesis_loop(X: np.ndarray, Y: np.ndarray, epochs: int) -> list[np.ndarray]:
+    """The thesis code's loop in plain form: ones column first, full-batch delta rule, alpha 0.001."""
+    rs = np.random.RandomState(1)
+    w0 = 2 * rs.random_sample((X.shape[1] + 1, 50)) - 1
+    w1 = 2 * rs.random_sample((50, Y.shape[1])) - 1
+    Xb = np.concatenate([np.ones((len(X), 1)), X], axis=1)
+    for _ in range(epochs):
+        h = 1 / (1 + np.exp(-Xb @ w0))
+        y = 1 / (1 + np.exp(-h @ w1))
+        d_out = (Y - y) * y * (1 - y)
+        d_hid = d_out @ w1.T * h * (1 - h)
+        w1 = w1 + 0.001 * h.T @ d_out
+        w0 = w0 + 0.001 * Xb.T @ d_hid
+    return [w0, w1]
+
+
+def test_thesis_recipe_is_the_thesis_loop(tmp_path: Path, frame: pd.DataFrame) -> None:
+    summary = model.train(frame, tmp_path / "thesis", recipe="thesis", epochs=4, progress=False)
+    fm = model.load(tmp_path / "thesis")
+    (X, Y), (X_te, Y_te) = model.learning_arrays(frame)
+    ref = _reference_thesis_loop(X, Y, 4)
+    for w, r in zip(fm.network.weights, ref, strict=True):
+        assert np.allclose(w, r, rtol=1e-9, atol=1e-12)
+    h = fm.history
+    assert list(h["epoch"]) == [1, 2, 3, 4]
+    # train MSE of epoch 1 is that of the initial weights (before the first update), as in the thesis code
+    w_init = _reference_thesis_loop(X, Y, 0)
+    init = Network(w_init, (True, False))
+    assert h["train_mse"].iloc[0] == pytest.approx(float(np.mean((init.forward(X) - Y) ** 2)), rel=1e-10)
+    final_test = float(np.mean((fm.forward(X_te) - Y_te) ** 2))
+    assert h["test_mse"].iloc[-1] == pytest.approx(final_test, rel=1e-10)
+    assert summary["test_mse"] == pytest.approx(final_test, rel=1e-10)
+    assert summary["epochs"] == 4 and summary["recipe"] == "thesis"
+
+
+def test_thesis_online_is_per_pair_delta_rule(tmp_path: Path, frame: pd.DataFrame) -> None:
+    small = frame[frame["trajectory"].isin([0, 7])].iloc[np.r_[0:3, 30:33]]
+    model.train(small, tmp_path / "online", recipe="thesis-online", epochs=1, shuffle=False, progress=False)
+    fm = model.load(tmp_path / "online")
+    (X, Y), _ = model.learning_arrays(small)
+    w0, w1 = _reference_thesis_loop(X, Y, 0)
+    for i in range(len(X)):  # one pair at a time, in order
+        xb = np.r_[1.0, X[i]]
+        h = 1 / (1 + np.exp(-xb @ w0))
+        y = 1 / (1 + np.exp(-h @ w1))
+        d_out = (Y[i] - y) * y * (1 - y)
+        d_hid = (w1 @ d_out) * h * (1 - h)
+        w1 = w1 + 0.001 * np.outer(h, d_out)
+        w0 = w0 + 0.001 * np.outer(xb, d_hid)
+    assert np.allclose(fm.network.weights[0], w0, rtol=1e-10, atol=1e-13)
+    assert np.allclose(fm.network.weights[1], w1, rtol=1e-10, atol=1e-13)
+    assert fm.config["recipe"]["hyperparameters"]["epochs"] == 1
+    assert recipes.ONLINE_EPOCHS == 20
+
+
+def test_fast_recipe_learns_and_stops_early(tmp_path: Path, frame: pd.DataFrame) -> None:
+    summary = model.train(
+        frame,
+        tmp_path / "fast",
+        recipe="fast",
+        epochs=300,
+        patience=5,
+        lr=1e-2,
+        batch_size=32,
+        progress=False,
+    )
+    fm = model.load(tmp_path / "fast")
+    h = fm.history
+    assert set(h.columns) >= {"epoch", "train_mse", "val_mse", "test_mse", "wall_s"}
+    assert summary["stopped_early"] and len(h) < 300
+    assert summary["best_epoch"] == int(h["epoch"][h["val_mse"].idxmin()])
+    assert fm.dtype == np.float32
+    # without the ridge warm start the test MSE starts higher and falls by more than half
+    cold = model.train(frame, tmp_path / "cold", recipe="fast", epochs=60, warm_start=None, progress=False)
+    hc = model.load(tmp_path / "cold").history
+    assert hc["test_mse"].min() < 0.5 * hc["test_mse"].iloc[0]
+    assert h["test_mse"].iloc[0] < hc["test_mse"].iloc[0]
+    assert summary["test_mse"] < cold["test_mse"] + 0.01
+    assert summary["n_val"] > 0 and summary["n_fit"] + summary["n_val"] == summary["n_train"]
+
+
+def test_fast_options_layers_bias_bce(tmp_path: Path, frame: pd.DataFrame) -> None:
+    model.train(
+        frame,
+        tmp_path / "deep",
+        recipe="fast",
+        epochs=3,
+        layers=(30, 20),
+        bias="both",
+        touch_loss="bce",
+        progress=False,
+    )
+    fm = model.load(tmp_path / "deep")
+    assert fm.network.sizes == [490, 30, 20, 322] and fm.network.biases == (True, True, True)
+    assert fm.config["recipe"]["touch_loss"] == "bce"
+
+
+def test_validation_split_by_trajectory_or_time() -> None:
+    traj = np.repeat(np.arange(10), 5)
+    mask = recipes.validation_mask(traj, np.arange(50.0), 0.2, seed=1)
+    held = np.unique(traj[mask])
+    assert len(held) == 2 and all(mask[traj == t].all() for t in held)
+    one = recipes.validation_mask(np.zeros(20, int), np.arange(20.0)[::-1], 0.25, seed=1)
+    assert one.sum() == 5 and np.array_equal(np.flatnonzero(one), np.arange(5))  # the 5 latest rows
+
+
+def test_bad_settings_raise_model_error(tmp_path: Path, frame: pd.DataFrame) -> None:
+    for kw, msg in [
+        ({"recipe": "sgd"}, "unknown recipe"),
+        ({"bias": "hidden"}, "bias mode"),
+        ({"touch_loss": "bce"}, "needs recipe 'fast'"),
+        ({"momentun": 0.9}, "unknown setting"),
+        ({"joint_target": "cosine"}, "joint target"),
+        ({"epochs": 0}, "epochs >= 1"),
+    ]:
+        with pytest.raises(model.ModelError, match=msg):
+            model.train(frame, tmp_path / "bad", progress=False, **kw)
+
+
+def test_progress_bar_on_stderr(
+    tmp_path: Path, frame: pd.DataFrame, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model.train(frame, tmp_path / "p", epochs=2, progress=True)
+    assert "train thesis" in capsys.readouterr().err
+    model.train(frame, tmp_path / "q", epochs=2, progress=False)
+    assert capsys.readouterr().err == ""
+
+
+# ---------------------------------------------------------------------------------------- files, predict
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory, frame: pd.DataFrame) -> Path:
+    out = tmp_path_factory.mktemp("model") / "thesis"
+    model.train(frame, out, recipe="thesis", epochs=30, progress=False)
+    return out
+
+
+def test_model_directory_contents(trained: Path, frame: pd.DataFrame) -> None:
+    assert {p.name for p in trained.iterdir()} == {"model.json", "weights.npz", "history.csv"}
+    doc = json.loads((trained / "model.json").read_text())
+    assert doc["format"] == model.FORMAT and doc["version"] == model.VERSION
+    assert doc["bodyschema_version"] == bodyschema.__version__
+    assert doc["codec"]["joint_target"] == "sigmoid" and doc["codec"]["n_inputs"] == 490
+    assert doc["recipe"]["name"] == "thesis" and doc["recipe"]["hyperparameters"]["alpha"] == 0.001
+    assert doc["network"]["sizes"] == [490, 50, 322] and doc["network"]["layer_bias"] == [True, False]
+    assert len(doc["dataset"]["fingerprint"]) == 64
+    shifted = frame.assign(left_elbow=frame["left_elbow"] + 1.0)
+    assert model.data.encode_dataset(shifted, NetworkCodec()).fingerprint != doc["dataset"]["fingerprint"]
+    hist = pd.read_csv(trained / "history.csv")
+    assert len(hist) == 30 and list(hist.columns[:3]) == ["epoch", "train_mse", "test_mse"]
+
+
+def test_reloaded_model_predicts_identically(trained: Path, frame: pd.DataFrame, tmp_path: Path) -> None:
+    fm = model.load(trained)
+    pairs = dataset.learning_pairs(frame)
+    q, a = pairs.q, pairs.action
+    p1 = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:])
+    # save again elsewhere and reload: identical predictions
+    model.io.save(fm, tmp_path / "copy", {k: v for k, v in fm.config.items() if k in ("recipe", "dataset")})
+    p2 = model.load(tmp_path / "copy").predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:])
+    assert np.array_equal(p1.raw, p2.raw) and np.array_equal(p1.q_next, p2.q_next)
+    assert (
+        p1.q_next.shape == (len(q), 14) and p1.touch.shape == (len(q), 42) and p1.raw.shape == (len(q), 322)
+    )
+    assert np.array_equal(p1.raw, fm.forward(fm.encode(q, a)))
+    assert np.array_equal(p1.q_next, fm.codec.decode_joints(p1.raw))
+    assert np.array_equal(p1.touch, p1.raw[:, 280:])
+    p32 = fm.astype(np.float32).predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:])
+    assert p32.raw.dtype == np.float32 and np.allclose(p32.raw, p1.raw, atol=1e-5)
+    lsq = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], decoder="lsq")
+    assert np.all((lsq.q_next >= body.JOINT_LO) & (lsq.q_next <= body.JOINT_HI))
+    with pytest.raises(model.ModelError, match=r"\(N, 7\)"):
+        fm.predict(q[:, :6], q[:, 7:], a[:, :7], a[:, 7:])
+    with pytest.raises(model.ModelError, match="decoder"):
+        fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], decoder="median")
+
+
+def test_predict_blocks_and_threads_do_not_change_results(trained: Path) -> None:
+    fm = model.load(trained).astype(np.float32)
+    rng = np.random.default_rng(5)
+    n = 2 * 4096 + 17  # three blocks
+    q = rng.uniform(body.JOINT_LO - 5, body.JOINT_HI + 5, size=(n, 14))  # some beyond the limits
+    a = rng.uniform(-30, 30, size=(n, 14))
+    one = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], workers=1)
+    two = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], workers=2)
+    assert np.array_equal(one.raw, two.raw) and np.array_equal(one.q_next, two.q_next)
+    head = fm.predict(q[:100, :7], q[:100, 7:], a[:100, :7], a[:100, 7:])
+    assert np.array_equal(head.raw, one.raw[:100])
+    lo, hi = np.r_[body.JOINT_LO], np.r_[body.JOINT_HI]
+    assert one.clipped["q"] == int(np.sum((q < lo) | (q > hi)))
+    assert one.clipped["action"] == int(np.sum(np.abs(a) > 25))
+    with pytest.raises(model.ModelError, match="NaN or infinite"):
+        fm.predict(np.full((2, 7), np.nan), q[:2, 7:], a[:2, :7], a[:2, 7:])
+
+
+def test_untrained_is_the_initial_draw(trained: Path, frame: pd.DataFrame, tmp_path: Path) -> None:
+    fm = model.load(trained)
+    net = model.untrained(fm)
+    ref = np.random.RandomState(1)
+    assert np.array_equal(net.weights[0], 2 * ref.random_sample((491, 50)) - 1)
+    # a fast run with a vanishing learning rate keeps its initial draw
+    model.train(frame, tmp_path / "f", recipe="fast", epochs=1, lr=1e-12, warm_start=None, progress=False)
+    ff = model.load(tmp_path / "f")
+    first = model.untrained(ff)
+    assert first.dtype == np.float32 and first.sizes == ff.network.sizes
+    for w0, w1 in zip(first.weights, ff.network.weights, strict=True):
+        assert np.allclose(w0, w1, atol=1e-9)
+
+
+def test_bad_model_files_raise_model_error(trained: Path, tmp_path: Path) -> None:
+    def copy(name: str) -> Path:
+        dst = tmp_path / name
+        shutil.copytree(trained, dst)
+        return dst
+
+    with pytest.raises(model.ModelError, match="not a directory"):
+        model.load(tmp_path / "missing")
+    bad = copy("corrupt-json")
+    (bad / "model.json").write_text("{not json")
+    with pytest.raises(model.ModelError, match=r"model\.json is not valid JSON"):
+        model.load(bad)
+    bad = copy("wrong-format")
+    doc = json.loads((bad / "model.json").read_text())
+    (bad / "model.json").write_text(json.dumps({**doc, "format": "keras"}))
+    with pytest.raises(model.ModelError, match="format is 'keras'"):
+        model.load(bad)
+    bad = copy("old-version")
+    (bad / "model.json").write_text(json.dumps({**doc, "version": 0}))
+    with pytest.raises(model.ModelError, match="version 0"):
+        model.load(bad)
+    bad = copy("truncated")
+    data = (bad / "weights.npz").read_bytes()
+    (bad / "weights.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(model.ModelError, match=r"weights\.npz does not match the SHA-256"):
+        model.load(bad)
+    bad = copy("no-weights")
+    (bad / "weights.npz").unlink()
+    with pytest.raises(model.ModelError, match=r"weights\.npz is missing"):
+        model.load(bad)
+    bad = copy("shape")
+    (bad / "model.json").write_text(
+        json.dumps({**doc, "network": {**doc["network"], "sizes": [490, 40, 322]}})
+    )
+    with pytest.raises(model.ModelError, match="W0 has shape"):
+        model.load(bad)
+
+
+# ---------------------------------------------------------------------------------------- real data
+
+
+@pytest.fixture(scope="module")
+def real_dataset(real_recording: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("real") / "icubsim-2015.parquet"
+    dataset.prepare(real_recording, out, every=5, progress=False)
+    return out
+
+
+def test_thesis_recipe_on_the_real_recording(real_dataset: Path, tmp_path: Path, measure) -> None:
+    sig = model.train(real_dataset, tmp_path / "sigmoid", recipe="thesis", progress=False)
+    gau = model.train(
+        real_dataset, tmp_path / "gaussian", recipe="thesis", joint_target="gaussian", progress=False
+    )
+    (_, Y_tr), (_, Y_te) = model.learning_arrays(real_dataset)
+    baseline = float(np.mean((Y_te - Y_tr.mean(axis=0)) ** 2))  # predict the training mean
+    measure("model/real thesis test MSE per neuron (sigmoid targets)", sig["test_mse"])
+    measure("model/real thesis train MSE per neuron (sigmoid targets)", sig["train_mse"])
+    measure("model/real thesis test MSE per neuron (gaussian targets)", gau["test_mse"])
+    measure("model/real thesis test joint MAE deg (sigmoid targets)", sig["test_joint_mae_deg"])
+    measure("model/real thesis test joint MAE deg (gaussian targets)", gau["test_joint_mae_deg"])
+    measure("model/real mean-predictor test MSE per neuron", baseline)
+    assert sig["epochs"] == 301
+    assert sig["test_mse"] < 0.7 * baseline
+    hist = model.load(tmp_path / "sigmoid").history
+    assert hist["train_mse"].iloc[-1] < 0.2 * hist["train_mse"].iloc[0]
+    # Gaussian targets decode to clearly worse joint angles (thesis §4.2.1)
+    assert gau["test_joint_mae_deg"] > 1.3 * sig["test_joint_mae_deg"]
+    fast = model.train(real_dataset, tmp_path / "fast", recipe="fast", progress=False)
+    measure("model/real fast test MSE per neuron", fast["test_mse"])
+    measure("model/real fast test joint MAE deg", fast["test_joint_mae_deg"])
+    assert fast["test_mse"] < sig["test_mse"]
