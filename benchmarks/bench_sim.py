@@ -1,0 +1,73 @@
+"""Benchmark of the double-touch simulator: real-time factor and peak memory.
+
+``run()`` returns one record per case: building the model, a 20-trajectory run (1 and 2 workers) and
+the default 200-trajectory run (2 workers). Real-time factor = robot time (s, the dumps' span) /
+wall time (s). Peak memory: the largest resident set (MiB) of this process and of its worker
+processes (``getrusage``, Linux KiB). Also: the share of trajectories that end touching their
+target region or a neighbour, and how many of the 32 palm/forearm regions were targeted.
+
+Run as a script to print the records as JSON: ``python benchmarks/bench_sim.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import tempfile
+import time
+
+from bodyschema.sim import neighbours, simulate
+from bodyschema.sim.behaviour import palm_forearm_regions
+from bodyschema.sim.model import get_model
+
+
+def _peak_mib() -> tuple[float, float]:
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return own, kids
+
+
+def _case(trajectories: int, workers: int) -> dict:
+    with tempfile.TemporaryDirectory(prefix="bench_sim_") as out:
+        t0 = time.perf_counter()
+        man = simulate(out, trajectories=trajectories, seed=0, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+    trajs = man["trajectories"]
+    hit = sum(
+        bool(set(e["touched_regions"]) & ({e["target_region"]} | neighbours(e["target_region"])))
+        for e in trajs
+    )
+    exact = sum(e["target_region"] in e["touched_regions"] for e in trajs)
+    own, kids = _peak_mib()
+    return {
+        "name": f"simulate {trajectories} trajectories, {workers} worker(s)",
+        "trajectories": trajectories,
+        "workers": workers,
+        "wall_s": round(wall, 2),
+        "robot_s": round(man["duration"], 1),
+        "real_time_factor": round(man["duration"] / wall, 1),
+        "touch_target_or_neighbour": round(hit / len(trajs), 3),
+        "touch_target": round(exact / len(trajs), 3),
+        "targets_covered": len({e["target_region"] for e in trajs} & set(palm_forearm_regions())),
+        "peak_rss_mib_main": round(own, 1),
+        "peak_rss_mib_worker": round(kids, 1),
+    }
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Benchmark records: building the model once, then 20 trajectories with 1 and with 2 workers and,
+    unless ``quick``, the default 200 with 2 workers (the workers fork from the built model)."""
+    t0 = time.perf_counter()
+    get_model()
+    cases = [
+        {"name": "build the MuJoCo model (once per process)", "wall_s": round(time.perf_counter() - t0, 2)}
+    ]
+    cases += [_case(20, 1), _case(20, 2)]
+    if not quick:
+        cases.append(_case(200, 2))
+    return cases
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(quick="--quick" in sys.argv[1:]), indent=2))

@@ -1,0 +1,429 @@
+"""The double-touch behaviour: plan one trajectory (thesis §4.1; Roncone et al.'s doubleTouch).
+
+From home (``body.HOME_DEG``), the *target* arm presents a region (palm or forearm) in front of the
+robot, then the other, *touching*, arm brings its index fingertip onto it, the finger against the skin
+normal; the touch is held ~5 s, then both arms return home, the target arm starting 0.1-0.3 s after
+the fingertip has left the skin.
+
+Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory` for the passes):
+
+1. Presentation: sample target-arm postures in a box of joint angles (``PRESENT_LO/HI``, within
+   ``MAX_EXCURSION`` of home) and keep the collision-free one whose region normal faces the touching
+   arm's shoulder most squarely, within that arm's reach (see :func:`_present`).
+2. Reach: solve the touching arm's IK (:mod:`.ik`) putting the index fingertip ``TOUCH_DEPTH`` into
+   the region's surface, pointing along ``-normal`` (within 3 mm and 45 deg; ``OBLIQUE_ANGLE`` in the
+   oblique pass), within ``MAX_REACH_EXCURSION`` of home.
+3. Approach: home -> reach posture directly if that path is free of contact until the touch, else via
+   a posture ``STANDOFF`` in front of the target along its normal. The approach stops where any
+   penetration first reaches ``TOUCH_DEPTH``. Accept only if the contacts there are all between
+   fingertips of the touching hand and the target arm's skin, the intended region or a neighbour
+   (:func:`.skin.neighbours`) is among them, and no penetration exceeds ``MAX_PLAN_DEPTH``; the paths
+   are checked at ``3 s / CHECK_DT`` points per move. Else retry with a new presentation.
+
+Motion: minimum-jerk joint trajectories ``q(t) = q0 + (q1 - q0) (10 s^3 - 15 s^4 + 6 s^5)``, s = t/T,
+whose peak speed ``1.875 |q1 - q0| / T`` is kept <= ``PEAK_SPEED`` deg/s (T >= ``MIN_MOVE`` s); a plan
+longer than ``MAX_TRAJECTORY`` s is rejected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bodyschema import body
+from bodyschema.sim import ik, skin
+from bodyschema.sim.errors import SimError
+from bodyschema.sim.model import ARM_PREFIX, SimModel
+
+#: Penetration (m) of the fingertip into the target at the end of the approach.
+TOUCH_DEPTH = 0.002
+#: Deepest penetration (m) accepted anywhere in a planned touch posture.
+MAX_PLAN_DEPTH = 0.004
+#: Peak joint speed of a movement (deg/s) and the shortest movement (s).
+PEAK_SPEED = 30.0
+MIN_MOVE = 1.5
+#: Touch hold (s): uniform in [HOLD - HOLD_JITTER, HOLD + HOLD_JITTER].
+HOLD = 5.0
+HOLD_JITTER = 0.5
+#: Rest at home before each trajectory (s), uniform.
+REST = (0.4, 1.2)
+#: Longest trajectory (s).
+MAX_TRAJECTORY = 19.8
+#: Attempts at a presentation + reach aimed at the target (3/4 as many over its neighbours, as many
+#: for an oblique touch, 1/4 for a touch anywhere on the target arm).
+ATTEMPTS = 20
+#: Largest angle (deg) between the finger and the inward normal in an oblique touch.
+OBLIQUE_ANGLE = 75.0
+#: Step (s) of the planning checks along the paths.
+CHECK_DT = 0.02
+
+#: A nominal reaching posture (deg), always among the reach IK's starting candidates.
+_Q_REACH = np.array([-50.0, 30.0, 30.0, 70.0, 0.0, -20.0, 0.0])
+
+
+def palm_forearm_regions() -> tuple[int, ...]:
+    """The 32 target regions (palm and forearm of both arms), in thesis order."""
+    return tuple(r.number for r in body.REGIONS if r.kind in ("palm", "forearm"))
+
+
+def schedule(n: int, seed: int) -> list[int]:
+    """Target regions of ``n`` trajectories: consecutive shuffled cycles through the 32 targets."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5C4ED]))
+    targets = np.array(palm_forearm_regions())
+    out: list[int] = []
+    while len(out) < n:
+        out += rng.permutation(targets).tolist()
+    return out[:n]
+
+
+def min_jerk(q0: np.ndarray, q1: np.ndarray, duration: float, t: np.ndarray) -> np.ndarray:
+    """Minimum-jerk interpolation (deg) at times ``t`` (s) in [0, duration], shape (len(t), 7)."""
+    s = np.clip(np.asarray(t, float) / duration, 0.0, 1.0)[:, None]
+    return q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+def move_duration(q0: np.ndarray, q1: np.ndarray, rng: np.random.Generator) -> float:
+    """Duration (s) of a minimum-jerk move: peak speed <= PEAK_SPEED, at least MIN_MOVE, jittered +0-10%."""
+    base = max(MIN_MOVE, 1.875 * float(np.max(np.abs(q1 - q0))) / PEAK_SPEED)
+    return base * rng.uniform(1.0, 1.1)
+
+
+@dataclass
+class Segment:
+    """Arm ``arm`` moves from ``q0`` to ``q1`` (deg) by minimum jerk over [t0, t0 + duration] (s)."""
+
+    arm: str
+    q0: np.ndarray
+    q1: np.ndarray
+    t0: float
+    duration: float
+    cut: float | None = None  # the move stops (holds) from this fraction of its duration on
+
+
+@dataclass
+class Plan:
+    """One planned trajectory; times relative to its start (s)."""
+
+    touching_arm: str
+    target_region: int
+    q_present: np.ndarray
+    q_touch: np.ndarray
+    segments: list[Segment]
+    duration: float
+    touch_start: float
+    touch_end: float
+    attempts: int
+    mode: str = "target"  # "target": region or neighbour; "any": other skin of the target arm; "none"
+
+    def joints(self, arm: str, t: np.ndarray) -> np.ndarray:
+        """Joint angles (deg) of ``arm`` at times ``t`` (s), shape (len(t), 7)."""
+        t = np.asarray(t, float)
+        q = np.tile(body.HOME_DEG[:7], (len(t), 1))
+        for seg in self.segments:
+            if seg.arm != arm:
+                continue
+            local = t - seg.t0
+            after = local >= 0
+            if not after.any():
+                continue
+            lim = seg.duration if seg.cut is None else seg.cut * seg.duration
+            q[after] = min_jerk(seg.q0, seg.q1, seg.duration, np.minimum(local[after], lim))
+        return q
+
+
+def _pair(arm: str, q: np.ndarray, other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (q, other) if arm == "left" else (other, q)
+
+
+def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True) -> bool:
+    """The touch posture's contacts are fingertips of ``toucher`` on the other arm's skin only."""
+    m, d = sm.model, sm.data
+    sm.collide()
+    tips = {g for g in sm.finger_geoms[toucher] if sm.geom_region[g] > 0}
+    other = 1 if toucher == "left" else 0
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if c.dist >= 0:
+            continue
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g2 in tips:
+            g1, g2 = g2, g1
+        if g1 not in tips or sm.geom_arm[g2] != other or sm.geom_part[g2] == 0 or -c.dist > MAX_PLAN_DEPTH:
+            return False
+    touched = skin.touched(skin.skin_contacts(sm))
+    del m
+    if not strict:
+        return bool(touched)
+    return bool(touched & ({target} | skin.neighbours(target, model=sm.name)))
+
+
+def _path_free(
+    sm: SimModel, arm: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, upto: float
+) -> bool:
+    """No contact at all along the min-jerk path from q0 to q1 before fraction ``upto`` of it."""
+    n = max(2, int(np.ceil(upto * 3.0 / CHECK_DT)))
+    s = np.linspace(0.0, upto, n)
+    qs = min_jerk(q0, q1, 1.0, s)
+    for q in qs:
+        sm.set_arms(*_pair(arm, q, other))
+        sm.collide()
+        if sm.data.ncon:
+            return False
+    return True
+
+
+def _approach_cut(
+    sm: SimModel, toucher: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, start: float = 0.7
+) -> float:
+    """Fraction of the move q0 -> q1 at which a contact first penetrates TOUCH_DEPTH (1.0 if never),
+    scanned from fraction ``start`` in steps of 1/400."""
+    s = np.linspace(start, 1.0, round((1.0 - start) * 400) + 1)
+    for si, q in zip(s, min_jerk(q0, q1, 1.0, s), strict=True):
+        sm.set_arms(*_pair(toucher, q, other))
+        sm.collide()
+        d = sm.data
+        if d.ncon and -np.min(d.contact.dist[: d.ncon]) >= TOUCH_DEPTH:
+            return float(si)
+    return 1.0
+
+
+#: Presentation postures are sampled uniformly in this box (deg) of the target arm's joints.
+PRESENT_LO = np.array([-90.0, 10.0, -20.0, 30.0, -90.0, -60.0, -20.0])
+PRESENT_HI = np.array([-10.0, 80.0, 80.0, 100.0, 90.0, 0.0, 25.0])
+#: Candidates per presentation; the best facing one that is collision-free is kept.
+PRESENT_SAMPLES = 150
+#: Distance (m) from the index fingertip back to the wrist joint.
+HAND_REACH = 0.14
+
+
+def _present(
+    sm: SimModel, tarm: str, toucher: str, site: skin.RegionSite, home: np.ndarray, rng: np.random.Generator,
+    relaxed: bool = False,
+) -> np.ndarray | None:  # fmt: skip
+    """A target-arm posture (deg) presenting ``site`` to the touching arm, or None.
+
+    Candidates are sampled in the presentation box within ``MAX_EXCURSION`` of home; one qualifies
+    when the region lies in front of the chest, its normal points back toward the touching shoulder
+    (cosine > 0.3, so the finger can come along ``-normal``), and the touching wrist, a hand length
+    (``HAND_REACH``) out along the normal, would be 17-28 cm from that shoulder (the arm's reach with
+    the elbow between about 30 and 100 deg).
+    Of the collision-free qualifying candidates the most squarely facing one is kept. ``relaxed``
+    (for oblique touches): cosine > -0.2 and a wrist 12-33 cm from the shoulder.
+    """
+    lo, hi = ik.arm_limits(sm, tarm)
+    lo = np.maximum(np.maximum(PRESENT_LO, lo), home - MAX_EXCURSION)
+    hi = np.minimum(np.minimum(PRESENT_HI, hi), home + MAX_EXCURSION)
+    qs = rng.uniform(lo, hi, size=(PRESENT_SAMPLES, 7))
+    shoulder = sm.body_id[f"{ARM_PREFIX[toucher]}_shoulder_3"]
+    link = sm.body_id[site.link]
+    d = sm.data
+    pos = np.empty((len(qs), 3))
+    rot = np.empty((len(qs), 3, 3))
+    for k, q in enumerate(qs):
+        sm.set_arms(*_pair(tarm, q, home))
+        pos[k] = d.xpos[link]
+        rot[k] = d.xmat[link].reshape(3, 3)
+    s = d.xpos[shoulder].copy()  # the touching arm stays home: its shoulder does not move
+    p = pos + rot @ site.centre
+    n = rot @ site.normal
+    v = s - p
+    score = np.einsum("ij,ij->i", n, v) / np.linalg.norm(v, axis=1)
+    wrist = np.linalg.norm(p + HAND_REACH * n - s, axis=1)
+    wmin, wmax = (0.12, 0.33) if relaxed else (0.17, 0.28)
+    ok = (score > (-0.2 if relaxed else 0.3)) & (wrist >= wmin) & (wrist <= wmax) & (p[:, 0] < -0.10)
+    best = None
+    for k in np.flatnonzero(ok)[np.argsort(-score[ok], kind="stable")][:4]:
+        sm.set_arms(*_pair(tarm, qs[k], home))
+        sm.collide()
+        if d.ncon == 0:
+            best = qs[k]
+            break
+    if best is not None and not _path_free(sm, tarm, home, best, home, 1.0):
+        return None
+    return best
+
+
+#: Largest change of a joint from home (deg) in a presentation or a reach seed: a move of 65 deg
+#: takes 4.1-4.5 s at the peak speed, so that the moves and the hold fit in ``MAX_TRAJECTORY``.
+MAX_EXCURSION = 65.0
+#: Largest change of a joint from home (deg) in a reach solution (reaching across the body takes up
+#: to ~80 deg of shoulder yaw).
+MAX_REACH_EXCURSION = 80.0
+#: Random starting postures tried for the reach IK; the one whose fingertip lies nearest is used.
+REACH_SEEDS = 40
+
+
+def _reach_seed(
+    sm: SimModel, arm: str, other: np.ndarray, link: str, tip_p: np.ndarray, tip_u: np.ndarray,
+    goal: np.ndarray, goal_dir: np.ndarray, rng: np.random.Generator,
+) -> np.ndarray:  # fmt: skip
+    """Start of the reach IK: of ``REACH_SEEDS`` postures sampled within the joint limits and
+    ``MAX_EXCURSION`` of home, the one minimising ``|tip - goal| + 0.05 (1 - cos angle(finger,
+    goal_dir))`` (m)."""
+    lo, hi = ik.arm_limits(sm, arm)
+    home = body.HOME_DEG[:7]
+    qs = rng.uniform(
+        np.maximum(lo, home - MAX_EXCURSION), np.minimum(hi, home + MAX_EXCURSION), (REACH_SEEDS, 7)
+    )
+    qs[0] = _Q_REACH
+    best, best_cost = qs[0], np.inf
+    for q in qs:
+        sm.set_arms(*_pair(arm, q, other))
+        tip = sm.to_world(link, tip_p)
+        a = sm.rot(link) @ tip_u
+        cost = float(np.linalg.norm(tip - goal)) + 0.05 * (1.0 - float(a @ goal_dir))
+        if cost < best_cost:
+            best, best_cost = q, cost
+    return best
+
+
+def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan:
+    """Plan one double touch of region ``target`` (a palm or forearm region) with the other arm's index.
+
+    Passes, each a number of presentation + reach attempts, until one yields a plan (``Plan.mode``):
+    aim at the region, then at each of its neighbours, the finger within 45 deg of the normal
+    ("target"); the same with the finger up to ``OBLIQUE_ANGLE`` off the normal ("oblique"); aim at
+    the region, accepting a touch anywhere on the target arm's skin ("any"). Failing all, the target arm
+    presents the region and the touching arm stays home ("none": no touch, as the manifest shows).
+    """
+    near = sorted(skin.neighbours(target, model=sm.name))
+    passes: list[tuple[int, float, bool, bool, str]] = [(target, 45.0, False, True, "target")]
+    passes += [(r, 45.0, False, True, "target") for r in near]
+    passes += [(r, OBLIQUE_ANGLE, True, True, "oblique") for r in [target, *near]]
+    passes += [(target, OBLIQUE_ANGLE, True, False, "any")]
+    budget = {"target": ATTEMPTS, "oblique": ATTEMPTS, "any": ATTEMPTS // 4}
+    for aim, angle, relaxed, strict, mode in passes:
+        share = 3 * budget[mode] // 4 // max(1, len(near))  # the neighbours share 3/4 of the budget
+        n_try = budget[mode] if aim == target else max(1, share)
+        plan = _search(sm, target, aim, rng, n_try, angle, relaxed, strict)
+        if plan is not None:
+            plan.mode = mode
+            return plan
+    reg = body.region(target)
+    toucher = "right" if reg.arm == "left" else "left"
+    site = skin.region_sites(sm.name)[target]
+    home = body.HOME_DEG[:7].copy()
+    q = _present(sm, reg.arm, toucher, site, home, rng)
+    if q is None:
+        q = home
+    plan = _timeline(toucher, target, q, [(home, home)], 1.0, rng, 2 * ATTEMPTS)
+    plan.mode = "none"
+    return plan
+
+
+def _search(
+    sm: SimModel, target: int, aim: int, rng: np.random.Generator, attempts: int, angle: float,
+    relaxed: bool, strict: bool,
+) -> Plan | None:  # fmt: skip
+    """Up to ``attempts`` tries at touching ``target`` by aiming the fingertip at region ``aim`` (the
+    target or a neighbour) with the finger within ``angle`` deg of the normal."""
+    reg = body.region(target)
+    if reg.kind not in ("palm", "forearm"):
+        raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
+    tarm = reg.arm
+    toucher = "right" if tarm == "left" else "left"
+    site = skin.region_sites(sm.name)[aim]
+    home = body.HOME_DEG[:7].copy()
+    tip_p, tip_u = ik.fingertip_local(sm, toucher)
+    hand_link = f"{ARM_PREFIX[toucher]}_hand"
+    for attempt in range(1, attempts + 1):
+        q_pres = _present(sm, tarm, toucher, site, home, rng, relaxed)
+        if q_pres is None:
+            continue
+        sm.set_arms(*_pair(tarm, q_pres, home))
+        p = sm.to_world(site.link, site.centre)
+        n = sm.rot(site.link) @ site.normal
+        goal = p - TOUCH_DEPTH * n
+        q0 = _reach_seed(sm, toucher, q_pres, hand_link, tip_p, tip_u, goal, -n, rng)
+        reach = ik.solve(
+            sm, toucher, q_pres, hand_link, tip_p, tip_u, goal, -n, q0, iterations=150, rest=home
+        )
+        if not reach.ok(0.003, 45.0) or np.max(np.abs(reach.q - home)) > MAX_REACH_EXCURSION:
+            continue
+        legs = _approach(sm, toucher, q_pres, reach.q, hand_link, tip_p, tip_u, goal, n)
+        if legs is None:
+            continue
+        qa, qb, cut = legs[-1]
+        q_end = min_jerk(qa, qb, 1.0, np.array([cut]))[0]
+        sm.set_arms(*_pair(toucher, q_end, q_pres))
+        if not _final_ok(sm, toucher, target, strict):
+            continue
+        release = _release_fraction(sm, toucher, q_end, q_pres)
+        plan = _timeline(toucher, target, q_pres, [(x, y) for x, y, _ in legs], cut, rng, attempt, release)
+        if plan.duration <= MAX_TRAJECTORY:
+            return plan
+    return None
+
+
+#: Stand-off (m) of the via posture in front of the target, along its normal.
+STANDOFF = 0.04
+
+
+def _approach(
+    sm: SimModel, toucher: str, other: np.ndarray, q_reach: np.ndarray, link: str, tip_p: np.ndarray,
+    tip_u: np.ndarray, goal: np.ndarray, n: np.ndarray,
+) -> list[tuple[np.ndarray, np.ndarray, float]] | None:  # fmt: skip
+    """Legs (q0, q1, cut) of the touching arm's approach: home -> reach directly when that path is free of
+    contact until the touch, else home -> a via posture ``STANDOFF`` in front of the target -> reach."""
+    home = body.HOME_DEG[:7]
+    cut = _approach_cut(sm, toucher, home, q_reach, other, 0.6)
+    if _path_free(sm, toucher, home, q_reach, other, max(0.0, cut - 0.05)):
+        return [(home.copy(), q_reach, cut)]
+    via = ik.solve(
+        sm, toucher, other, link, tip_p, tip_u, goal + STANDOFF * n, -n, q_reach, iterations=60, rest=home
+    )
+    if not via.ok(0.005, 45.0):
+        return None
+    cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
+    if not _path_free(sm, toucher, home, via.q, other, 1.0):
+        return None
+    if not _path_free(sm, toucher, via.q, q_reach, other, max(0.0, cut - 0.1)):
+        return None
+    return [(home.copy(), via.q, 1.0), (via.q, q_reach, cut)]
+
+
+def _release_fraction(sm: SimModel, toucher: str, q_touch: np.ndarray, other: np.ndarray) -> float:
+    """Fraction of the touching arm's move home after which it no longer touches anything (steps of 2%)."""
+    home = body.HOME_DEG[:7]
+    s = np.linspace(0.0, 1.0, 51)
+    for si, q in zip(s, min_jerk(q_touch, home, 1.0, s), strict=True):
+        sm.set_arms(*_pair(toucher, q, other))
+        sm.collide()
+        if sm.data.ncon == 0:
+            return float(si)
+    return 1.0
+
+
+def _timeline(
+    toucher: str, target: int, q_present: np.ndarray, legs: list[tuple[np.ndarray, np.ndarray]], cut: float,
+    rng: np.random.Generator, attempts: int, release: float = 0.0,
+) -> Plan:  # fmt: skip
+    """Times the moves: present, approach legs (the last one cut at ``cut``), hold, return; the target
+    arm starts home 0.1-0.3 s after the fingertip has left the skin (``release``: fraction of the
+    touching arm's return at which it does)."""
+    tarm = "left" if toucher == "right" else "right"
+    home = body.HOME_DEG[:7].copy()
+    t = rng.uniform(*REST)
+    segs = []
+    d1 = move_duration(home, q_present, rng)
+    segs.append(Segment(tarm, home, q_present, t, d1))
+    t += d1 + rng.uniform(0.1, 0.4)
+    for k, (qa, qb) in enumerate(legs):
+        last = k == len(legs) - 1
+        dk = move_duration(qa, qb, rng)
+        segs.append(Segment(toucher, qa, qb, t, dk, cut=cut if last and cut < 1.0 else None))
+        t += dk * (cut if last else 1.0)
+    touch_start = t
+    hold = rng.uniform(HOLD - HOLD_JITTER, HOLD + HOLD_JITTER)
+    t += hold
+    touch_end = t
+    qa, qb = legs[-1]
+    reached = min_jerk(qa, qb, 1.0, np.array([cut]))[0]
+    d3 = move_duration(reached, home, rng)
+    segs.append(Segment(toucher, reached, home, t, d3))
+    lag = release * d3 + rng.uniform(0.1, 0.3)  # the target arm follows once the finger is off
+    d4 = move_duration(q_present, home, rng)
+    segs.append(Segment(tarm, q_present, home, t + lag, d4))
+    t += max(d3, lag + d4)
+    return Plan(toucher, target, q_present, legs[-1][1], segs, t, touch_start, touch_end, attempts)

@@ -1,0 +1,396 @@
+"""The iCub URDF of ``icub-models`` loaded into MuJoCo, with the skin and hand geometry of the simulator.
+
+What is built (:func:`get_model`, cached per process and model name):
+
+* Every link of the URDF with its STL mesh (``package://iCub/...`` resolved inside the installed
+  ``icub-models`` share folder). Only the 14 arm joints ever move; torso, head and legs stay at 0 rad.
+* Collision filtering by ``contype``/``conaffinity`` bits: left arm (bit 0), right arm (bit 1), trunk
+  (chest, torso, neck, head; bit 2). Arm geoms collide with the other arm and the trunk, never with their
+  own arm; the trunk does not collide with itself; the legs collide with nothing. Links that touch
+  each other in every posture (the shoulder assembly against the chest) are excluded pairwise.
+* The hand mesh is visual only. Each hand collides as primitives in its DH frame (see :mod:`.hand`):
+  five palm tiles (the palm regions), a back-of-hand box, and one capsule per phalanx, driven by the 9
+  hand joints. The forearm collides as its mesh (MuJoCo uses the convex hull).
+* The forearm skin modules: the URDF's ``{l,r}_forearm_skin_N`` frames (fixed links that MuJoCo's URDF
+  import fuses, so their poses are read from the URDF XML); each frame's origin is the module centre
+  and its z axis the outward normal. Table B.1 names two modules that the model lacks (21 and 26): they
+  are placed on the top forearm patch's row nearest the elbow, at the lateral positions of modules 29
+  and 24 (the top row at the wrist end) and with their normals, two triangle rows (2 x 0.0164 m) back
+  along the forearm, next to regions 1 (24, 25, 29) and 2 (17, 28) that Table B.1 puts beside them.
+
+Units: m and rad inside MuJoCo; the API of the simulator takes deg.
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from bodyschema import body
+from bodyschema.sim import hand
+from bodyschema.sim.errors import SimError
+
+DEFAULT_MODEL = "iCubGazeboV2_5"
+
+ARM_PREFIX = {"left": "l", "right": "r"}
+ARM_LINKS = ("shoulder_1", "shoulder_2", "shoulder_3", "upper_arm", "elbow_1", "forearm", "wrist_1", "hand")
+TRUNK_BODIES = ("world", "root_link", "torso_1", "torso_2", "chest", "neck_1", "neck_2", "head")
+ARM_BIT = {"left": 1, "right": 2}
+TRUNK_BIT = 4
+#: Body pairs that touch in every posture of the arm (mounting), excluded from collision.
+_ALWAYS_TOUCHING = ("shoulder_1", "shoulder_2", "shoulder_3")
+
+#: Palm tiles in the hand DH frame (x toward the fingers, y toward the little finger, z out of the palm
+#: surface; for the left hand z is mirrored): (x0, x1, y0, y1) in m, for palm regions 1..5.
+PALM_TILES = (
+    (-0.005, 0.030, -0.032, -0.011),  # 1: distal, index side
+    (-0.005, 0.030, -0.011, 0.010),  # 2: distal, centre
+    (-0.005, 0.030, 0.010, 0.030),  # 3: distal, little-finger side
+    (-0.045, -0.005, -0.032, -0.001),  # 4: proximal, thumb side
+    (-0.045, -0.005, -0.001, 0.030),  # 5: proximal, little-finger side
+)
+#: Palm surface height and the skin slab's thickness in the hand DH frame (m).
+PALM_FACE_Z = 0.008
+PALM_SLAB = 0.008
+#: Back of the hand under the palm slab: z from this to the slab (m).
+HAND_BACK_Z = -0.030
+
+#: Row pitch of the forearm's top patch along the forearm (m) for the two modules the URDF lacks.
+_MODULE_ROW_PITCH = 2 * 0.0164
+_SYNTHETIC_MODULES = {21: 29, 26: 24}
+
+
+def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
+    """URDF roll-pitch-yaw (rad) to a rotation matrix, R = Rz(y) Ry(p) Rx(r)."""
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _quat(mat: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=float).ravel())
+    return q
+
+
+@dataclass(frozen=True)
+class Module:
+    """A forearm skin module: centre ``pos`` (m) and outward unit ``normal`` in the forearm link frame."""
+
+    number: int
+    pos: np.ndarray
+    normal: np.ndarray
+    synthetic: bool = False
+
+    @property
+    def taxels(self) -> tuple[int, ...]:
+        """Taxel ids 12N..12N+11 without the thermal pads (slots 6 and 10)."""
+        return tuple(12 * self.number + s for s in range(12) if s not in (6, 10))
+
+
+@dataclass
+class SimModel:
+    """A compiled MuJoCo model of iCub with the simulator's skin; one per process and model name."""
+
+    name: str
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    arm_qadr: dict[str, np.ndarray]  # qpos addresses of the 7 arm joints of each arm
+    body_id: dict[str, int]
+    dh_frame: dict[str, tuple[np.ndarray, np.ndarray]]  # hand link -> DH frame (pos, rot)
+    modules: dict[str, dict[int, Module]]  # arm -> module number -> Module (forearm frame)
+    geom_region: np.ndarray  # region number per geom (0: none)
+    geom_part: np.ndarray  # SkinPart per geom (0: not skin)
+    geom_arm: np.ndarray  # 0 left, 1 right, -1 not an arm
+    finger_geoms: dict[str, list[int]]  # arm -> capsule geom ids (in hand.phalanges order)
+    hand_geoms: dict[str, list[int]]  # arm -> every collision geom of the hand
+    forearm_geom: dict[str, int]
+    hand_deg: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def set_hand(self, arm: str, hand_deg: np.ndarray) -> None:
+        """Pose the finger capsules of ``arm`` for its 9 hand joints (deg); a no-op when unchanged."""
+        hand_deg = np.asarray(hand_deg, dtype=float)
+        old = self.hand_deg.get(arm)
+        if old is not None and np.array_equal(old, hand_deg):
+            return
+        pos0, rot = self.dh_frame[arm]
+        m = self.model
+        for gid, ph in zip(self.finger_geoms[arm], hand.phalanges(arm, hand_deg), strict=True):
+            centre, quat, half = _capsule_pose(pos0, rot, ph)
+            m.geom_sameframe[gid] = 0  # the capsule is offset from the hand frame
+            m.geom_pos[gid] = centre
+            m.geom_quat[gid] = quat
+            m.geom_size[gid, 1] = half
+            m.geom_rbound[gid] = half + hand.FINGER_RADIUS
+            m.geom_aabb[gid, 3:] = (hand.FINGER_RADIUS, hand.FINGER_RADIUS, half + hand.FINGER_RADIUS)
+        self.hand_deg[arm] = hand_deg.copy()
+
+    def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
+        """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
+        d = self.data
+        d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
+        d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
+        mujoco.mj_kinematics(self.model, d)
+
+    def collide(self) -> None:
+        """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
+        mujoco.mj_collision(self.model, self.data)
+
+    def to_link(self, body_name: str, p_world: np.ndarray) -> np.ndarray:
+        """A world point (m) in the frame of ``body_name``."""
+        b = self.body_id[body_name]
+        return self.data.xmat[b].reshape(3, 3).T @ (np.asarray(p_world) - self.data.xpos[b])
+
+    def vec_to_link(self, body_name: str, v_world: np.ndarray) -> np.ndarray:
+        """A world direction in the frame of ``body_name``."""
+        return self.data.xmat[self.body_id[body_name]].reshape(3, 3).T @ np.asarray(v_world)
+
+    def to_world(self, body_name: str, p_link: np.ndarray) -> np.ndarray:
+        """A point of ``body_name``'s frame (m) in world coordinates."""
+        b = self.body_id[body_name]
+        return self.data.xpos[b] + self.data.xmat[b].reshape(3, 3) @ np.asarray(p_link)
+
+    def rot(self, body_name: str) -> np.ndarray:
+        """World rotation matrix of ``body_name``."""
+        return self.data.xmat[self.body_id[body_name]].reshape(3, 3)
+
+
+def _capsule_pose(
+    pos0: np.ndarray, rot: np.ndarray, ph: hand.Phalanx
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Centre (m), orientation quaternion (capsule axis = local z) and half-length (m) of a phalanx
+    capsule in the hand link frame, from its end points in the hand DH frame (``pos0``, ``rot``)."""
+    a = pos0 + rot @ ph.p0
+    b = pos0 + rot @ ph.p1
+    half = float(np.linalg.norm(b - a)) / 2
+    return (a + b) / 2, _quat(_frame_from_z(b - a)), half
+
+
+def _urdf_root(name: str) -> tuple[ET.Element, Path]:
+    try:
+        import icub_models
+    except ImportError as exc:  # pragma: no cover - a dependency of the package
+        raise SimError("the icub-models package is required for the simulator") from exc
+    try:
+        urdf = Path(icub_models.get_model_file(name))
+    except Exception as exc:
+        raise SimError(f"icub-models has no model {name!r}: {exc}") from exc
+    if not urdf.is_file():
+        raise SimError(f"icub-models model {name!r}: URDF not found at {urdf}")
+    share = urdf.parents[2]  # .../share/iCub/robots/<name>/model.urdf -> .../share/iCub
+    try:
+        root = ET.parse(urdf).getroot()
+    except ET.ParseError as exc:
+        raise SimError(f"{urdf}: not valid URDF XML: {exc}") from exc
+    for tag in ("gazebo", "transmission"):
+        for el in root.findall(tag):
+            root.remove(el)
+    for mesh in root.iter("mesh"):
+        fn = mesh.get("filename", "")
+        if fn.startswith("package://iCub/"):
+            path = share / fn[len("package://iCub/") :]
+            if not path.is_file():
+                raise SimError(f"{urdf}: mesh {fn} not found at {path}")
+            mesh.set("filename", str(path))
+    return root, urdf
+
+
+def _fixed_child_poses(root: ET.Element, parent: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Poses (pos m, rotation) of the links fixed directly to ``parent``, from the URDF joints."""
+    out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for j in root.findall("joint"):
+        if j.get("type") != "fixed" or j.find("parent").get("link") != parent:  # type: ignore[union-attr]
+            continue
+        origin = j.find("origin")
+        xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), float)
+        rpy = np.array((origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split(), float)
+        out[j.find("child").get("link")] = (xyz, _rpy_matrix(*rpy))  # type: ignore[union-attr]
+    return out
+
+
+def _modules(root: ET.Element, arm: str) -> dict[int, Module]:
+    prefix = f"{ARM_PREFIX[arm]}_forearm_skin_"
+    mods: dict[int, Module] = {}
+    for link, (pos, rot) in _fixed_child_poses(root, f"{ARM_PREFIX[arm]}_forearm").items():
+        if link.startswith(prefix):
+            n = int(link[len(prefix) :])
+            mods[n] = Module(n, pos, rot[:, 2] / np.linalg.norm(rot[:, 2]))
+    needed = {m for mods_ in body.FOREARM_REGION_MODULES for m in mods_}
+    for n, ref in _SYNTHETIC_MODULES.items():
+        if n in mods or ref not in mods:
+            continue
+        # one row back along the forearm: the patch's rows run along the mean module x axis
+        axis = np.array([1.0, 0.0, 0.0])
+        mods[n] = Module(n, mods[ref].pos - _MODULE_ROW_PITCH * axis, mods[ref].normal, synthetic=True)
+    missing = needed - set(mods)
+    if missing:
+        raise SimError(f"forearm skin modules {sorted(missing)} of Table B.1 cannot be placed on this model")
+    return mods
+
+
+def _build(name: str) -> SimModel:
+    root, urdf = _urdf_root(name)
+    hand_dh: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    modules: dict[str, dict[int, Module]] = {}
+    for arm, p in ARM_PREFIX.items():
+        poses = _fixed_child_poses(root, f"{p}_hand")
+        if f"{p}_hand_dh_frame" not in poses:
+            raise SimError(f"{urdf}: no {p}_hand_dh_frame link; the simulator needs iCub's hand DH frame")
+        hand_dh[arm] = poses[f"{p}_hand_dh_frame"]
+        modules[arm] = _modules(root, arm)
+    mj = ET.SubElement(root, "mujoco")
+    ET.SubElement(mj, "compiler", discardvisual="false", fusestatic="true", strippath="false")
+    try:
+        spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
+    except Exception as exc:
+        raise SimError(f"{urdf}: MuJoCo cannot load it: {exc}") from exc
+    # Kinematics only. The mid-phase prunes geom pairs with bounding boxes built at compile time,
+    # which the moving finger capsules would outgrow: it is off (a hand has only 25 primitives).
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_GRAVITY) | int(
+        mujoco.mjtDisableBit.mjDSBL_MIDPHASE
+    )
+
+    bodies = {b.name: b for b in spec.bodies}
+    arm_of_body = {f"{ARM_PREFIX[a]}_{lk}": a for a in ARM_PREFIX for lk in ARM_LINKS}
+    for b in spec.bodies:
+        for g in b.geoms:
+            if g.contype == 0 and g.conaffinity == 0:
+                g.group = 1  # visual
+                continue
+            g.group = 3
+            arm = arm_of_body.get(b.name)
+            if arm is not None and not b.name.endswith("_hand"):
+                g.contype = ARM_BIT[arm]
+                g.conaffinity = ARM_BIT["left"] + ARM_BIT["right"] - ARM_BIT[arm] + TRUNK_BIT
+            elif b.name in TRUNK_BODIES:
+                g.contype, g.conaffinity = TRUNK_BIT, 0
+            else:  # legs and the hand mesh
+                g.contype, g.conaffinity = 0, 0
+    for p in ARM_PREFIX.values():
+        for lk in _ALWAYS_TOUCHING:
+            for other in ("chest", "torso_2", "neck_1"):
+                if other in bodies:
+                    spec.add_exclude(bodyname1=f"{p}_{lk}", bodyname2=other)
+
+    names: list[tuple[str, str, int, int]] = []  # (geom name, arm, region, part)
+    for arm, p in ARM_PREFIX.items():
+        hb = bodies[f"{p}_hand"]
+        pos0, rot = hand_dh[arm]
+        zsign = 1.0 if arm == "right" else -1.0
+        first = 1 if arm == "left" else 22
+        bits = {"contype": ARM_BIT[arm], "conaffinity": 7 - ARM_BIT[arm]}
+        part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+        for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
+            c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
+            gname = f"{p}_palm_{i + 1}"
+            hb.add_geom(
+                name=gname,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2],
+                pos=pos0 + rot @ c,
+                quat=_quat(rot),
+                rgba=[0.2, 0.5, 0.9, 1.0],
+                group=2,
+                **bits,
+            )
+            names.append((gname, arm, first + 5 + i, int(part)))
+        zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
+        c = np.array([-0.0075, -0.001, zsign * (zb0 + zb1) / 2])
+        hb.add_geom(
+            name=f"{p}_hand_back",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.0375, 0.031, (zb1 - zb0) / 2],
+            pos=pos0 + rot @ c,
+            quat=_quat(rot),
+            rgba=[0.6, 0.6, 0.6, 1.0],
+            group=2,
+            **bits,
+        )
+        names.append((f"{p}_hand_back", arm, 0, int(part)))
+        for ph in hand.phalanges(arm, hand.DEFAULT_HAND_DEG):
+            gname = f"{p}_{ph.finger}_{ph.index}"
+            centre, quat, half = _capsule_pose(pos0, rot, ph)
+            hb.add_geom(
+                name=gname,
+                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+                size=[hand.FINGER_RADIUS, half, 0.0],
+                pos=centre,
+                quat=quat,
+                rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
+                group=2,
+                **bits,
+            )
+            region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
+            names.append((gname, arm, region, int(part)))
+        fb = bodies[f"{p}_forearm"]
+        for mod in modules[arm].values():  # visual markers of the modules (triangles ~ 3 cm)
+            fb.add_geom(
+                name=f"{p}_module_{mod.number}",
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[0.009, 0.0008, 0.0],
+                pos=mod.pos,
+                quat=_quat(_frame_from_z(mod.normal)),
+                rgba=[0.95, 0.8, 0.2, 1.0] if not mod.synthetic else [0.2, 0.9, 0.3, 1.0],
+                contype=0,
+                conaffinity=0,
+                group=2,
+            )
+
+    try:
+        m = spec.compile()
+    except Exception as exc:
+        raise SimError(f"{urdf}: MuJoCo cannot compile the simulator model: {exc}") from exc
+    d = mujoco.MjData(m)
+    body_id = {m.body(i).name: i for i in range(m.nbody)}
+    arm_qadr = {
+        arm: np.array([m.jnt_qposadr[m.joint(f"{p}_{k}").id] for k in body.ARM_JOINT_KINDS])
+        for arm, p in ARM_PREFIX.items()
+    }
+    geom_region = np.zeros(m.ngeom, dtype=np.int64)
+    geom_part = np.zeros(m.ngeom, dtype=np.int64)
+    geom_arm = np.full(m.ngeom, -1, dtype=np.int64)
+    finger_geoms: dict[str, list[int]] = {"left": [], "right": []}
+    hand_geoms: dict[str, list[int]] = {"left": [], "right": []}
+    for gname, arm, region, part in names:
+        gid = m.geom(gname).id
+        geom_region[gid], geom_part[gid], geom_arm[gid] = region, part, 0 if arm == "left" else 1
+        hand_geoms[arm].append(gid)
+        if "_palm_" not in gname and not gname.endswith("_hand_back"):
+            finger_geoms[arm].append(gid)
+    forearm_geom: dict[str, int] = {}
+    for arm, p in ARM_PREFIX.items():
+        for gid in range(m.ngeom):
+            bname = m.body(m.geom_bodyid[gid]).name
+            if bname in (f"{p}_{lk}" for lk in ARM_LINKS):
+                geom_arm[gid] = 0 if arm == "left" else 1
+            if bname == f"{p}_forearm" and m.geom_contype[gid]:
+                forearm_geom[arm] = gid
+                geom_part[gid] = body.SkinPart.LEFT_FOREARM if arm == "left" else body.SkinPart.RIGHT_FOREARM
+    sm = SimModel(
+        name, m, d, arm_qadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
+        finger_geoms, hand_geoms, forearm_geom,
+    )  # fmt: skip
+    for arm in ARM_PREFIX:
+        sm.set_hand(arm, hand.DEFAULT_HAND_DEG)
+    sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
+    return sm
+
+
+def _frame_from_z(z: np.ndarray) -> np.ndarray:
+    z = np.asarray(z, float) / np.linalg.norm(z)
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+@functools.cache
+def get_model(name: str = DEFAULT_MODEL) -> SimModel:
+    """The simulator's compiled model of ``name`` (an icub-models robot), built once per process."""
+    return _build(name)

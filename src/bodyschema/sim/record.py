@@ -1,0 +1,226 @@
+"""Run the double-touch simulator and record it as YARP dumps (the iCub_SIM dumper layout).
+
+Output folder: ``joints_leftArm/``, ``joints_rightArm/`` (arm state: 7 arm joints + 9 hand joints, deg),
+``skin_events/`` (``skinContactList``; a line for every sample, empty when nothing touches), each with
+``data.log`` and ``info.log``, and ``manifest.json``.
+
+Sampling (thesis §4.1): each arm's state every 10-30 ms (uniform, independently per arm), skin events
+every 30-70 ms; every stream has its own ``seq`` (from 0) and tx/rx stamps (s), rx = tx + 0.2-3 ms.
+Time runs continuously across trajectories from ``EPOCH`` (s, the dump clock). Trajectory ``i`` uses
+the RNG ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of ``SeedSequence(seed).spawn``), so a
+run's output depends on the seed only, whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bodyschema import body, yarp
+from bodyschema._io import write_json
+from bodyschema.sim import behaviour, hand, skin
+from bodyschema.sim.errors import SimError
+from bodyschema.sim.model import DEFAULT_MODEL, get_model
+
+#: Start of the dump clock (s since the Unix epoch): 2015-12-13 09:46:40 UTC.
+EPOCH = 1450000000.0
+ARM_DT = (0.010, 0.030)
+SKIN_DT = (0.030, 0.070)
+LATENCY = (0.0002, 0.003)
+PORTS = {
+    "joints_leftArm": "/icubSim/left_arm/state:o",
+    "joints_rightArm": "/icubSim/right_arm/state:o",
+    "skin_events": "/icubSim/skinManager/skin_events:o",
+}
+
+
+@dataclass
+class TrajectoryRecord:
+    """One trajectory's samples, times relative to its start (s)."""
+
+    index: int
+    plan: behaviour.Plan
+    arm_t: dict[str, np.ndarray]
+    arm_q: dict[str, np.ndarray]  # (n, 16) deg
+    arm_lat: dict[str, np.ndarray]
+    skin_t: np.ndarray
+    skin_lat: np.ndarray
+    skin: list[list[skin.SkinContact]]
+    touched: list[int]
+
+
+def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -> np.ndarray:
+    n = int(duration / dt[0]) + 2
+    t = rng.uniform(0.0, dt[1]) + np.concatenate([[0.0], np.cumsum(rng.uniform(*dt, size=n))])
+    return t[t < duration]
+
+
+def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODEL) -> TrajectoryRecord:
+    """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target``."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
+    sm = get_model(model)
+    for a in ("left", "right"):
+        sm.set_hand(a, hand.DEFAULT_HAND_DEG)
+    plan = behaviour.plan_trajectory(sm, target, rng)
+    arm_t, arm_q, arm_lat = {}, {}, {}
+    for a in ("left", "right"):
+        t = _times(rng, ARM_DT, plan.duration)
+        q = plan.joints(a, t)
+        arm_t[a] = t
+        arm_q[a] = np.hstack([q, np.tile(hand.DEFAULT_HAND_DEG, (len(t), 1))])
+        arm_lat[a] = rng.uniform(*LATENCY, size=len(t))
+    skin_t = _times(rng, SKIN_DT, plan.duration)
+    ql, qr = plan.joints("left", skin_t), plan.joints("right", skin_t)
+    events: list[list[skin.SkinContact]] = []
+    touched: set[int] = set()
+    for t, a, b in zip(skin_t, ql, qr, strict=True):
+        sm.set_arms(a, b)
+        sm.collide()
+        cs = skin.skin_contacts(sm) if sm.data.ncon else []
+        events.append(cs)
+        if plan.touch_start <= t <= plan.touch_end:
+            touched |= skin.touched(cs)
+    return TrajectoryRecord(
+        index, plan, arm_t, arm_q, arm_lat, skin_t, rng.uniform(*LATENCY, size=len(skin_t)), events,
+        sorted(touched),
+    )  # fmt: skip
+
+
+def _worker(args: tuple[int, int, int, str]) -> TrajectoryRecord:
+    return run_trajectory(*args)
+
+
+def _contact(cid: int, c: skin.SkinContact) -> yarp.Contact:
+    bp = body.BodyPart.LEFT_ARM if c.arm == "left" else body.BodyPart.RIGHT_ARM
+
+    def v3(x: np.ndarray) -> tuple[float, float, float]:
+        return (float(x[0]) + 0.0, float(x[1]) + 0.0, float(x[2]) + 0.0)  # + 0.0: no '-0'
+
+    return yarp.Contact(
+        cid, int(bp), c.link, int(c.skin_part), v3(c.cop), v3(c.force), v3(c.moment), v3(c.geo_center),
+        v3(c.normal), tuple(int(t) for t in c.taxels), float(c.pressure),
+    )  # fmt: skip
+
+
+def _write(out: Path, records: list[TrajectoryRecord], float_style: str, pool) -> list[dict]:
+    """Lay the trajectories end to end on the dump clock and write the three dumps (the two arm dumps
+    in ``pool``'s processes when there is one, beside the skin dump). Returns the manifest entries."""
+    start = 0.0
+    arm_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {"left": [], "right": []}
+    skin_tx: list[np.ndarray] = []
+    skin_rx: list[np.ndarray] = []
+    events: list[list[yarp.Contact]] = []
+    entries = []
+    cid = 0
+    for rec in records:
+        for a in ("left", "right"):
+            tx = EPOCH + start + rec.arm_t[a]
+            arm_rows[a].append((tx, tx + rec.arm_lat[a], rec.arm_q[a]))
+        tx = EPOCH + start + rec.skin_t
+        skin_tx.append(tx)
+        skin_rx.append(tx + rec.skin_lat)
+        for cs in rec.skin:
+            events.append([_contact(cid + k, c) for k, c in enumerate(cs)])
+            cid += len(cs)
+        entries.append(
+            {
+                "id": rec.index,
+                "start": EPOCH + start,
+                "end": EPOCH + start + rec.plan.duration,
+                "touching_arm": rec.plan.touching_arm,
+                "target_region": rec.plan.target_region,
+                "touched_regions": rec.touched,
+                "plan": rec.plan.mode,
+                "touch_start": EPOCH + start + rec.plan.touch_start,
+                "touch_end": EPOCH + start + rec.plan.touch_end,
+            }
+        )
+        start += rec.plan.duration
+    pending = []
+    for a, folder in (("left", "joints_leftArm"), ("right", "joints_rightArm")):
+        tx = np.concatenate([r[0] for r in arm_rows[a]])
+        rx = np.concatenate([r[1] for r in arm_rows[a]])
+        vals = np.vstack([r[2] for r in arm_rows[a]])
+        args = (out / folder, np.arange(len(tx)), tx, rx, vals)
+        kwds = {"port": PORTS[folder], "float_style": float_style}
+        if pool is None:
+            yarp.write_vector_dump(*args, **kwds)
+        else:
+            pending.append(pool.apply_async(yarp.write_vector_dump, args, kwds))
+    stx, srx = np.concatenate(skin_tx), np.concatenate(skin_rx)
+    yarp.write_skin_dump(
+        out / "skin_events", np.arange(len(stx)), stx, srx, events, port=PORTS["skin_events"],
+        float_style=float_style,
+    )  # fmt: skip
+    for job in pending:
+        job.get()
+    return entries
+
+
+def simulate(
+    out: str | os.PathLike[str],
+    *,
+    trajectories: int = 200,
+    seed: int = 0,
+    workers: int = 1,
+    model: str = DEFAULT_MODEL,
+    progress: bool = True,
+    float_style: str = "yarp3",
+) -> dict:
+    """Simulate ``trajectories`` double touches and write the dumps and ``manifest.json`` into ``out``.
+
+    Returns the manifest: ``{"seed", "model", "trajectories": [{"id", "start", "end", "touching_arm",
+    "target_region", "touched_regions", "plan", "touch_start", "touch_end"}], "duration", "epoch",
+    ...}`` with times in s on the dump clock; ``touched_regions`` are those in contact during the hold,
+    ``plan`` how the touch was planned (:attr:`.behaviour.Plan.mode`).
+    The output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
+    """
+    if trajectories < 1:
+        raise SimError(f"trajectories must be >= 1, got {trajectories}")
+    if workers < 1:
+        raise SimError(f"workers must be >= 1, got {workers}")
+    if float_style not in yarp.FLOAT_STYLES:
+        raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
+    get_model(model)  # fail early on a bad model name
+    targets = behaviour.schedule(trajectories, seed)
+    jobs = [(i, seed, targets[i], model) for i in range(trajectories)]
+    from tqdm import tqdm
+
+    tqdm.monitor_interval = 0  # no monitor thread alive when the worker processes fork
+    bar = tqdm(total=trajectories, desc="simulating", unit="traj", disable=not progress)
+    out = Path(out)
+    try:
+        if workers == 1:
+            records = []
+            for j in jobs:
+                records.append(_worker(j))
+                bar.update()
+            bar.close()
+            entries = _write(out, records, float_style, None)
+        else:
+            # fork (where there is one) shares the compiled model and needs no import guard in __main__
+            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+            with mp.get_context(method).Pool(workers) as pool:
+                records = []
+                for rec in pool.imap(_worker, jobs, chunksize=2):
+                    records.append(rec)
+                    bar.update()
+                bar.close()
+                entries = _write(out, records, float_style, pool)
+    finally:
+        bar.close()
+    manifest = {
+        "seed": seed,
+        "model": model,
+        "epoch": EPOCH,
+        "duration": entries[-1]["end"] - EPOCH,
+        "hand_deg": hand.DEFAULT_HAND_DEG.tolist(),
+        "float_style": float_style,
+        "trajectories": entries,
+    }
+    write_json(out / "manifest.json", manifest)
+    return manifest

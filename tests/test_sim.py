@@ -1,0 +1,333 @@
+"""Tests of the double-touch simulator (bodyschema.sim) on the icub-models URDF in MuJoCo."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bodyschema import body, yarp
+from bodyschema.sim import (
+    SimError,
+    behaviour,
+    hand,
+    ik,
+    neighbours,
+    simulate,
+    skin,
+    touch_matrix,
+    touch_regions,
+)
+from bodyschema.sim.model import get_model
+from bodyschema.sim.record import run_trajectory
+
+HOME = body.HOME_DEG[:7]
+
+
+@pytest.fixture(scope="module")
+def sm():
+    return get_model()
+
+
+# ------------------------------------------------------------------------------------------ hand
+
+
+def test_middle_finger_straight_is_h0_plus_link_lengths():
+    # all finger joints at 0: the middle finger's chain is straight along its base frame's x axis,
+    # base (0.0178, -0.00830233, -0.0118) in the right hand DH frame, length 0.0285 + 0.024 + 0.0168
+    pts = hand.finger_points("right", np.zeros(9))["middle"]
+    np.testing.assert_allclose(pts[0], [0.0178, -0.00830233, -0.0118], atol=1e-9)
+    np.testing.assert_allclose(pts[-1], [0.0178 + 0.0693, -0.00830233, -0.0118], atol=1e-9)
+
+
+def test_left_hand_mirrors_right_in_dh_z():
+    q = hand.DEFAULT_HAND_DEG
+    right, left = hand.finger_points("right", q), hand.finger_points("left", q)
+    for f in hand.FINGER_ORDER:
+        # the published thumb base keeps one small entry (0.004) unmirrored: 0.2 mm at the tip
+        np.testing.assert_allclose(left[f] * [1, 1, -1], right[f], atol=3e-4 if f == "thumb" else 1e-9)
+
+
+def test_index_flexion_curls_toward_the_palm(sm):
+    # flexing index proximal joint (q11) by 90 deg moves the tip toward +z (right hand's palm side)
+    q = np.zeros(9)
+    tip0 = hand.finger_points("right", q)["index"][-1]
+    q[4] = 90.0
+    tip1 = hand.finger_points("right", q)["index"][-1]
+    assert tip1[2] - tip0[2] > 0.02
+    assert tip1[0] < tip0[0] - 0.03
+
+
+# ------------------------------------------------------------------------------------- skin/oracle
+
+
+def test_home_touches_nothing():
+    assert touch_regions(HOME, HOME) == set()
+
+
+def test_neighbours_are_symmetric_and_local():
+    for r in body.REGIONS:
+        nb = neighbours(r.number)
+        assert r.number not in nb
+        for s in nb:
+            assert r.number in neighbours(s)
+            assert body.region(s).arm == r.arm
+            assert (body.region(s).kind == "forearm") == (r.kind == "forearm")
+    # adjacent palm tiles (distal row index side / centre) share an edge
+    assert 7 in neighbours(6) and 28 in neighbours(27)
+    # forearm regions 1 (modules 24, 25, 29) and 2 (17, 28) lie side by side on the top patch
+    assert 12 in neighbours(11)
+    with pytest.raises(body.BodyError):
+        neighbours(43)
+
+
+def _touch_posture(sm, target: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left index fingertip pressed 2 mm into the centre of a right-arm region, by the IK."""
+    rng = np.random.default_rng(3)
+    site = skin.region_sites()[target]
+    q_right = behaviour._present(sm, "right", "left", site, HOME, rng)
+    assert q_right is not None
+    sm.set_arms(HOME, q_right)
+    p = sm.to_world(site.link, site.centre)
+    n = sm.rot(site.link) @ site.normal
+    tip_p, tip_u = ik.fingertip_local(sm, "left")
+    best = None
+    for _ in range(6):
+        q0 = behaviour._reach_seed(sm, "left", q_right, "l_hand", tip_p, tip_u, p - 0.002 * n, -n, rng)
+        res = ik.solve(sm, "left", q_right, "l_hand", tip_p, tip_u, p - 0.002 * n, -n, q0, iterations=150)
+        if best is None or res.pos_err < best.pos_err:
+            best = res
+    assert best.pos_err < 1e-3
+    return best.q, q_right
+
+
+def test_touch_regions_on_a_constructed_touch(sm):
+    q_left, q_right = _touch_posture(sm, 28)  # right_palm_2
+    got = touch_regions(q_left, q_right)
+    assert 28 in got  # the target palm tile
+    assert 1 in got  # and the touching index fingertip (left_index_tip)
+    assert all(r <= 5 or r >= 22 for r in got)  # fingertips and right-hand regions only
+    # moving the touching arm back home ends the touch
+    assert touch_regions(HOME, q_right) == set()
+
+
+def test_touch_matrix_matches_touch_regions(sm):
+    q_left, q_right = _touch_posture(sm, 28)
+    q = np.vstack([np.concatenate([HOME, HOME]), np.concatenate([q_left, q_right])])
+    m = touch_matrix(q)
+    assert m.shape == (2, 42) and m.dtype == np.uint8
+    assert m[0].sum() == 0
+    assert set(np.flatnonzero(m[1]) + 1) == touch_regions(q_left, q_right)
+    with pytest.raises(SimError, match=r"\(N, 14\)"):
+        touch_matrix(np.zeros((3, 7)))
+    with pytest.raises(SimError, match="7 finite joint angles"):
+        touch_regions(np.zeros(6), HOME)
+
+
+def test_skin_contact_values_are_plausible(sm):
+    q_left, q_right = _touch_posture(sm, 28)
+    sm.set_arms(q_left, q_right)
+    sm.collide()
+    cs = skin.skin_contacts(sm)
+    tile = [c for c in cs if c.region == 28]
+    assert len(tile) == 1
+    c = tile[0]
+    assert c.skin_part == body.SkinPart.RIGHT_HAND and c.link == skin.LINK_HAND
+    assert c.taxels == body.region(28).taxels
+    assert 0.0 < c.depth <= 0.005
+    np.testing.assert_allclose(np.linalg.norm(c.normal), 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(c.force), skin.K_CONTACT * c.depth, rtol=1e-6)
+    assert float(c.force @ c.normal) < 0  # pushes into the skin
+    assert 0.0 < c.pressure < 255.0
+    assert np.linalg.norm(c.cop - c.geo_center) < 0.03  # CoP on the tile (link frame, m)
+
+
+# --------------------------------------------------------------------------------------------- ik
+
+
+def test_ik_respects_joint_limits_and_reaches(sm):
+    rng = np.random.default_rng(0)
+    lo, hi = ik.arm_limits(sm, "left")
+    np.testing.assert_array_equal(lo, body.JOINT_LO[:7])
+    np.testing.assert_array_equal(hi, body.JOINT_HI[:7])
+    tip_p, tip_u = ik.fingertip_local(sm, "left")
+    reached = 0
+    for _ in range(12):
+        q_true = rng.uniform(lo, hi)
+        sm.set_arms(q_true, HOME)
+        goal, goal_dir = sm.to_world("l_hand", tip_p), sm.rot("l_hand") @ tip_u
+        # a start far outside the limits is clamped, and every step stays inside them
+        res = ik.solve(sm, "left", HOME, "l_hand", tip_p, tip_u, goal, goal_dir, hi + 50.0, iterations=150)
+        assert np.all(res.q >= lo - 1e-9) and np.all(res.q <= hi + 1e-9)
+        reached += res.ok(0.002, 10.0)
+    assert reached >= 9
+
+
+# -------------------------------------------------------------------------------------- behaviour
+
+
+def test_min_jerk_hand_values():
+    q0, q1 = np.zeros(7), np.full(7, 60.0)
+    q = behaviour.min_jerk(q0, q1, 2.0, np.array([0.0, 1.0, 2.0, 3.0]))
+    np.testing.assert_allclose(q[:, 0], [0.0, 30.0, 60.0, 60.0])
+    # peak speed 1.875 * 60 / 2 = 56.25 deg/s at mid-move (numerical derivative)
+    v = behaviour.min_jerk(q0, q1, 2.0, np.array([1.0005])) - behaviour.min_jerk(
+        q0, q1, 2.0, np.array([0.9995])
+    )
+    np.testing.assert_allclose(v[0, 0] / 0.001, 56.25, rtol=1e-4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    q0=st.lists(st.floats(-90, 90), min_size=7, max_size=7),
+    q1=st.lists(st.floats(-90, 90), min_size=7, max_size=7),
+    duration=st.floats(0.5, 10.0),
+)
+def test_min_jerk_stays_between_its_ends_and_is_monotone(q0, q1, duration):
+    a, b = np.array(q0), np.array(q1)
+    q = behaviour.min_jerk(a, b, duration, np.linspace(0.0, duration, 101))
+    np.testing.assert_allclose(q[0], a, atol=1e-9)
+    np.testing.assert_allclose(q[-1], b, atol=1e-9)
+    assert np.all(q >= np.minimum(a, b) - 1e-9) and np.all(q <= np.maximum(a, b) + 1e-9)
+    steps = np.diff(q, axis=0) * np.sign(b - a)
+    assert np.all(steps >= -1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(32, 100))
+def test_every_schedule_targets_all_32_regions(seed, n):
+    assert set(behaviour.schedule(n, seed)) == set(behaviour.palm_forearm_regions())
+
+
+def test_schedule_cycles_through_all_32_targets():
+    s = behaviour.schedule(200, seed=0)
+    assert len(s) == 200
+    targets = set(behaviour.palm_forearm_regions())
+    assert len(targets) == 32
+    assert set(s[:32]) == targets and set(s[32:64]) == targets
+    assert behaviour.schedule(200, seed=0) == s and behaviour.schedule(200, seed=1) != s
+
+
+def test_plan_rejects_a_fingertip_target(sm):
+    with pytest.raises(SimError, match="not a palm or forearm region"):
+        behaviour.plan_trajectory(sm, 1, np.random.default_rng(0))
+
+
+@pytest.fixture(scope="module")
+def records():
+    targets = [28, 7, 13, 40, 31, 9]
+    return [run_trajectory(i, 5, t) for i, t in enumerate(targets)]
+
+
+def test_trajectories_are_smooth_short_and_touch(sm, records):
+    ok = 0
+    for rec in records:
+        p = rec.plan
+        assert p.duration < 20.0
+        assert 4.5 <= p.touch_end - p.touch_start <= 5.5
+        t = np.arange(0.0, p.duration, 0.005)
+        for arm in ("left", "right"):
+            q = p.joints(arm, t)
+            np.testing.assert_allclose(q[0], HOME)
+            np.testing.assert_allclose(p.joints(arm, np.array([p.duration]))[0], HOME, atol=1e-9)
+            speed = np.abs(np.diff(q, axis=0)) / 0.005
+            assert speed.max() <= 30.5
+            assert np.all(q >= body.JOINT_LO[:7] - 1e-9) and np.all(q <= body.JOINT_HI[:7] + 1e-9)
+        want = {p.target_region} | neighbours(p.target_region)
+        ok += bool(set(rec.touched) & want)
+    assert ok >= 5  # small-scale coverage: the default-scale rate is measured by the benchmark
+
+
+def test_no_penetration_deeper_than_5_mm(sm, records):
+    worst = 0.0
+    for rec in records:
+        p = rec.plan
+        t = np.arange(0.0, p.duration, 0.005)
+        target_home = p.segments[-1].t0  # the target arm's return starts once the finger is off
+        for tt, a, b in zip(t, p.joints("left", t), p.joints("right", t), strict=True):
+            sm.set_arms(a, b)
+            sm.collide()
+            d = sm.data
+            if d.ncon:
+                worst = max(worst, -float(np.min(d.contact.dist[: d.ncon])))
+                assert p.touch_start - 0.5 <= tt < target_home  # touches only around the hold
+    assert 0.0 < worst <= 0.005
+
+
+# ----------------------------------------------------------------------------------------- record
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out1 = tmp_path_factory.mktemp("sim1")
+    out2 = tmp_path_factory.mktemp("sim2")
+    m1 = simulate(out1, trajectories=3, seed=7, workers=1, progress=False)
+    m2 = simulate(out2, trajectories=3, seed=7, workers=2, progress=False)
+    return out1, out2, m1, m2
+
+
+def test_output_is_identical_whatever_the_workers(tiny_run):
+    out1, out2, m1, m2 = tiny_run
+    assert m1 == m2
+    for folder in ("joints_leftArm", "joints_rightArm", "skin_events"):
+        for f in ("data.log", "info.log"):
+            assert (out1 / folder / f).read_bytes() == (out2 / folder / f).read_bytes()
+    assert json.loads((out1 / "manifest.json").read_text()) == m1
+
+
+def test_dumps_read_back_with_the_yarp_reader(tiny_run):
+    out, _, man, _ = tiny_run
+    for folder, port in (("joints_leftArm", "/icubSim/left_arm/state:o"), ("joints_rightArm", None)):
+        d = yarp.read_vector_dump(out / folder, expected_size=body.ARM_STATE_SIZE)
+        np.testing.assert_array_equal(d.seq, np.arange(len(d)))
+        dt = np.diff(d.tx)
+        assert dt.min() >= 0.010 - 1e-6 and dt.max() <= 0.030 * 2 + 1e-6  # trajectory joins add < 30 ms
+        assert np.all(d.rx > d.tx) and np.all(d.rx - d.tx < 0.005)
+        np.testing.assert_allclose(d.values[:, 7:], np.tile(hand.DEFAULT_HAND_DEG, (len(d), 1)))
+        if port:
+            assert d.info is not None and d.info.port == port
+    s = yarp.read_skin_dump(out / "skin_events")
+    dt = np.diff(s.tx)
+    assert dt.min() >= 0.030 - 1e-6 and dt.max() <= 0.070 * 2 + 1e-6
+    assert (s.n_contacts == 0).any() and (s.n_contacts > 0).any()
+    assert set(np.unique(s.skin_part)) <= {1, 2, 4, 5}
+    # every line's taxels map back to the regions the manifest lists for its trajectory's touch
+    regions = body.region_numbers(s.skin_part[s.taxel_contact], s.taxels)
+    assert set(regions[regions > 0]) >= {r for e in man["trajectories"] for r in e["touched_regions"]}
+    assert man["trajectories"][0]["start"] == pytest.approx(man["epoch"])
+    for a, b in zip(man["trajectories"], man["trajectories"][1:], strict=False):
+        assert b["start"] == pytest.approx(a["end"])
+    assert {"id", "start", "end", "touching_arm", "target_region", "touched_regions"} <= set(
+        man["trajectories"][0]
+    )
+
+
+def test_simulate_rejects_bad_arguments(tmp_path):
+    with pytest.raises(SimError, match="trajectories"):
+        simulate(tmp_path, trajectories=0, progress=False)
+    with pytest.raises(SimError, match="float_style"):
+        simulate(tmp_path, trajectories=1, float_style="yarp9", progress=False)
+    with pytest.raises(SimError, match="no model"):
+        simulate(tmp_path, trajectories=1, model="iCubNoSuchModel", progress=False)
+
+
+# ----------------------------------------------------------------------------------------- render
+
+
+def test_render_writes_a_png(tmp_path, sm):
+    from bodyschema.sim import render
+
+    try:
+        path = render(HOME, HOME, tmp_path / "home.png", width=160, height=120)
+    except SimError as exc:
+        pytest.skip(f"no OpenGL: {exc}")
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(path)
+    assert img.shape[:2] == (120, 160)
+    assert img[..., :3].std() > 0.01  # not a blank frame
