@@ -101,14 +101,10 @@ def synthetic_dataset(trajectories: int = 200, seed: int = 0, dt: float = 0.18) 
     return df
 
 
-def _time_to_reach(history: pd.DataFrame, target: float) -> float | None:
+def _first_reaching(history: pd.DataFrame, target: float) -> pd.Series | None:
+    """The first history row (epoch, wall_s in s, ...) whose test MSE is <= ``target``; None if none."""
     hit = history[history["test_mse"] <= target]
-    return float(hit["wall_s"].iloc[0]) if len(hit) else None
-
-
-def _epoch_to_reach(history: pd.DataFrame, target: float) -> int | None:
-    hit = history[history["test_mse"] <= target]
-    return int(hit["epoch"].iloc[0]) if len(hit) else None
+    return hit.iloc[0] if len(hit) else None
 
 
 def _sklearn(
@@ -151,13 +147,15 @@ def _sklearn(
 def _throughput(
     fm: model.ForwardModel, n: int = PREDICT_RECORDS, repeats: int = 3, workers: int | None = None
 ) -> float:
+    """Records per second of ``fm.predict`` on ``n`` random postures and actions, best of ``repeats``."""
     rng = np.random.default_rng(0)
-    q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(n, 14))
-    a = rng.uniform(-5, 5, size=(n, 14))
+    q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(n, len(body.JOINTS)))  # deg
+    a = rng.uniform(-5, 5, size=(n, len(body.JOINTS)))  # deg
+    k = len(body.ARM_JOINT_KINDS)  # joints per arm
     best = np.inf
     for _ in range(repeats):
         t = time.perf_counter()
-        fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], workers=workers)
+        fm.predict(q[:, :k], q[:, k:], a[:, :k], a[:, k:], workers=workers)
         best = min(best, time.perf_counter() - t)
     return n / best
 
@@ -169,7 +167,8 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
     target = thesis["test_mse"]
     fm_fast, fm_thesis = model.load(work / f"{name}-fast"), model.load(work / f"{name}-thesis")
     thesis_s = float(fm_thesis.history["wall_s"].iloc[-1])
-    reach = _time_to_reach(fm_fast.history, target)
+    first = _first_reaching(fm_fast.history, target)
+    reach = None if first is None else float(first["wall_s"])
     (X_tr, Y_tr), (X_te, Y_te) = model.learning_arrays(df)
     sk = _sklearn(X_tr, Y_tr, X_te, Y_te, target)
     return {
@@ -183,7 +182,7 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
         "fast_final_test_mse": fast["test_mse"],
         "fast_joint_mae_deg": fast["test_joint_mae_deg"],
         "fast_epochs": fast["epochs"],
-        "fast_epoch_reaching_thesis_mse": _epoch_to_reach(fm_fast.history, target),
+        "fast_epoch_reaching_thesis_mse": None if first is None else int(first["epoch"]),
         "fast_s": float(fm_fast.history["wall_s"].iloc[-1]),
         "fast_s_to_thesis_mse": reach,
         "fast_vs_thesis": None if reach is None else reach / thesis_s,

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bodyschema import yarp
+from bodyschema import body, yarp
 from bodyschema._io import write_json
 from bodyschema.yarp import Contact
 
@@ -71,7 +71,7 @@ def build_recording(folder: Path, duration_s: float = DURATION_S, seed: int = 0)
             elif kind == "torso":
                 taxels = tuple(int(x) for x in rng.integers(0, 400, 4))
             else:
-                taxels = (10000,)
+                taxels = (body.FAKE_TAXEL,)
             v = rng.normal(0, 1, 15) * np.repeat([0.05, 100.0, 2.0, 0.05, 1.0], 3)
             contacts.append(
                 Contact(

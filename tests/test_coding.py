@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bodyschema import body
-from bodyschema.coding import EPS, CodingError, GaussianCode, NetworkCodec, SigmoidCode, make_code
+from bodyschema.coding import CHUNK, EPS, CodingError, GaussianCode, NetworkCodec, SigmoidCode, make_code
 
 # ------------------------------------------------------------------------------------ hand values
 
@@ -215,3 +215,18 @@ def test_network_codec_counts_clipping_and_checks_input() -> None:
         codec.encode_targets(q, np.full((3, 42), 2.0))
     with pytest.raises(CodingError, match="rows"):
         codec.encode_inputs(q, a[:2])
+
+
+def test_network_codec_blocks_count_the_whole_call() -> None:
+    # more rows than one block: the counts and the codes cover every block
+    codec = NetworkCodec()
+    n = CHUNK + 3
+    q = np.tile(body.HOME_DEG, (n, 1))
+    q[1, 0] = q[n - 1, 0] = -200.0  # one clipped joint in each block
+    a = np.zeros((n, 14))
+    a[n - 2, 5] = 30.0
+    x = codec.encode_inputs(q, a)
+    assert codec.clipped["q"] == 2 and codec.clipped["action"] == 1
+    assert np.array_equal(x[n - 1, :20], codec.joint_in.encode(q[n - 1 : n], count=False)[0, 0])
+    codec.encode_targets(q, np.zeros((n, 42)))
+    assert codec.clipped["q_next"] == 2 and codec.joint_out.clipped_total == 2

@@ -184,9 +184,13 @@ def test_evaluate_without_variants_baselines_or_renders(synthetic_run, tmp_path:
         baselines=False,
         render=False,
         train_variants=False,
+        others={"missing": tmp_path / "no-such-model"},
         progress=False,
     )
     assert m["baselines"] == {}
+    # a further model that cannot be loaded is scored as unavailable, with the reason naming it
+    missing = m["others"]["missing"]
+    assert not missing["available"] and "no-such-model" in missing["reason"]
     assert m["variants"]["gaussian"]["error"] == "variants not trained"
     assert m["figures"]["fig4_3"] == FIGURES["fig4_3"][0]  # drawn, with the empty panel labelled
     assert m["renders"] == [] and "renders" in m["unavailable"]

@@ -202,6 +202,13 @@ def test_anticipation_does_not_cross_trajectories_and_handles_none() -> None:
         mt.touch_onset_leads(actual, pred, traj[:3], np.arange(6))
 
 
+def test_runs_and_trajectory_blocks_hand_computed() -> None:
+    assert mt.runs(np.array([1, 1, 0, 1, 0, 0, 1], dtype=bool)) == [(0, 2), (3, 4), (6, 7)]
+    assert mt.runs(np.zeros(3, dtype=bool)) == [] and mt.runs(np.zeros(0, dtype=bool)) == []
+    assert mt.trajectory_blocks(np.array([4, 4, 2, 2, 2, 4])) == [(0, 2), (2, 5), (5, 6)]
+    assert mt.trajectory_blocks(np.array(["a"])) == [(0, 1)] and mt.trajectory_blocks(np.array([])) == []
+
+
 # ---------------------------------------------------------------------------------------------------
 # zero action, sanitising
 

@@ -384,6 +384,17 @@ def test_skin_field_errors(tmp_path: Path, payload: str, message: str) -> None:
     assert err.value.line == 1 and "expected" in str(err.value)
 
 
+def test_skin_line_with_three_stamps_is_a_bad_line(tmp_path: Path) -> None:
+    # a number glued to the payload ("0((") reads as a third stamp: that line is bad, the others stand
+    lines = [f"0 1.000000 1.000100 0{CONTACT_TEXT}", f"1 1.100000 1.100100 {CONTACT_TEXT}", "2 1.2 1.2001 "]
+    _dump(tmp_path, lines)
+    with pytest.raises(YarpError, match="3 numbers between seq and the payload") as err:
+        yarp.read_skin_dump(tmp_path)
+    assert err.value.line == 1 and "1 or 2 time stamps" in str(err.value)
+    d = yarp.read_skin_dump(tmp_path, skip_bad=True)
+    assert d.skipped_lines == [1] and d.seq.tolist() == [1, 2] and d.stamps == ("tx", "rx")
+
+
 def test_non_numeric_stamp_and_seq(tmp_path: Path) -> None:
     _dump(tmp_path / "a", ["1 1.000000 ", "x 1.100000 "])
     with pytest.raises(YarpError, match="sequence number 'x'") as err:
@@ -395,6 +406,20 @@ def test_non_numeric_stamp_and_seq(tmp_path: Path) -> None:
     with pytest.raises(YarpError, match="non-numeric field 'noon'") as err:
         yarp.read_vector_dump(tmp_path / "b")
     assert err.value.line == 2
+
+
+@pytest.mark.parametrize("seq", ["500.0", "5e2", "+"])
+def test_vector_seq_must_be_an_integer_on_every_line(tmp_path: Path, seq: str) -> None:
+    # line 801, over 64 KiB into the file, is checked like the first one
+    lines = _arm_lines(900)
+    lines[800] = seq + lines[800][3:]
+    assert sum(len(x) + 1 for x in lines[:800]) > 1 << 16
+    _dump(tmp_path, lines)
+    with pytest.raises(YarpError, match="is not an integer") as err:
+        yarp.read_vector_dump(tmp_path)
+    assert err.value.line == 801
+    d = yarp.read_vector_dump(tmp_path, skip_bad=True)
+    assert d.skipped_lines == [801] and len(d) == 899
 
 
 def test_wrong_joint_count(tmp_path: Path) -> None:

@@ -339,6 +339,19 @@ def _blocks(a: np.ndarray, d: int) -> np.ndarray:
     return v
 
 
+def _encode_blocks(code: _PopulationCode, x: np.ndarray, cols: np.ndarray, count: bool) -> None:
+    """Encode ``x`` (N, d) deg into the columns ``cols`` (N, d * n), joint-major, :data:`CHUNK` rows at a
+    time; with ``count``, ``code.clipped`` then counts the whole of ``x`` (else the counters stay)."""
+    d = x.shape[1]
+    n_clipped = 0
+    for s in range(0, len(x), CHUNK):
+        e = min(s + CHUNK, len(x))
+        code.encode(x[s:e], out=_blocks(cols[s:e], d), count=count)
+        n_clipped += code.clipped
+    if count:
+        code.clipped = n_clipped
+
+
 class NetworkCodec:
     """The thesis network's input and output layout for the 14 arm joints (Fig. 4.4), joint-major.
 
@@ -437,18 +450,8 @@ class NetworkCodec:
         if len(qa) != len(aa):
             raise CodingError(f"q has {len(qa)} rows but action has {len(aa)}")
         out = self._out(out, (len(qa), self.n_inputs), dtype)
-        nq = na = 0
-        for s in range(0, len(qa), CHUNK):
-            e = min(s + CHUNK, len(qa))
-            self.joint_in.encode(
-                qa[s:e], out=_blocks(out[s:e, : self.n_joint_in], self.n_joints), count=count
-            )
-            self.action_in.encode(
-                aa[s:e], out=_blocks(out[s:e, self.n_joint_in :], self.n_joints), count=count
-            )
-            nq, na = nq + self.joint_in.clipped, na + self.action_in.clipped
-        if count:
-            self.joint_in.clipped, self.action_in.clipped = nq, na
+        _encode_blocks(self.joint_in, qa, out[:, : self.n_joint_in], count)
+        _encode_blocks(self.action_in, aa, out[:, self.n_joint_in :], count)
         return out
 
     @staticmethod
@@ -468,12 +471,7 @@ class NetworkCodec:
         if not np.all((ta >= 0) & (ta <= 1)):
             raise CodingError("touch: expected values in [0, 1]")
         out = np.empty((len(qa), self.n_outputs), dtype=dtype)
-        n_clipped = 0
-        for s in range(0, len(qa), CHUNK):
-            e = min(s + CHUNK, len(qa))
-            self.joint_out.encode(qa[s:e], out=_blocks(out[s:e, : self.n_joint_out], self.n_joints))
-            n_clipped += self.joint_out.clipped
-        self.joint_out.clipped = n_clipped
+        _encode_blocks(self.joint_out, qa, out[:, : self.n_joint_out], count=True)
         out[:, self.n_joint_out :] = ta
         return out
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,7 @@ from bodyschema._io import atomic_path
 from bodyschema.errors import BodyschemaError
 
 __all__ = [
+    "COLUMNS",
     "DEFAULT_FOLDERS",
     "METADATA_KEY",
     "DatasetError",
@@ -64,7 +66,10 @@ TOUCH_TARGETS = ("next", "current")
 #: Gap in an arm stream (s) after which a new trajectory starts when there is no manifest.
 GAP_S = 1.0
 N_SPLIT_BLOCKS = 4
-ARM_JOINTS = 7
+#: Joints of one arm in the thesis's state (the first values of the arm's 16-value state Vector).
+ARM_JOINTS = len(body.ARM_JOINT_KINDS)
+#: Columns of a dataset: record time (s), trajectory id, split, 14 joint angles (deg), 42 touch flags.
+COLUMNS = ("time", "trajectory", "split", *body.JOINT_NAMES, *body.REGION_COLUMNS)
 
 
 class DatasetError(BodyschemaError):
@@ -157,9 +162,11 @@ def _trajectories(
         starts = np.array([float(d["start"]) for d in trajs])
         ends = np.array([float(d["end"]) for d in trajs])
         ids = np.array([int(d["id"]) for d in trajs], dtype=np.int64)
-        k = np.searchsorted(starts, t, side="right") - 1
-        inside = (k >= 0) & (t <= ends[np.clip(k, 0, None)]) if len(trajs) else np.zeros(len(t), bool)
-        return np.where(inside, ids[np.clip(k, 0, None)] if len(trajs) else -1, -1), "manifest"
+        if not trajs:
+            return np.full(len(t), -1, dtype=np.int64), "manifest"
+        k = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, None)  # the last start <= t
+        inside = (starts[k] <= t) & (t <= ends[k])
+        return np.where(inside, ids[k], -1), "manifest"
     cuts = [a[1:][np.diff(a) > GAP_S] for a in arm_times]
     bounds = np.unique(np.concatenate(cuts)) if cuts else np.zeros(0)
     if len(bounds):
@@ -225,19 +232,15 @@ def prepare(
         raise DatasetError(f"{rec}: recording folder not found; expected a folder of dumper port folders")
     names = _folders(folders)
     try:
-        left = yarp.read_vector_dump(
-            rec / names["left"],
-            stamp=stamp,
-            expected_size=body.ARM_STATE_SIZE,
-            skip_bad=skip_bad,
-            progress=progress,
-        )
-        right = yarp.read_vector_dump(
-            rec / names["right"],
-            stamp=stamp,
-            expected_size=body.ARM_STATE_SIZE,
-            skip_bad=skip_bad,
-            progress=progress,
+        left, right = (
+            yarp.read_vector_dump(
+                rec / names[arm],
+                stamp=stamp,
+                expected_size=body.ARM_STATE_SIZE,
+                skip_bad=skip_bad,
+                progress=progress,
+            )
+            for arm in ("left", "right")
         )
         skin = yarp.read_skin_dump(rec / names["skin"], stamp=stamp, skip_bad=skip_bad, progress=progress)
         torso_dir = rec / names["torso"]
@@ -278,8 +281,6 @@ def prepare(
     touch = pd.DataFrame(touch_all[rows], columns=list(body.REGION_COLUMNS))
     df = pd.concat([df, joints, touch], axis=1)
 
-    parts = skin.skin_part
-    fake = _fake_contacts(skin)
     meta: dict[str, Any] = {
         "format": "bodyschema dataset 1",
         "bodyschema_version": bodyschema.__version__,
@@ -298,9 +299,9 @@ def prepare(
             **({"torso": torso.skipped} if torso is not None else {}),
         },
         "skin_lines": len(skin),
-        "contacts": len(parts),
-        "fake_taxel_contacts": int(fake.sum()),
-        "ignored_skin_part_contacts": int((~np.isin(parts, list(map(int, body.REGION_SKIN_PARTS)))).sum()),
+        "contacts": len(skin.pressure),
+        "fake_taxel_contacts": int(_fake_contacts(skin).sum()),
+        "ignored_skin_part_contacts": _ignored_part_contacts(skin),
         "events_dropped_before_arms": dropped_before,
         "events_dropped_outside_trajectories": dropped_outside,
         "records_merged": merged,
@@ -343,6 +344,11 @@ def _fake_contacts(skin: yarp.SkinDump) -> np.ndarray:
     return fake
 
 
+def _ignored_part_contacts(skin: yarp.SkinDump) -> int:
+    """Contacts on a skin part without regions (not 1, 2, 4, 5; thesis §4.1.1)."""
+    return int((~np.isin(skin.skin_part, list(map(int, body.REGION_SKIN_PARTS)))).sum())
+
+
 def _write_parquet(df: pd.DataFrame, out: str | os.PathLike[str], meta: dict[str, Any]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -379,10 +385,12 @@ def load(path: str | os.PathLike[str]) -> pd.DataFrame:
         meta = json.loads(raw)
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{p}: '{METADATA_KEY}' metadata is not JSON; expected a JSON object") from exc
-    need = ["time", "trajectory", "split", *body.JOINT_NAMES, *body.REGION_COLUMNS]
-    missing = [c for c in need if c not in table.column_names]
+    missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
-        raise DatasetError(f"{p}: missing columns {missing[:5]}{'...' if len(missing) > 5 else ''}")
+        raise DatasetError(
+            f"{p}: missing columns {missing[:5]}{'...' if len(missing) > 5 else ''}; "
+            "expected a dataset from 'prepare'"
+        )
     df = table.to_pandas()
     df.attrs[METADATA_KEY] = meta
     return df
@@ -398,9 +406,7 @@ def learning_pairs(df: pd.DataFrame, touch_target: str | None = None) -> Pairs:
         touch_target = df.attrs.get(METADATA_KEY, {}).get("touch_target", "next")
     if touch_target not in TOUCH_TARGETS:
         raise DatasetError(f"touch_target={touch_target!r}; expected one of {TOUCH_TARGETS}")
-    missing = [
-        c for c in ("time", "trajectory", "split", *body.JOINT_NAMES, *body.REGION_COLUMNS) if c not in df
-    ]
+    missing = [c for c in COLUMNS if c not in df]
     if missing:
         raise DatasetError(f"data frame lacks columns {missing[:5]}; expected a dataset from 'prepare'")
     q = df[list(body.JOINT_NAMES)].to_numpy(dtype=np.float64)
@@ -464,9 +470,7 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
         "contacts_per_skin_part": {int(p): int(c) for p, c in zip(parts, counts, strict=True)},
         "region_counts": {r + 1: int(touch[:, r].sum()) for r in range(body.N_REGIONS)},
         "fake_taxel_contacts": int(_fake_contacts(d).sum()),
-        "ignored_skin_part_contacts": int(
-            (~np.isin(d.skin_part, list(map(int, body.REGION_SKIN_PARTS)))).sum()
-        ),
+        "ignored_skin_part_contacts": _ignored_part_contacts(d),
         "skipped": d.skipped,
         "skipped_lines": d.skipped_lines,
         "time_span_s": [float(t[0]), float(t[-1])] if len(t) else None,
@@ -540,16 +544,9 @@ def inspect_path(
                 "model": manifest.get("model"),
                 "trajectories": len(trajs),
                 "robot_time_s": float(sum(t["end"] - t["start"] for t in trajs)),
-                "touching_arm": _tally(t.get("touching_arm") for t in trajs),
+                "touching_arm": dict(Counter(str(t.get("touching_arm")) for t in trajs)),
             }
         return out
     raise DatasetError(
         f"{p}: not found or not recognised; expected a dump folder, data.log, recording folder or .parquet"
     )
-
-
-def _tally(values: Any) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for v in values:
-        out[str(v)] = out.get(str(v), 0) + 1
-    return out

@@ -111,6 +111,10 @@ class YarpError(BodyschemaError):
         return text
 
 
+class _UnclosedError(YarpError):
+    """A payload whose parentheses are not all closed (on a last line: cut short by a stopped dumper)."""
+
+
 Vec3 = tuple[float, float, float]
 
 
@@ -367,11 +371,11 @@ def read_info(folder_or_info_path: str | os.PathLike[str]) -> DumpInfo:
     return DumpInfo(dtype, stamps, events[0][1] if events else None, events, str(p))
 
 
-def _split_lines(data: bytes, path: Path) -> tuple[str, bool]:
-    """Decode and return (text of the complete lines, whether a truncated last line was cut off)."""
+def _complete_lines(data: bytes) -> tuple[int, bool]:
+    """(Byte length of the complete lines, whether a truncated last line follows them): a dumper killed
+    mid-write leaves a last line without its newline."""
     end = data.rfind(b"\n") + 1
-    truncated = end < len(data) and bool(data[end:].strip())
-    return data[:end].decode("utf-8", errors="replace"), truncated
+    return end, end < len(data) and bool(data[end:].strip())
 
 
 def _bad_text(line: str) -> str | None:
@@ -395,9 +399,15 @@ def _progress(path: Path, total: int, enabled: bool):
 
 
 def _check_order(
-    t: np.ndarray, lines: np.ndarray, path: Path, stamp: str, skip_bad: bool
-) -> tuple[np.ndarray, list[int]]:
-    """Indices of rows to keep: stamps must be finite and never decrease (a backwards one is bad)."""
+    cols: dict[str, np.ndarray], stamp: str | None, lines: np.ndarray, path: Path, skip_bad: bool
+) -> tuple[str, np.ndarray, list[int]]:
+    """(The stamp checked, indices of rows to keep, line numbers of the others).
+
+    ``cols``: stamp name -> stamps (s) per row; ``stamp`` None picks rx when present, else the only one.
+    The checked stamps must be finite and never decrease (a backwards one is bad).
+    """
+    stamp = stamp if stamp is not None else ("rx" if "rx" in cols else next(iter(cols)))
+    t = _time(cols.get("tx"), cols.get("rx"), stamp, path)
     bad_finite = ~np.isfinite(t)
     if bad_finite.any():
         i = int(np.flatnonzero(bad_finite)[0])
@@ -418,7 +428,7 @@ def _check_order(
             line=int(lines[i]),
             expected="non-decreasing time stamps",
         )
-    return np.flatnonzero(~bad), [int(x) for x in lines[bad]]
+    return stamp, np.flatnonzero(~bad), [int(x) for x in lines[bad]]
 
 
 def _resolve_stamps(info: DumpInfo | None, ns: int, path: Path, line: int | None) -> tuple[str, ...]:
@@ -458,7 +468,20 @@ def _fast_matrix(raw: bytes) -> np.ndarray | None:
         return None
     per_line = np.diff(np.searchsorted(sp, nl), prepend=0) + 1
     nf = int(per_line[0])
-    if not (per_line == nf).all():
+    if nf < 2 or not (per_line == nf).all():
+        return None
+    # seq, the first field of every line, must be written as an integer of at most 15 characters (exact
+    # in float64; longer ones take the line-by-line path)
+    starts = np.concatenate([[0], nl[:-1] + 1])
+    width = sp[:: nf - 1] - starts  # the first space of line i is space i * (nf - 1)
+    if width.max() > 15:
+        return None
+    cols = np.arange(int(width.max()))
+    inside = cols < width[:, None]
+    chars = buf[np.minimum(starts[:, None] + cols, len(buf) - 1)]
+    digit = (chars >= 48) & (chars <= 57)
+    sign = (cols == 0) & ((chars == 45) | (chars == 43)) & (width[:, None] > 1)
+    if not np.all(digit | sign | ~inside):
         return None
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -468,11 +491,7 @@ def _fast_matrix(raw: bytes) -> np.ndarray | None:
             return None
     if flat.size != len(nl) * nf:
         return None
-    mat = flat.reshape(len(nl), nf)
-    seq = mat[:, 0]
-    if not np.array_equal(seq, np.round(seq)) or re.search(rb"(^|\n)[^ \n]*[.eEn]", raw[: 1 << 16]):
-        return None
-    return mat
+    return flat.reshape(len(nl), nf)
 
 
 def _guess_two_stamps(mat: np.ndarray) -> bool:
@@ -504,8 +523,7 @@ def read_vector_dump(
     info = _info_for(path)
     data = _read_bytes(path)
     bar = _progress(path, len(data), progress)
-    end = data.rfind(b"\n") + 1
-    truncated = end < len(data) and bool(data[end:].strip())
+    end, truncated = _complete_lines(data)
     n_lines_total = data.count(b"\n", 0, end) + (1 if truncated else 0)
     skipped: list[int] = [n_lines_total] if truncated else []
 
@@ -520,7 +538,7 @@ def read_vector_dump(
     bar.close()
 
     nf = mat.shape[1] if mat.ndim == 2 else 0
-    ns = _count_stamps(mat, nf, info, expected_size, path)
+    ns = _count_stamps(mat, nf, info, expected_size)
     stamps = _resolve_stamps(info, ns, path, int(line_numbers[0]) if len(line_numbers) else None)
     m = nf - 1 - ns
     if m < 0 or (expected_size is not None and m != expected_size):
@@ -538,9 +556,7 @@ def read_vector_dump(
         mat = np.zeros((0, 1 + ns + m))
         line_numbers = line_numbers[:0]
     cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
-    chosen = stamp if stamp is not None else ("rx" if "rx" in cols else stamps[0])
-    t = _time(cols.get("tx"), cols.get("rx"), chosen, path)
-    keep, back = _check_order(t, line_numbers, path, chosen, skip_bad)
+    chosen, keep, back = _check_order(cols, stamp, line_numbers, path, skip_bad)
     skipped.extend(back)
     if len(keep) != len(mat):
         mat, line_numbers = mat[keep], line_numbers[keep]
@@ -560,13 +576,21 @@ def read_vector_dump(
     )
 
 
-def _count_stamps(
-    mat: np.ndarray, nf: int, info: DumpInfo | None, expected_size: int | None, path: Path
-) -> int:
+def _known_stamps(info: DumpInfo | None, nf: int, expected_size: int | None) -> int | None:
+    """Stamps per line of ``nf`` fields, where info.log's ``Stamp:`` line or ``expected_size`` settles
+    it; else None."""
     if info is not None and info.stamps is not None:
         return len(info.stamps)
     if expected_size is not None and nf - 1 - expected_size in (1, 2):
         return nf - 1 - expected_size
+    return None
+
+
+def _count_stamps(mat: np.ndarray, nf: int, info: DumpInfo | None, expected_size: int | None) -> int:
+    """Stamps per line: settled by :func:`_known_stamps`, else guessed from the line structure."""
+    known = _known_stamps(info, nf, expected_size)
+    if known is not None:
+        return known
     return 2 if _guess_two_stamps(mat) else 1
 
 
@@ -612,9 +636,7 @@ def _slow_matrix(
         nf = int(values[np.argmax(freq)])
     good: list[tuple[int, list[str]]] = []
     last_no = tokens[-1][0]
-    ns: int | None = len(info.stamps) if info is not None and info.stamps is not None else None
-    if ns is None and expected_size is not None and nf - 1 - expected_size in (1, 2):
-        ns = nf - 1 - expected_size
+    ns = _known_stamps(info, nf, expected_size)
     for no, toks in tokens:
         if len(toks) != nf:
             if no == last_no and len(toks) < nf:
@@ -746,7 +768,7 @@ def _tokenize(text: str, path: object, line: int | None) -> list[object]:
         else:
             stack[-1].append(tok)
     if len(stack) != 1:
-        raise YarpError(
+        raise _UnclosedError(
             f"unbalanced parentheses: {len(stack) - 1} '(' not closed",
             path=path,
             line=line,
@@ -859,6 +881,13 @@ def _skin_header(line: str, path: Path, no: int) -> tuple[int, tuple[float, ...]
                 line=no,
                 expected="1 or 2 numeric time stamps, then '((' contacts",
             )
+    if len(toks) > 3:
+        raise YarpError(
+            f"{len(toks) - 1} numbers between seq and the payload",
+            path=path,
+            line=no,
+            expected="1 or 2 time stamps, then '((' contacts",
+        )
     return int(toks[0]), tuple(float(t) for t in toks[1:]), payload
 
 
@@ -877,8 +906,8 @@ def read_skin_dump(
     path = _data_path(folder_or_data_path)
     info = _info_for(path)
     data = _read_bytes(path)
-    body, truncated = _split_lines(data, path)
-    lines = body.split("\n")[:-1]
+    end, truncated = _complete_lines(data)
+    lines = data[:end].decode("utf-8", errors="replace").split("\n")[:-1]
     skipped: list[int] = [len(lines) + 1] if truncated else []
     parts = _SkinParts()
     ns_expected = len(info.stamps) if info is not None and info.stamps is not None else None
@@ -919,10 +948,8 @@ def read_skin_dump(
                 )
             contacts = parse_skin_payload(payload, path=path, line=no)
         except YarpError as exc:
-            if no == last and "not closed" in exc.message:
-                skipped.append(no)  # the dumper was stopped in the middle of this line
-                continue
-            if not skip_bad:
+            # an unclosed last line: the dumper was stopped in the middle of it, always a counted skip
+            if not skip_bad and not (no == last and isinstance(exc, _UnclosedError)):
                 raise
             skipped.append(no)
             continue
@@ -997,9 +1024,7 @@ def _skin_arrays(
     tax_all, offsets = _reorder_runs(tax_all, tax_counts, order)
 
     cols = {s: st[:, i] for i, s in enumerate(stamps)}
-    chosen = stamp if stamp is not None else ("rx" if "rx" in cols else stamps[0])
-    t = _time(cols.get("tx"), cols.get("rx"), chosen, path)
-    keep, back = _check_order(t, line_numbers, path, chosen, skip_bad)
+    chosen, keep, back = _check_order(cols, stamp, line_numbers, path, skip_bad)
     skipped.extend(back)
     d = SkinDump(
         path=str(path),

@@ -25,6 +25,9 @@ from sklearn.neighbors import KNeighborsRegressor
 from sklearn.neural_network import MLPRegressor
 from sklearn.preprocessing import StandardScaler
 
+from bodyschema import body
+from bodyschema.evaluate.metrics import EvaluateError
+
 #: Neighbours of the k-NN baseline.
 KNN_K = 10
 #: Epoch cap of the scikit-learn MLP baseline (Adam, minibatch 200): bounded for time.
@@ -53,8 +56,8 @@ def no_touch(q_test: np.ndarray, n_train: int = 0) -> Predicted:
     n = len(q_test)
     return Predicted(
         q_next=np.asarray(q_test, dtype=np.float64).copy(),
-        touch=np.zeros((n, 42)),
-        train_touch=np.zeros((n_train, 42)),
+        touch=np.zeros((n, body.N_REGIONS)),
+        train_touch=np.zeros((n_train, body.N_REGIONS)),
     )
 
 
@@ -87,7 +90,8 @@ def knn(
     weights = (~self_hit).astype(np.float64)
     weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1.0)
     train_touch = np.einsum("nk,nkr->nr", weights, np.asarray(touch_train, dtype=np.float64)[idx])
-    return Predicted(q_next=out[:, :14], touch=np.clip(out[:, 14:], 0.0, 1.0), train_touch=train_touch)
+    nq = np.shape(q_next_train)[1]  # 14 joints, then the 42 touch regions
+    return Predicted(q_next=out[:, :nq], touch=np.clip(out[:, nq:], 0.0, 1.0), train_touch=train_touch)
 
 
 def mlp(
@@ -125,6 +129,7 @@ def oracle(q_next_test: np.ndarray) -> Predicted:
     from bodyschema import sim
 
     touch = np.asarray(sim.touch_matrix(np.asarray(q_next_test, dtype=np.float64)), dtype=np.float64)
-    if touch.shape != (len(q_next_test), 42):
-        raise ValueError(f"sim.touch_matrix returned shape {touch.shape}; expected ({len(q_next_test)}, 42)")
+    want = (len(q_next_test), body.N_REGIONS)
+    if touch.shape != want:
+        raise EvaluateError(f"sim.touch_matrix returned shape {touch.shape}; expected {want}")
     return Predicted(q_next=None, touch=touch)

@@ -41,6 +41,7 @@ from bodyschema.evaluate import figures as fg
 from bodyschema.evaluate import metrics as mt
 from bodyschema.evaluate.metrics import EvaluateError
 from bodyschema.evaluate.report import write_report
+from bodyschema.model import recipe_config
 
 METRICS_FORMAT = "bodyschema-metrics"
 METRICS_VERSION = 1
@@ -60,6 +61,9 @@ RENDER_CAMERA = {"azimuth": 0.0, "elevation": -30.0, "distance": 0.5}
 FIG54_TRAJECTORIES = 7
 #: Thesis Fig. 4.6's example target of the first DoF, deg.
 FIG46_EXAMPLE_DEG = -60.9
+#: Touch columns (0-based) of the left fingertips and of the right forearm: Fig. 5.5's preferred posture.
+_LEFT_FINGERTIPS = [r.number - 1 for r in body.REGIONS if r.arm == "left" and r.kind == "fingertip"]
+_RIGHT_FOREARM = [r.number - 1 for r in body.REGIONS if r.arm == "right" and r.kind == "forearm"]
 
 FIGURES: dict[str, tuple[str, str]] = {
     "fig4_3": (
@@ -107,50 +111,13 @@ def _load_model(path: str | os.PathLike[str]) -> Any:
 
     try:
         return model.load(path)
-    except (BodyschemaError, OSError, ValueError, KeyError) as exc:
+    except (BodyschemaError, OSError) as exc:
         raise EvaluateError(f"cannot load the model at {path}: {exc}") from exc
 
 
-def _codec(fm: Any) -> Any:
-    """The model's network codec (``fm.codec``, else rebuilt from its configuration)."""
-    codec = getattr(fm, "codec", None)
-    if codec is not None:
-        return codec
-    from bodyschema import coding
-
-    cfg = getattr(fm, "config", {}) or {}
-    for key in ("codec", "encoder", "coding"):
-        if isinstance(cfg.get(key), dict):
-            return coding.NetworkCodec.from_config(cfg[key])
-    raise EvaluateError("the model has no codec and its config names none ('codec'/'encoder')")
-
-
-def recipe_config(fm: Any) -> dict[str, Any]:
-    """The training settings of a model: ``name`` (recipe), ``hidden``, ``seed``, ``bias``,
-    ``joint_target``, ``touch_loss`` (from ``model.json``'s ``recipe`` section; defaults of the thesis) and
-    ``touch_target`` (its ``dataset`` section; None: the dataset's own)."""
-    cfg = getattr(fm, "config", {}) or {}
-    rec = cfg.get("recipe")
-    src = rec if isinstance(rec, dict) else cfg
-    name = rec.get("name") if isinstance(rec, dict) else rec
-    return {
-        "name": name if isinstance(name, str) else "thesis",
-        "hidden": src.get("hidden", 50),
-        "seed": int(src.get("seed", 1)),
-        "bias": src.get("bias", "input"),
-        "joint_target": src.get(
-            "joint_target", getattr(getattr(fm, "codec", None), "joint_target", "sigmoid")
-        ),
-        "touch_loss": src.get("touch_loss", "mse"),
-        "touch_target": (cfg.get("dataset") or {}).get("touch_target")
-        if isinstance(cfg.get("dataset"), dict)
-        else None,
-    }
-
-
 def _history(fm: Any) -> pd.DataFrame | None:
-    hist = getattr(fm, "history", None)
-    if isinstance(hist, pd.DataFrame) and {"epoch", "train_mse"} <= set(hist.columns) and len(hist):
+    hist = fm.history
+    if {"epoch", "train_mse"} <= set(hist.columns) and len(hist):
         return hist
     return None
 
@@ -171,12 +138,6 @@ class _Data:
         self.split = np.asarray(p.split).astype(str)
         self.trajectory = np.asarray(p.trajectory)
         self.time = np.asarray(p.time, dtype=np.float64)
-        n = len(self.q)
-        for name in ("action", "q_next", "touch", "touch_now", "split", "trajectory", "time"):
-            if len(getattr(self, name)) != n:
-                raise EvaluateError(
-                    f"{path}: learning pairs field {name} has {len(getattr(self, name))} rows, expected {n}"
-                )
         self.train = np.flatnonzero(self.split == "train")
         self.test = np.flatnonzero(self.split == "test")
         if self.test.size == 0:
@@ -184,11 +145,37 @@ class _Data:
                 f"{path}: the dataset has no test records (column 'split' == 'test'); expected some"
             )
         if self.train.size == 0:
-            raise EvaluateError(f"{path}: the dataset has no training records (column 'split' == 'train')")
+            raise EvaluateError(
+                f"{path}: the dataset has no training records (column 'split' == 'train'); expected some"
+            )
 
 
 def _predict(fm: Any, q: np.ndarray, action: np.ndarray, decoder: str) -> Any:
-    return fm.predict(q[:, :7], q[:, 7:], action[:, :7], action[:, 7:], decoder=decoder)
+    """``fm.predict`` of (N, 14) angles and actions (deg), split into the two arms."""
+    n = len(body.ARM_JOINT_KINDS)
+    return fm.predict(q[:, :n], q[:, n:], action[:, :n], action[:, n:], decoder=decoder)
+
+
+def _model_predictions(fm: Any, data: _Data) -> tuple[Any, Any, Any]:
+    """A model's predictions of the test pairs (``"thesis"`` and ``"lsq"`` decoders) and of the training
+    pairs (``"thesis"``: their touch picks the threshold)."""
+    te, tr = data.test, data.train
+    return (
+        _predict(fm, data.q[te], data.action[te], "thesis"),
+        _predict(fm, data.q[te], data.action[te], "lsq"),
+        _predict(fm, data.q[tr], data.action[tr], "thesis"),
+    )
+
+
+def _predicted(p_test: Any, p_lsq: Any, p_train: Any) -> bl.Predicted:
+    """The predictions of :func:`_model_predictions` as one :class:`bl.Predicted`."""
+    return bl.Predicted(
+        q_next=np.asarray(p_test.q_next, dtype=np.float64),
+        touch=np.asarray(p_test.touch, dtype=np.float64),
+        raw=np.asarray(p_test.raw, dtype=np.float64),
+        train_touch=np.asarray(p_train.touch, dtype=np.float64),
+        q_next_lsq=np.asarray(p_lsq.q_next, dtype=np.float64),
+    )
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -207,8 +194,9 @@ def score(
     raw = pred.raw
     if raw is None and pred.q_next is not None and codec is not None:
         raw = codec.encode_targets(pred.q_next, np.clip(pred.touch, 0.0, 1.0))
-    n_joint = codec.n_joint_out if codec is not None else 280
     if raw is not None and y_test is not None:
+        # the output code is the joint codes, then the 42 touch outputs
+        n_joint = codec.n_joint_out if codec is not None else raw.shape[1] - body.N_REGIONS
         out["test_mse"] = mt.output_mse(raw, y_test, n_joint)
     else:
         out["test_mse"] = {"all": None, "joints": None, "touch": mt.mse(pred.touch, data.touch[te])}
@@ -281,37 +269,19 @@ def _summary(entry: Mapping[str, Any]) -> dict[str, Any]:
 
 def _touch_run_middles(touching: np.ndarray, trajectory: np.ndarray) -> list[int]:
     """Index of the middle record of each run of touching records (runs do not cross trajectories)."""
-    mids = []
-    i, n = 0, len(touching)
-    while i < n:
-        if not touching[i]:
-            i += 1
-            continue
-        j = i
-        while j + 1 < n and touching[j + 1] and trajectory[j + 1] == trajectory[i]:
-            j += 1
-        mids.append((i + j) // 2)
-        i = j + 1
-    return mids
+    return [
+        lo + (start + stop - 1) // 2
+        for lo, hi in mt.trajectory_blocks(trajectory)
+        for start, stop in mt.runs(touching[lo:hi])
+    ]
 
 
 def untrained_network(fm: Any) -> Any:
-    """The network of ``fm``'s recipe and seed before any training update.
-
-    ``model.untrained(fm)`` where the model stage offers it; otherwise the weights are drawn again as the
-    recipes draw them: ``thesis`` and ``thesis-online`` U(-1, 1) with ``np.random.RandomState(seed)``
-    (``model.Network.uniform``), ``fast`` Glorot-uniform with ``np.random.default_rng(seed)`` in float32
-    (``model.Network.glorot``), on the trained network's layer sizes and bias mode.
-    """
+    """The network of ``fm``'s recipe and seed before any training update (thesis Fig. 5.1a):
+    :func:`bodyschema.model.untrained`."""
     from bodyschema import model
 
-    if hasattr(model, "untrained"):
-        return model.untrained(fm)
-    rc = recipe_config(fm)
-    sizes = fm.network.sizes
-    if rc["name"] == "fast":
-        return model.Network.glorot(sizes, rc["bias"], np.random.default_rng(rc["seed"]), dtype=np.float32)
-    return model.Network.uniform(sizes, rc["bias"], np.random.RandomState(rc["seed"]))
+    return model.untrained(fm)
 
 
 def _untrained_outputs(fm: Any, x: np.ndarray) -> tuple[np.ndarray | None, str | None]:
@@ -319,7 +289,7 @@ def _untrained_outputs(fm: Any, x: np.ndarray) -> tuple[np.ndarray | None, str |
     try:
         net = untrained_network(fm)
         return np.asarray(net.forward(np.asarray(x, dtype=net.dtype)), dtype=np.float64), None
-    except Exception as exc:  # a missing capability of another stage must not stop the evaluation
+    except BodyschemaError as exc:  # e.g. a network that does not fit its recorded recipe
         return None, f"untrained network failed: {type(exc).__name__}: {exc}"
 
 
@@ -350,8 +320,10 @@ def evaluate(
     figures say "variants not trained". ``others``: name -> model directory of further models scored
     beside the main one (e.g. the ``fast`` recipe). ``baselines``: score the no-touch, k-NN,
     scikit-learn MLP and simulator-oracle baselines. ``render``: render touching test postures with the
-    simulator. Anything that another stage cannot provide (simulator, untrained network) is recorded as
-    unavailable with the reason, never raised.
+    simulator. What another stage cannot provide (the simulator or its renderer, a variant or further
+    model that cannot be loaded or trained, a figure that cannot be drawn) is recorded as unavailable with
+    its reason (exception type and message) instead of stopping the evaluation; errors of the main model
+    and dataset are raised as :class:`EvaluateError`.
     """
     from bodyschema import dataset
 
@@ -398,9 +370,7 @@ def evaluate(
             df = dataset.load(dataset_path)
         except BodyschemaError as exc:
             raise EvaluateError(f"cannot load the dataset at {dataset_path}: {exc}") from exc
-        trained_on = (getattr(fm, "config", {}) or {}).get("dataset") or {}
-        touch_target = trained_on.get("touch_target") if isinstance(trained_on, dict) else None
-        return fm, _Data(df, str(dataset_path), touch_target), _codec(fm)
+        return fm, _Data(df, str(dataset_path), recipe_config(fm)["touch_target"]), fm.codec
 
     try:
         fm, data, codec = step("load", _load)
@@ -408,47 +378,30 @@ def evaluate(
 
         # -- predict
         def _pred() -> tuple[Any, Any, Any, np.ndarray]:
-            p_thesis = _predict(fm, data.q[te], data.action[te], "thesis")
-            p_lsq = _predict(fm, data.q[te], data.action[te], "lsq")
-            p_train = _predict(fm, data.q[tr], data.action[tr], "thesis")
             y_test = codec.encode_targets(data.q_next[te], data.touch[te])
-            return p_thesis, p_lsq, p_train, y_test
+            return (*_model_predictions(fm, data), y_test)
 
         p_test, p_lsq, p_train, y_test = step("predict", _pred)
         touch_test = np.asarray(p_test.touch, dtype=np.float64)
         touch_train = np.asarray(p_train.touch, dtype=np.float64)
 
         # -- metrics of the main model
-        def _metrics() -> dict[str, Any]:
-            main = score(
-                bl.Predicted(
-                    q_next=np.asarray(p_test.q_next, dtype=np.float64),
-                    touch=touch_test,
-                    raw=np.asarray(p_test.raw, dtype=np.float64),
-                    train_touch=touch_train,
-                    q_next_lsq=np.asarray(p_lsq.q_next, dtype=np.float64),
-                ),
-                data,
-                codec,
-                y_test,
-            )
+        def _metrics() -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
+            main = score(_predicted(p_test, p_lsq, p_train), data, codec, y_test)
             y_train = codec.encode_targets(data.q_next[tr], data.touch[tr])
             main["train_mse"] = mt.output_mse(
                 np.asarray(p_train.raw, dtype=np.float64), y_train, codec.n_joint_out
             )
-            # zero action at touching test postures (Fig. 5.5, measured)
-            touching = np.flatnonzero(data.touch_now[te].max(axis=1) > 0.5)
-            if touching.size:
-                idx = te[touching]
+            # zero action at touching test postures (Fig. 5.5, measured): pair indices, predicted touch
+            idx = te[data.touch_now[te].max(axis=1) > 0.5]
+            zero_touch = np.zeros((0, body.N_REGIONS))
+            if idx.size:
                 pz = _predict(fm, data.q[idx], np.zeros_like(data.action[idx]), "thesis")
-                main["zero_action"] = mt.zero_action_metrics(np.asarray(pz.touch), data.touch_now[idx])
-                main["_zero_idx"] = idx
-                main["_zero_touch"] = np.asarray(pz.touch, dtype=np.float64)
-            else:
-                main["zero_action"] = mt.zero_action_metrics(np.zeros((0, 42)), np.zeros((0, 42)))
-            return main
+                zero_touch = np.asarray(pz.touch, dtype=np.float64)
+            main["zero_action"] = mt.zero_action_metrics(zero_touch, data.touch_now[idx])
+            return main, idx, zero_touch
 
-        main = step("metrics", _metrics)
+        main, zero_idx, zero_touch = step("metrics", _metrics)
 
         # -- the untrained network for Figs. 5.1 / 5.2
         ex_candidates = _touch_run_middles(data.touch[te].max(axis=1) > 0.5, data.trajectory[te])
@@ -471,7 +424,7 @@ def evaluate(
                         vm = _load_model(given[name])
                         histories[name] = _history(vm)
                         variant_info[name] = {"source": "given", "path": str(given[name])}
-                    except Exception as exc:
+                    except EvaluateError as exc:
                         histories[name] = None
                         variant_info[name] = {
                             "source": "given",
@@ -506,27 +459,14 @@ def evaluate(
             for name, path in (others or {}).items():
                 try:
                     om = _load_model(path)
-                    oc = _codec(om)
-                    pt = _predict(om, data.q[te], data.action[te], "thesis")
-                    pl = _predict(om, data.q[te], data.action[te], "lsq")
-                    ptr = _predict(om, data.q[tr], data.action[tr], "thesis")
-                    entry = score(
-                        bl.Predicted(
-                            np.asarray(pt.q_next),
-                            np.asarray(pt.touch, dtype=np.float64),
-                            np.asarray(pt.raw, dtype=np.float64),
-                            np.asarray(ptr.touch, dtype=np.float64),
-                            np.asarray(pl.q_next),
-                        ),
-                        data,
-                        oc,
-                        oc.encode_targets(data.q_next[te], data.touch[te]),
-                    )
-                    entry["path"] = str(path)
-                    entry["recipe"] = recipe_config(om)["name"]
-                    other_scores[name] = entry
-                except Exception as exc:
+                    y_other = om.codec.encode_targets(data.q_next[te], data.touch[te])
+                    entry = score(_predicted(*_model_predictions(om, data)), data, om.codec, y_other)
+                except BodyschemaError as exc:  # a model that cannot be loaded or does not fit the data
                     other_scores[name] = _unavailable(f"{type(exc).__name__}: {exc}")
+                    continue
+                entry["path"] = str(path)
+                entry["recipe"] = recipe_config(om)["name"]
+                other_scores[name] = entry
 
         step("others", _others)
 
@@ -543,7 +483,19 @@ def evaluate(
             "figures",
             lambda: figs.update(
                 _figures(
-                    out, fm, data, codec, main, p_test, p_lsq, touch_train, ex, before, histories, unavailable
+                    out,
+                    fm,
+                    data,
+                    codec,
+                    (zero_idx, zero_touch),
+                    p_test,
+                    p_lsq,
+                    touch_train,
+                    y_test,
+                    ex,
+                    before,
+                    histories,
+                    unavailable,
                 )
             ),
         )
@@ -558,8 +510,6 @@ def evaluate(
 
         # -- assemble
         rc = recipe_config(fm)
-        zero_idx = main.pop("_zero_idx", None)
-        main.pop("_zero_touch", None)
         metrics: dict[str, Any] = {
             "format": METRICS_FORMAT,
             "version": METRICS_VERSION,
@@ -601,7 +551,7 @@ def evaluate(
                 threshold=main["touch_best_threshold_from_train"] or 0.5,
             ),
             "zero_action": main["zero_action"],
-            "zero_action_postures": int(0 if zero_idx is None else len(zero_idx)),
+            "zero_action_postures": len(zero_idx),
             "baselines": {k: _summary(v) for k, v in base_scores.items()},
             "others": {
                 k: {**_summary(v), "recipe": v.get("recipe"), "path": v.get("path")}
@@ -677,7 +627,7 @@ def _train_variant(
     t0 = time.perf_counter()
     try:
         model.train(dataset_path, path, **kw)
-    except Exception as exc:  # a variant that cannot be trained leaves its panel empty
+    except BodyschemaError as exc:  # a variant that cannot be trained leaves its panel empty
         return {
             "source": "trained",
             "trained": False,
@@ -748,20 +698,25 @@ def _figures(
     fm: Any,
     data: _Data,
     codec: Any,
-    main: dict[str, Any],
+    zero_action: tuple[np.ndarray, np.ndarray],
     p_test: Any,
     p_lsq: Any,
     touch_train: np.ndarray,
+    y_test: np.ndarray,
     ex: int,
     before: np.ndarray | None,
     histories: Mapping[str, pd.DataFrame | None],
     unavailable: dict[str, str],
 ) -> dict[str, str | None]:
+    """Draw every figure of :data:`FIGURES` into ``out``; ``y_test`` (N_test, 322) are the encoded
+    targets, ``ex`` the example test pair of Figs. 5.1/5.2, ``zero_action`` (pair indices, touch predicted
+    with action = 0) those of Fig. 5.5. A figure that fails is None, its reason kept
+    in ``unavailable``."""
     te, tr = data.test, data.train
     figs: dict[str, str | None] = {}
     raw = np.asarray(p_test.raw, dtype=np.float64)
     nj = codec.joint_out.n
-    y_test_row = codec.encode_targets(data.q_next[te][ex : ex + 1], data.touch[te][ex : ex + 1])[0]
+    y_test_row = y_test[ex]
     main_hist = _history(fm)
     rc = recipe_config(fm)
     main_target, main_bias = rc["joint_target"], rc["bias"]
@@ -811,9 +766,7 @@ def _figures(
         "fig4_6",
         lambda: fg.fig_joint_population(
             raw[r46, j0 * nj : (j0 + 1) * nj],
-            codec.encode_targets(data.q_next[te][r46 : r46 + 1], data.touch[te][r46 : r46 + 1])[
-                0, j0 * nj : (j0 + 1) * nj
-            ],
+            y_test[r46, j0 * nj : (j0 + 1) * nj],
             codec.joint_out.centres[j0],
             fname("fig4_6"),
             joint=body.JOINT_NAMES[j0],
@@ -899,12 +852,12 @@ def _figures(
 
     # Fig. 5.5: zero action at a touching posture
     def _f55() -> None:
-        zi = main.get("_zero_idx")
-        if zi is None or len(zi) == 0:
+        zi, zt = zero_action
+        if len(zi) == 0:
             raise EvaluateError("no touching test posture")
-        zt = main["_zero_touch"]
         actual = data.touch_now[zi]
-        pref = np.flatnonzero(actual[:, 0:5].max(axis=1) * actual[:, 31:42].max(axis=1) > 0.5)
+        both = actual[:, _LEFT_FINGERTIPS].max(axis=1) * actual[:, _RIGHT_FOREARM].max(axis=1)
+        pref = np.flatnonzero(both > 0.5)
         cand = pref if pref.size else np.arange(len(zi))
         k = int(cand[len(cand) // 2])
         fg.fig_touch_outputs(
@@ -976,8 +929,10 @@ def load_metrics(path: str | os.PathLike[str]) -> dict[str, Any]:
     p = Path(path)
     try:
         obj = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise EvaluateError(f"{p}: cannot read metrics JSON: {exc}") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise EvaluateError(
+            f"{p}: cannot read metrics JSON ({exc}); expected a metrics.json from evaluate"
+        ) from exc
     if not isinstance(obj, dict) or obj.get("format") != METRICS_FORMAT:
         raise EvaluateError(f"{p}: not a bodyschema metrics file (expected format {METRICS_FORMAT!r})")
     return obj

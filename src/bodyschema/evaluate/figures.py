@@ -9,6 +9,7 @@ Activations are unitless in [0, 1]; angles are in degrees; times in seconds.
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -22,22 +23,27 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, FancyBboxPatch, Rectangle
 from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
+from bodyschema import body
 from bodyschema._io import atomic_path
 
 DPI = 110
+#: x positions of the touch neurons: region numbers 1..42 (Table B.1).
+REGION_X = np.arange(1, body.N_REGIONS + 1)
+#: Schematic fingertip centres (index, middle, ring, little) of the skin map, in its 10 x 15 box.
+_FINGER_X = (3.1, 4.4, 5.6, 6.9)
+_FINGER_Y = (13.8, 14.2, 13.8, 13.0)
 TARGET_COLOUR = "tab:red"
 OUTPUT_COLOUR = "tab:blue"
 PREDICTED_COLOUR = "tab:green"
 UNTRAINED_COLOUR = "tab:gray"
 
-#: The six groups of the 42 touch neurons (first region number, last region number, label).
-REGION_GROUPS: tuple[tuple[int, int, str], ...] = (
-    (1, 5, "left fingertips"),
-    (6, 10, "left palm"),
-    (11, 21, "left forearm"),
-    (22, 26, "right fingertips"),
-    (27, 31, "right palm"),
-    (32, 42, "right forearm"),
+#: The six groups of the 42 touch neurons (first region number, last region number, label), from
+#: Table B.1 (:data:`bodyschema.body.REGIONS`): (1, 5, "left fingertips"), (6, 10, "left palm"),
+#: (11, 21, "left forearm"), then the same for the right arm (22..42).
+REGION_GROUPS: tuple[tuple[int, int, str], ...] = tuple(
+    (group[0].number, group[-1].number, f"{arm} {kind}{'s' if kind == 'fingertip' else ''}")
+    for (arm, kind), members in itertools.groupby(body.REGIONS, key=lambda r: (r.arm, r.kind))
+    for group in [list(members)]
 )
 
 
@@ -69,8 +75,8 @@ def _region_axis(ax, *, label: str = "touch neuron (region number, Table B.1)") 
         ax.text(
             (a + b) / 2, 1.01, name, ha="center", va="bottom", fontsize=8, transform=ax.get_xaxis_transform()
         )
-    ax.set_xlim(0.4, 42.6)
-    ax.set_xticks(range(1, 43))
+    ax.set_xlim(0.4, body.N_REGIONS + 0.6)
+    ax.set_xticks(REGION_X)
     ax.tick_params(axis="x", labelsize=7)
     ax.set_xlabel(label)
 
@@ -136,8 +142,8 @@ def fig_joint_population(
     decoded_deg: Mapping[str, float],
     title: str,
 ) -> Path:
-    """Thesis Fig. 4.6: a joint's 20 output activations (blue) vs its sigmoid-encoded target (red),
-    on the neurons' centres (deg); the true and decoded angles marked as vertical lines."""
+    """Thesis Fig. 4.6: a joint's 20 output activations (blue) vs its encoded target (red; sigmoidal in
+    the thesis), on the neurons' centres (deg); the true and decoded angles marked as vertical lines."""
     fig, axes = _new(8.0, 4.4)
     ax = axes[0][0]
     ax.plot(centres_deg, target, "o", color=TARGET_COLOUR, label="target (encoded)", ms=7)
@@ -151,7 +157,7 @@ def fig_joint_population(
     ax.set_xlabel(f"{joint}: neuron centre (deg)")
     ax.set_ylabel("activation")
     ax.set_ylim(-0.05, 1.05)
-    top = ax.secondary_xaxis("top", functions=(_centre_to_index(centres_deg), _index_to_centre(centres_deg)))
+    top = ax.secondary_xaxis("top", functions=_centre_index_maps(centres_deg))
     top.set_xlabel("output neuron index (0-based)")
     top.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
@@ -160,14 +166,10 @@ def fig_joint_population(
     return _save(fig, path)
 
 
-def _centre_to_index(centres: np.ndarray):
+def _centre_index_maps(centres: np.ndarray):
+    """(centre deg -> neuron index, neuron index -> centre deg) of evenly spaced centres (eq. 4.4)."""
     lo, step = float(centres[0]), float(centres[1] - centres[0]) if len(centres) > 1 else 1.0
-    return lambda x: (np.asarray(x) - lo) / step
-
-
-def _index_to_centre(centres: np.ndarray):
-    lo, step = float(centres[0]), float(centres[1] - centres[0]) if len(centres) > 1 else 1.0
-    return lambda i: lo + np.asarray(i) * step
+    return (lambda x: (np.asarray(x) - lo) / step), (lambda i: lo + np.asarray(i) * step)
 
 
 def fig_before_after_population(
@@ -215,7 +217,7 @@ def fig_touch_outputs(
     """Thesis Figs. 5.2 / 5.5: the 42 touch outputs (blue) vs their binary targets (red), one panel per
     network state."""
     fig, axes = _new(12.0, 3.4 * len(panels) + 0.4, nrows=len(panels), sharex=True)
-    x = np.arange(1, 43)
+    x = REGION_X
     for ax, (name, out) in zip(axes[:, 0], panels, strict=True):
         _region_axis(ax)
         ax.set_ylabel("activation")
@@ -242,7 +244,7 @@ def fig_mean_touch(
     """Thesis Fig. 5.3: average activation of each touch region, dataset (red) vs predicted (green)."""
     fig, axes = _new(12.0, 4.0)
     ax = axes[0][0]
-    x = np.arange(1, 43)
+    x = REGION_X
     ax.bar(x - 0.2, actual_mean, width=0.4, color=TARGET_COLOUR, label="dataset (actual)")
     ax.bar(x + 0.2, predicted_mean, width=0.4, color=PREDICTED_COLOUR, label="predicted")
     _region_axis(ax)
@@ -312,10 +314,8 @@ def _arm_layout(arm: str) -> list[tuple[int, str, tuple[float, ...]]]:
     for i in range(2):
         cells.append((first + 8 + i, "rect", (mx(2.5 + i * 2.5, 2.5), 7.6, 2.5, 1.7)))
     # fingertips: index, middle, ring, little above the palm; thumb at the side
-    xs = (3.1, 4.4, 5.6, 6.9)
-    ys = (13.8, 14.2, 13.8, 13.0)
-    for i in range(4):
-        cells.append((first + i, "circle", (mx(xs[i]), ys[i], 0.55)))
+    for i, (x, y) in enumerate(zip(_FINGER_X, _FINGER_Y, strict=True)):
+        cells.append((first + i, "circle", (mx(x), y, 0.55)))
     cells.append((first + 4, "circle", (mx(1.2), 10.2, 0.55)))
     return cells
 
@@ -325,7 +325,7 @@ def _draw_arm(ax, arm: str, rates: np.ndarray, cmap, norm) -> None:
     # outline: forearm, palm, fingers
     ax.add_patch(FancyBboxPatch((2.4, -0.1), 5.2, 7.4, boxstyle="round,pad=0.1", fc="0.96", ec="0.5"))
     ax.add_patch(FancyBboxPatch((2.4, 7.5), 5.2, 3.6, boxstyle="round,pad=0.15", fc="0.96", ec="0.5"))
-    for x, y in zip((3.1, 4.4, 5.6, 6.9), (13.8, 14.2, 13.8, 13.0), strict=True):
+    for x, y in zip(_FINGER_X, _FINGER_Y, strict=True):
         xx = 10.0 - x if mirror else x
         ax.add_patch(
             FancyBboxPatch((xx - 0.45, 11.3), 0.9, y - 11.3, boxstyle="round,pad=0.05", fc="0.96", ec="0.5")

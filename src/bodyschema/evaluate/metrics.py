@@ -271,11 +271,20 @@ def touch_metrics(
 # anticipation of touch (thesis Fig. 5.4, measured)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) index pairs of the runs of True in a 1-D boolean array (stop exclusive)."""
     m = np.r_[False, np.asarray(mask, dtype=bool), False]
     d = np.diff(m.astype(np.int8))
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
+
+
+def trajectory_blocks(trajectory: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the contiguous blocks of equal trajectory id, in record order."""
+    traj = np.asarray(trajectory)
+    if traj.size == 0:
+        return []
+    change = (np.flatnonzero(traj[1:] != traj[:-1]) + 1).tolist()
+    return list(zip([0, *change], [*change, traj.size], strict=True))
 
 
 def touch_onset_leads(
@@ -316,16 +325,10 @@ def touch_onset_leads(
         )
     leads: list[float] = []
     never = 0
-    # contiguous blocks of one trajectory, in record order
-    if traj.size:
-        change = np.flatnonzero(traj[1:] != traj[:-1]) + 1
-        bounds = zip(np.r_[0, change], np.r_[change, traj.size], strict=True)
-    else:
-        bounds = iter(())
-    for lo, hi in bounds:
+    for lo, hi in trajectory_blocks(traj):
         a_seg, p_seg, t_seg = a_any[lo:hi], p_any[lo:hi], t[lo:hi]
         prev_end = 0  # first record after the previous actual touch run
-        for start, stop in _runs(a_seg):
+        for start, stop in runs(a_seg):
             if start == 0:  # touching from the first record: no onset observed
                 prev_end = stop
                 continue

@@ -41,6 +41,7 @@ __all__ = [
     "Prediction",
     "learning_arrays",
     "load",
+    "recipe_config",
     "train",
     "untrained",
 ]
@@ -61,6 +62,24 @@ def _json_safe(obj: Any) -> Any:
     return str(obj)
 
 
+def recipe_config(fm: ForwardModel) -> dict[str, Any]:
+    """The training settings of a model: ``name`` (recipe), ``hidden``, ``seed``, ``bias``,
+    ``joint_target``, ``touch_loss`` (from ``model.json``'s ``recipe`` section; defaults of the thesis) and
+    ``touch_target`` (its ``dataset`` section; None: the dataset's own)."""
+    cfg = fm.config or {}
+    rec = cfg.get("recipe") if isinstance(cfg.get("recipe"), dict) else {}
+    trained_on = cfg.get("dataset") if isinstance(cfg.get("dataset"), dict) else {}
+    return {
+        "name": rec.get("name", "thesis"),
+        "hidden": rec.get("hidden", 50),
+        "seed": int(rec.get("seed", 1)),
+        "bias": rec.get("bias", "input"),
+        "joint_target": rec.get("joint_target", fm.codec.joint_target),
+        "touch_loss": rec.get("touch_loss", "mse"),
+        "touch_target": trained_on.get("touch_target"),
+    }
+
+
 def untrained(fm: ForwardModel) -> Network:
     """The network of ``fm``'s recipe and seed as drawn before any training (thesis Fig. 5.1a).
 
@@ -68,12 +87,12 @@ def untrained(fm: ForwardModel) -> Network:
     Glorot-uniform from ``np.random.default_rng(seed)`` (float32), before its ridge warm start (which
     already fits the output layer to the data). Layer sizes and bias units as in ``fm``.
     """
-    rc = fm.config.get("recipe", {}) if isinstance(fm.config.get("recipe"), dict) else {}
-    name, seed = rc.get("name", "thesis"), int(rc.get("seed", 1))
-    bias = rc.get("bias", "input")
-    if name == "fast":
-        return Network.glorot(fm.network.sizes, bias, np.random.default_rng(seed), dtype=np.float32)
-    return Network.uniform(fm.network.sizes, bias, np.random.RandomState(seed))
+    rc = recipe_config(fm)
+    if rc["name"] == "fast":
+        return Network.glorot(
+            fm.network.sizes, rc["bias"], np.random.default_rng(rc["seed"]), dtype=np.float32
+        )
+    return Network.uniform(fm.network.sizes, rc["bias"], np.random.RandomState(rc["seed"]))
 
 
 def train(
@@ -142,8 +161,7 @@ def train(
     }
     if recipe == "fast":
         fit_kw["touch_loss"] = touch_loss
-    callback = kw.pop("callback", None)
-    fit = FITTERS[recipe](enc, **fit_kw, callback=callback, **kw)
+    fit = FITTERS[recipe](enc, **fit_kw, **kw)
     train_s = time.perf_counter() - t0 - encode_s
     fm = ForwardModel(fit.network, codec, history=fit.history)
     raw_test = fm.forward(enc.X_test)

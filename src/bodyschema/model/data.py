@@ -19,7 +19,6 @@ import pandas as pd
 from bodyschema import body
 from bodyschema import dataset as ds
 from bodyschema.coding import CodingError, NetworkCodec
-from bodyschema.errors import BodyschemaError
 from bodyschema.model.network import ModelError
 
 
@@ -43,18 +42,14 @@ class Encoded:
 
 
 def read_dataset(dataset: str | os.PathLike[str] | pd.DataFrame) -> tuple[pd.DataFrame, str]:
-    """The dataset as a DataFrame and a description of where it came from."""
+    """The dataset as a DataFrame and a description of where it came from; a file that is not a dataset
+    raises :class:`bodyschema.dataset.DatasetError` (naming the file)."""
     if isinstance(dataset, pd.DataFrame):
         return dataset, "DataFrame"
     path = Path(dataset)
     if not path.exists():
         raise ModelError(f"dataset {path} does not exist; expected a Parquet dataset or a DataFrame")
-    try:
-        return ds.load(path), str(path)
-    except BodyschemaError:
-        raise
-    except Exception as exc:
-        raise ModelError(f"cannot read dataset {path}: {exc}") from exc
+    return ds.load(path), str(path)
 
 
 def _fingerprint(pairs: Any) -> str:
@@ -99,7 +94,7 @@ def encode_dataset(
         clipped["q_next"] = codec.joint_out.clipped
     except CodingError as exc:
         raise ModelError(f"dataset {source}: {exc}") from exc
-    attrs = df.attrs.get("bodyschema", {}) if isinstance(df.attrs, dict) else {}
+    attrs = df.attrs.get(ds.METADATA_KEY, {})
     return Encoded(
         X_train=X[train],
         Y_train=Y[train],

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bodyschema import body
 from bodyschema.coding import DECODERS, CodingError, NetworkCodec
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
 
@@ -87,9 +88,10 @@ class ForwardModel:
             la = la[None]
         if ra.ndim == 1:
             ra = ra[None]
-        if la.ndim != 2 or la.shape[1] != 7 or ra.shape != la.shape:
+        n = len(body.ARM_JOINT_KINDS)
+        if la.ndim != 2 or la.shape[1] != n or ra.shape != la.shape:
             raise ModelError(
-                f"{what}: expected left and right arrays of shape (N, 7) in deg; got {la.shape}, {ra.shape}"
+                f"{what}: expected left and right arrays of shape (N, {n}) in deg; got {la.shape}, {ra.shape}"
             )
         return np.concatenate([la, ra], axis=1)
 

@@ -42,8 +42,9 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from bodyschema import body
 from bodyschema.model.data import Encoded
-from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads, layer_biases
+from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
 
 RECIPES = ("thesis", "thesis-online", "fast")
 TOUCH_LOSSES = ("mse", "bce")
@@ -111,6 +112,28 @@ def _bar(epochs: int, recipe: str, progress: bool) -> Any:
     )
 
 
+Callback = Callable[[int, Network, dict[str, float]], None]
+
+
+def _log_epoch(
+    rows: list[dict[str, float]],
+    bar: Any,
+    callback: Callback | None,
+    net: Network,
+    t0: float,
+    **row: float,
+) -> dict[str, float]:
+    """Append one history row (``row`` plus ``wall_s``, s since ``t0``), call ``callback`` and advance
+    the progress bar, which shows every ``*_mse`` of the row."""
+    row["wall_s"] = time.perf_counter() - t0
+    rows.append(row)
+    if callback is not None:
+        callback(int(row["epoch"]), net, row)
+    bar.update(1)
+    bar.set_postfix({k[: -len("_mse")]: f"{v:.4f}" for k, v in row.items() if k.endswith("_mse")})
+    return row
+
+
 def _sizes(enc: Encoded, hidden: int | Sequence[int]) -> list[int]:
     hs = [int(hidden)] if np.isscalar(hidden) else [int(h) for h in hidden]
     if not hs or min(hs) < 1:
@@ -128,7 +151,7 @@ def fit_thesis(
     progress: bool = True,
     alpha: float = THESIS_ALPHA,
     momentum: float = 0.0,
-    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+    callback: Callback | None = None,
 ) -> Fit:
     """The thesis's full-batch gradient descent (module docstring), float64."""
     epochs = THESIS_EPOCHS if epochs is None else int(epochs)
@@ -160,17 +183,7 @@ def fit_thesis(
                 s *= momentum
                 s += alpha * g  # eqs. 3.5, 3.7 summed over the training set
                 w += s
-            row = {
-                "epoch": epoch,
-                "train_mse": train_mse,
-                "test_mse": test(net),
-                "wall_s": time.perf_counter() - t0,
-            }
-            rows.append(row)
-            if callback is not None:
-                callback(epoch, net, row)
-            bar.update(1)
-            bar.set_postfix(train=f"{train_mse:.4f}", test=f"{row['test_mse']:.4f}")
+            _log_epoch(rows, bar, callback, net, t0, epoch=epoch, train_mse=train_mse, test_mse=test(net))
     return Fit(
         net,
         pd.DataFrame(rows),
@@ -188,7 +201,7 @@ def fit_thesis_online(
     progress: bool = True,
     alpha: float = THESIS_ALPHA,
     shuffle: bool = True,
-    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+    callback: Callback | None = None,
 ) -> Fit:
     """Per-pair online updates (eqs. 3.4-3.7), float64; see the module docstring."""
     epochs = ONLINE_EPOCHS if epochs is None else int(epochs)
@@ -218,17 +231,7 @@ def fit_thesis_online(
                 for w, g in zip(net.weights, grads, strict=True):
                     g *= alpha
                     w += g
-            row = {
-                "epoch": epoch,
-                "train_mse": sq / Y.size,
-                "test_mse": test(net),
-                "wall_s": time.perf_counter() - t0,
-            }
-            rows.append(row)
-            if callback is not None:
-                callback(epoch, net, row)
-            bar.update(1)
-            bar.set_postfix(train=f"{row['train_mse']:.4f}", test=f"{row['test_mse']:.4f}")
+            _log_epoch(rows, bar, callback, net, t0, epoch=epoch, train_mse=sq / Y.size, test_mse=test(net))
     return Fit(
         net,
         pd.DataFrame(rows),
@@ -291,7 +294,7 @@ def fit_fast(
     layers: Sequence[int] | None = None,
     warm_start: str | None = FAST_DEFAULTS["warm_start"],
     ridge: float = FAST_DEFAULTS["ridge"],
-    callback: Callable[[int, Network, dict[str, float]], None] | None = None,
+    callback: Callback | None = None,
 ) -> Fit:
     """Minibatch Adam with early stopping, float32 numpy; see the module docstring."""
     if touch_loss not in TOUCH_LOSSES:
@@ -301,7 +304,6 @@ def fit_fast(
     if patience < 1 or max_epochs < 1 or not lr > 0:
         raise ModelError("fast recipe: expected patience, epochs >= 1 and lr > 0")
     sizes = _sizes(enc, hidden if layers is None else layers)
-    layer_biases(bias, len(sizes) - 1)
     f32 = np.float32
     t0 = time.perf_counter()  # wall_s includes the warm start
     rng = np.random.default_rng(seed)
@@ -329,7 +331,7 @@ def fit_fast(
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
     test = _Evaluator(enc.X_test, enc.Y_test, f32)
     n, n_out = len(Xf), sizes[-1]
-    n_joint = n_out - 42  # the touch outputs are the last 42
+    n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
     if batch_size is None:
         batch_size = min(128, max(8, n // 16))
     batch_size = int(batch_size)
@@ -395,19 +397,16 @@ def fit_fast(
                 uflat *= -a_t
                 theta += uflat
             val_mse = validate(net) if len(validate.X) else sq / Yf.size
-            row = {
-                "epoch": epoch,
-                "train_mse": sq / Yf.size,
-                "val_mse": val_mse,
-                "test_mse": test(net),
-                "wall_s": time.perf_counter() - t0,
-            }
-            rows.append(row)
-            if callback is not None:
-                callback(epoch, net, row)
-            bar.update(1)
-            bar.set_postfix(
-                train=f"{row['train_mse']:.4f}", val=f"{val_mse:.4f}", test=f"{row['test_mse']:.4f}"
+            _log_epoch(
+                rows,
+                bar,
+                callback,
+                net,
+                t0,
+                epoch=epoch,
+                train_mse=sq / Yf.size,
+                val_mse=val_mse,
+                test_mse=test(net),
             )
             if val_mse < best[0]:
                 best = (val_mse, epoch, net.copy())
