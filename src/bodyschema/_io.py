@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 
 def _umask() -> int:
@@ -55,3 +58,23 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     with atomic_open(path) as fh:
         json.dump(obj, fh, indent=2, sort_keys=False)
         fh.write("\n")
+
+
+def json_safe(obj: Any) -> Any:
+    """A copy of ``obj`` fit for strict JSON: mappings with ``str`` keys, lists for tuples and arrays,
+    Python scalars for numpy ones, ``None`` for NaN and infinities, ``str(obj)`` for anything else."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, str) or obj is None:
+        return obj
+    return str(obj)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import rankdata
 
+from bodyschema._io import json_safe
 from bodyschema.errors import BodyschemaError
 
 
@@ -399,16 +400,4 @@ def zero_action_metrics(scores: np.ndarray, actual: np.ndarray, threshold: float
 
 def sanitize(obj: Any) -> Any:
     """A copy of ``obj`` fit for JSON: numpy scalars/arrays to Python, non-finite floats to ``None``."""
-    if isinstance(obj, dict):
-        return {str(k): sanitize(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [sanitize(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return sanitize(obj.tolist())
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        return finite_or_none(obj)
-    return obj
+    return json_safe(obj)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from bodyschema._io import json_safe
 from bodyschema.coding import CodingError, NetworkCodec
 from bodyschema.model.data import Encoded, encode_dataset, learning_arrays
 from bodyschema.model.forward import ForwardModel, Prediction
@@ -48,18 +49,6 @@ __all__ = [
 
 #: Settings of the codec that ``train(**kw)`` passes to :class:`bodyschema.coding.NetworkCodec`.
 CODEC_SETTINGS = ("joint_neurons", "action_neurons", "action_range", "slope")
-
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float | int | str | bool) or obj is None:
-        return obj
-    return str(obj)
 
 
 def recipe_config(fm: ForwardModel) -> dict[str, Any]:
@@ -180,17 +169,17 @@ def train(
         "n_test": len(enc.X_test),
         "encode_s": encode_s,
         "train_s": train_s,
-        **{k: _json_safe(v) for k, v in fit.info.items()},
+        **{k: json_safe(v) for k, v in fit.info.items()},
     }
     config = {
         "recipe": {
             "name": recipe,
-            "hidden": _json_safe(hidden),
+            "hidden": json_safe(hidden),
             "seed": int(seed),
             "bias": bias,
             "joint_target": joint_target,
             "touch_loss": touch_loss,
-            "hyperparameters": _json_safe(fit.hyperparameters),
+            "hyperparameters": json_safe(fit.hyperparameters),
         },
         "dataset": {
             "fingerprint": enc.fingerprint,
@@ -199,9 +188,9 @@ def train(
             "n_train": len(enc.X_train),
             "n_test": len(enc.X_test),
             "clipped": enc.clipped,
-            "attrs": _json_safe(enc.attrs),
+            "attrs": json_safe(enc.attrs),
         },
-        "summary": _json_safe(summary),
+        "summary": json_safe(summary),
     }
     save(fm, out, config)
     return summary
