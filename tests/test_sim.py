@@ -23,6 +23,7 @@ from bodyschema.sim import (
 )
 from bodyschema.sim.model import get_model
 from bodyschema.sim.record import run_trajectory
+from bodyschema.sim.render import default_camera, touching_arm
 
 HOME = body.HOME_DEG[:7]
 
@@ -61,6 +62,36 @@ def test_index_flexion_curls_toward_the_palm(sm):
     assert tip1[0] < tip0[0] - 0.03
 
 
+def test_pointing_middle_finger_curls_back_under_the_hand():
+    # middle proximal 90, distal 180 (90 at each distal joint): cumulative link angles 90, 180, 270 deg
+    # in the finger's base plane, tip (0.0285 cos90 + 0.024 cos180 + 0.0168 cos270,
+    # 0.0285 sin90 + 0.024 sin180 + 0.0168 sin270) = (-0.024, 0.0117) m; H0 maps base (x, y) to DH (x, z)
+    pts = hand.finger_points("right", hand.POINTING_HAND_DEG)["middle"]
+    np.testing.assert_allclose(pts[-1], [0.0178 - 0.024, -0.00830233, -0.0118 + 0.0117], atol=1e-9)
+
+
+def test_pointing_hand_leaves_only_the_index_tip_in_front():
+    q = hand.POINTING_HAND_DEG
+    assert np.all(q >= 0) and q[1] >= 10  # within Table A.1 (thumb opposition from 10 deg)
+    assert np.all(q <= [60, 90, 90, 180, 90, 180, 90, 180, 270])
+    for arm in ("left", "right"):
+        pts = hand.finger_points(arm, q)
+        u = pts["index"][-1] - pts["index"][-2]
+        u /= np.linalg.norm(u)
+        tip = pts["index"][-1] + hand.FINGER_RADIUS * u
+        for f in ("middle", "ring", "little", "thumb"):
+            lead = np.max((pts[f] - tip) @ u) + hand.FINGER_RADIUS
+            assert lead < -0.06, (arm, f, lead)  # every other finger > 6 cm behind the index tip
+
+
+def test_hand_postures_point_the_touching_hand(sm):
+    hp = behaviour.hand_postures("left")
+    np.testing.assert_array_equal(hp["left"], hand.POINTING_HAND_DEG)
+    np.testing.assert_array_equal(hp["right"], hand.DEFAULT_HAND_DEG)
+    with pytest.raises(SimError, match="touching arm"):
+        behaviour.hand_postures("both")
+
+
 # ------------------------------------------------------------------------------------- skin/oracle
 
 
@@ -84,8 +115,11 @@ def test_neighbours_are_symmetric_and_local():
         neighbours(43)
 
 
-def _touch_posture(sm, target: int) -> tuple[np.ndarray, np.ndarray]:
-    """Left index fingertip pressed 2 mm into the centre of a right-arm region, by the IK."""
+def _touch_posture(sm, target: int, left_hand=hand.DEFAULT_HAND_DEG) -> tuple[np.ndarray, np.ndarray]:
+    """Left index fingertip pressed 2 mm into the centre of a right-arm region, by the IK; the left hand
+    in ``left_hand`` (deg), the right one open."""
+    sm.set_hand("left", left_hand)
+    sm.set_hand("right", hand.DEFAULT_HAND_DEG)
     rng = np.random.default_rng(3)
     site = skin.region_sites()[target]
     q_right = behaviour._present(sm, "right", "left", site, HOME, rng)
@@ -105,26 +139,38 @@ def _touch_posture(sm, target: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_touch_regions_on_a_constructed_touch(sm):
-    q_left, q_right = _touch_posture(sm, 28)  # right_palm_2
-    got = touch_regions(q_left, q_right)
+    q_left, q_right = _touch_posture(sm, 28)  # right_palm_2, both hands open
+    got = touch_regions(q_left, q_right, touching=None)
     assert 28 in got  # the target palm tile
     assert 1 in got  # and the touching index fingertip (left_index_tip)
     assert all(r <= 5 or r >= 22 for r in got)  # fingertips and right-hand regions only
     # moving the touching arm back home ends the touch
-    assert touch_regions(HOME, q_right) == set()
+    assert touch_regions(HOME, q_right, touching=None) == set()
 
 
 def test_touch_matrix_matches_touch_regions(sm):
-    q_left, q_right = _touch_posture(sm, 28)
+    q_left, q_right = _touch_posture(sm, 28, hand.POINTING_HAND_DEG)
     q = np.vstack([np.concatenate([HOME, HOME]), np.concatenate([q_left, q_right])])
-    m = touch_matrix(q)
+    m = touch_matrix(q)  # "auto": the left hand points, as it did in the IK
     assert m.shape == (2, 42) and m.dtype == np.uint8
     assert m[0].sum() == 0
+    assert m[1, 0] == 1 and m[1, 27] == 1  # left_index_tip on right_palm_2
     assert set(np.flatnonzero(m[1]) + 1) == touch_regions(q_left, q_right)
     with pytest.raises(SimError, match=r"\(N, 14\)"):
         touch_matrix(np.zeros((3, 7)))
     with pytest.raises(SimError, match="7 finite joint angles"):
         touch_regions(np.zeros(6), HOME)
+    with pytest.raises(SimError, match="touching must be"):
+        touch_regions(HOME, HOME, touching="both")
+
+
+def test_touching_arm_finds_the_toucher_and_the_pointing_index_touches(sm):
+    q_left, q_right = _touch_posture(sm, 28, hand.POINTING_HAND_DEG)
+    assert touching_arm(sm, q_left, q_right) == "left"
+    assert touching_arm(sm, q_right, q_left) == "right"  # the mirror posture: the right arm touches
+    got = touch_regions(q_left, q_right, touching="left")
+    assert {1, 28} <= got and got <= {1, 28} | neighbours(28)  # the index tip on the tile, no other finger
+    assert touch_regions(q_left, q_right, touching="auto") == got
 
 
 def test_skin_contact_values_are_plausible(sm):
@@ -222,6 +268,17 @@ def records():
     return [run_trajectory(i, 5, t) for i, t in enumerate(targets)]
 
 
+def test_the_touching_hand_points_and_the_dump_says_so(records):
+    for rec in records:
+        p = rec.plan
+        target_arm = "left" if p.touching_arm == "right" else "right"
+        pt = rec.arm_q[p.touching_arm][:, 7:]
+        op = rec.arm_q[target_arm][:, 7:]
+        np.testing.assert_array_equal(pt, np.tile(hand.POINTING_HAND_DEG, (len(pt), 1)))
+        np.testing.assert_array_equal(op, np.tile(hand.DEFAULT_HAND_DEG, (len(op), 1)))
+        np.testing.assert_array_equal(p.hand_deg[p.touching_arm], hand.POINTING_HAND_DEG)
+
+
 def test_trajectories_are_smooth_short_and_touch(sm, records):
     ok = 0
     for rec in records:
@@ -286,7 +343,13 @@ def test_dumps_read_back_with_the_yarp_reader(tiny_run):
         dt = np.diff(d.tx)
         assert dt.min() >= 0.010 - 1e-6 and dt.max() <= 0.030 * 2 + 1e-6  # trajectory joins add < 30 ms
         assert np.all(d.rx > d.tx) and np.all(d.rx - d.tx < 0.005)
-        np.testing.assert_allclose(d.values[:, 7:], np.tile(hand.DEFAULT_HAND_DEG, (len(d), 1)))
+        # each trajectory's lines hold its hand posture: pointing for the touching arm, else open
+        arm = "left" if folder == "joints_leftArm" else "right"
+        for e in man["trajectories"]:
+            rows = d.values[(d.tx >= e["start"]) & (d.tx < e["end"]), 7:]
+            want = man["hand_deg"]["touching" if e["touching_arm"] == arm else "target"]
+            assert len(rows) > 0
+            np.testing.assert_allclose(rows, np.tile(want, (len(rows), 1)))
         if port:
             assert d.info is not None and d.info.port == port
     s = yarp.read_skin_dump(out / "skin_events")
@@ -331,3 +394,23 @@ def test_render_writes_a_png(tmp_path, sm):
     img = mpimg.imread(path)
     assert img.shape[:2] == (120, 160)
     assert img[..., :3].std() > 0.01  # not a blank frame
+    # the light grey sky: the top-left corner (above the robot's shoulder) is light and grey
+    corner = img[:5, :5, :3].reshape(-1, 3)
+    assert corner.min() > 0.6 and np.ptp(corner, axis=1).max() < 0.05
+    with pytest.raises(SimError, match="touching must be"):
+        render(HOME, HOME, tmp_path / "x.png", touching="both")
+
+
+def test_default_camera_frames_the_contact(sm):
+    q_left, q_right = _touch_posture(sm, 28, hand.POINTING_HAND_DEG)
+    sm.set_arms(q_left, q_right)
+    cam = default_camera(sm, "left")
+    tip, _ = ik.fingertip(sm, "left")
+    assert np.linalg.norm(cam["lookat"] - tip) < 0.01  # at the contact, by the index tip
+    hands = np.linalg.norm(sm.data.xpos[sm.body_id["l_hand"]] - sm.data.xpos[sm.body_id["r_hand"]])
+    assert cam["distance"] == pytest.approx(np.clip(1.1 * hands + 0.14, 0.18, 0.6))
+    assert -60 <= cam["azimuth"] <= 60 and cam["elevation"] < 0  # from the front, above
+    # no contact (home): the hands' midpoint
+    sm.set_arms(HOME, HOME)
+    mid = (sm.data.xpos[sm.body_id["l_hand"]] + sm.data.xpos[sm.body_id["r_hand"]]) / 2
+    np.testing.assert_allclose(default_camera(sm)["lookat"], mid)

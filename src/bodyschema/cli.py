@@ -199,7 +199,8 @@ def run_demo(
                 report_dir,
                 variants=variant_dirs,
                 train_variants=variants,
-                others={"fast": models / "fast"},
+                # scored in the same table: decoded angles show what per-neuron MSE hides
+                others={"fast": models / "fast", **(variant_dirs or {})},
                 progress=progress,
             ),
         )

@@ -55,8 +55,6 @@ VARIANT_OPTIONS: dict[str, dict[str, str]] = {
 }
 #: Touching test postures rendered by the simulator.
 N_RENDERS = 3
-#: MuJoCo free camera of the renders (deg, m): from the front and above; ``sim.render`` aims it at the hands.
-RENDER_CAMERA = {"azimuth": 0.0, "elevation": -30.0, "distance": 0.5}
 #: Trajectories shown in Fig. 5.4 (the thesis shows 7).
 FIG54_TRAJECTORIES = 7
 #: Thesis Fig. 4.6's example target of the first DoF, deg.
@@ -908,7 +906,7 @@ def _renders(out: Path, data: _Data, unavailable: dict[str, str]) -> list[dict[s
         path = out / f"render_{i + 1}.png"
         regions = [body.REGION_NAMES[j] for j in np.flatnonzero(data.touch_now[te][m] > 0.5)]
         try:
-            sim.render(q[:7], q[7:], path, width=480, height=360, camera=dict(RENDER_CAMERA))
+            sim.render(q[:7], q[7:], path, width=480, height=360)
         except Exception as exc:  # no renderer: recorded, not raised
             unavailable["renders"] = f"sim.render failed: {type(exc).__name__}: {exc}"
             break

@@ -6,7 +6,7 @@ behaviour (:mod:`.behaviour`), the 42 skin regions of Table B.1 on the model's s
 :mod:`.hand`), recorded as YARP dumps in iCub_SIM's layout (:mod:`.record`).
 
 Public API: :func:`simulate`, :func:`touch_regions`, :func:`touch_matrix`, :func:`neighbours`,
-:func:`render`, :class:`SimError`.
+:func:`render`, :func:`touching_arm`, :class:`SimError`.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from bodyschema.sim import hand
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.model import DEFAULT_MODEL, get_model
 from bodyschema.sim.record import simulate
-from bodyschema.sim.render import render
+from bodyschema.sim.render import render, touching_arm
 from bodyschema.sim.skin import neighbours, skin_contacts, touched
 
-__all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions"]
+__all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions", "touching_arm"]
 
 
 def _arm(q: np.ndarray, what: str) -> np.ndarray:
@@ -35,23 +35,46 @@ def _arm(q: np.ndarray, what: str) -> np.ndarray:
     return a
 
 
-def touch_regions(left_q_deg: np.ndarray, right_q_deg: np.ndarray, *, model: str = DEFAULT_MODEL) -> set[int]:
-    """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg), default hands."""
+_TOUCHING = ("auto", "left", "right", None)
+
+
+def touch_regions(
+    left_q_deg: np.ndarray,
+    right_q_deg: np.ndarray,
+    *,
+    model: str = DEFAULT_MODEL,
+    touching: str | None = "auto",
+) -> set[int]:
+    """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg).
+
+    Hands: ``touching`` ``"left"``/``"right"``: that hand points (:data:`.hand.POINTING_HAND_DEG`, as the
+    simulated trajectories' touching hand does), the other is open; ``"auto"`` (default, the hands of
+    :func:`simulate`'s data): the arm that :func:`touching_arm` picks points; None: both hands open
+    (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands).
+    """
+    if touching not in _TOUCHING:
+        raise SimError(f"touching must be one of {_TOUCHING}, got {touching!r}")
     sm = get_model(model)
+    ql, qr = _arm(left_q_deg, "left_q_deg"), _arm(right_q_deg, "right_q_deg")
+    if touching == "auto":
+        touching = touching_arm(sm, ql, qr)
     for a in ("left", "right"):
-        sm.set_hand(a, hand.DEFAULT_HAND_DEG)
-    sm.set_arms(_arm(left_q_deg, "left_q_deg"), _arm(right_q_deg, "right_q_deg"))
+        sm.set_hand(a, hand.POINTING_HAND_DEG if a == touching else hand.DEFAULT_HAND_DEG)
+    sm.set_arms(ql, qr)
     sm.collide()
     return touched(skin_contacts(sm)) if sm.data.ncon else set()
 
 
-def touch_matrix(q_deg: np.ndarray, *, model: str = DEFAULT_MODEL) -> np.ndarray:
-    """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors."""
+def touch_matrix(
+    q_deg: np.ndarray, *, model: str = DEFAULT_MODEL, touching: str | None = "auto"
+) -> np.ndarray:
+    """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors;
+    ``touching``: the hand postures, as in :func:`touch_regions` (per row for ``"auto"``)."""
     q = np.asarray(q_deg, dtype=float)
     if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
         raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
-        for r in touch_regions(row[:7], row[7:], model=model):
+        for r in touch_regions(row[:7], row[7:], model=model, touching=touching):
             out[i, r - 1] = 1
     return out

@@ -2,7 +2,9 @@
 
 From home (``body.HOME_DEG``), the *target* arm presents a region (palm or forearm) in front of the
 robot, then the other, *touching*, arm brings its index fingertip onto it, the finger against the skin
-normal; the touch is held ~5 s, then both arms return home, the target arm starting 0.1-0.3 s after
+normal (the touching hand points with its index, :data:`.hand.POINTING_HAND_DEG`, for the whole
+trajectory; the target hand stays open, :data:`.hand.DEFAULT_HAND_DEG`: see :func:`hand_postures`);
+the touch is held ~5 s, then both arms return home, the target arm starting 0.1-0.3 s after
 the fingertip has left the skin.
 
 Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory` for the passes):
@@ -16,8 +18,9 @@ Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory`
 3. Approach: home -> reach posture directly if that path is free of contact until the touch, else via
    a posture ``STANDOFF`` in front of the target along its normal. The approach stops where any
    penetration first reaches ``TOUCH_DEPTH``. Accept only if the contacts there are all between
-   fingertips of the touching hand and the target arm's skin, the intended region or a neighbour
-   (:func:`.skin.neighbours`) is among them, and no penetration exceeds ``MAX_PLAN_DEPTH``; the paths
+   fingertips of the touching hand and the target arm's skin, the intended region (when aiming at it)
+   or, aiming at a neighbour, the region or a neighbour (:func:`.skin.neighbours`) is among them, and
+   no penetration exceeds ``MAX_PLAN_DEPTH``; the paths
    are checked at ``3 s / CHECK_DT`` points per move. Else retry with a new presentation.
 
 Motion: minimum-jerk joint trajectories ``q(t) = q0 + (q1 - q0) (10 s^3 - 15 s^4 + 6 s^5)``, s = t/T,
@@ -27,12 +30,12 @@ longer than ``MAX_TRAJECTORY`` s is rejected.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from bodyschema import body
-from bodyschema.sim import ik, skin
+from bodyschema.sim import hand, ik, skin
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.model import ARM_PREFIX, SimModel
 
@@ -53,6 +56,8 @@ MAX_TRAJECTORY = 19.8
 #: Attempts at a presentation + reach aimed at the target (3/4 as many over its neighbours, as many
 #: for an oblique touch, 1/4 for a touch anywhere on the target arm).
 ATTEMPTS = 20
+#: Attempts of the first pass, which aims at the target and must touch it.
+TARGET_ATTEMPTS = 40
 #: Largest angle (deg) between the finger and the inward normal in an oblique touch.
 OBLIQUE_ANGLE = 75.0
 #: Step (s) of the planning checks along the paths.
@@ -115,6 +120,7 @@ class Plan:
     touch_end: float
     attempts: int
     mode: str = "target"  # "target": region or neighbour; "any": other skin of the target arm; "none"
+    hand_deg: dict[str, np.ndarray] = field(default_factory=dict)  # arm -> its 9 hand joints (deg)
 
     def joints(self, arm: str, t: np.ndarray) -> np.ndarray:
         """Joint angles (deg) of ``arm`` at times ``t`` (s), shape (len(t), 7)."""
@@ -132,12 +138,31 @@ class Plan:
         return q
 
 
+def hand_postures(toucher: str) -> dict[str, np.ndarray]:
+    """The 9 hand joints (deg) of each arm during a trajectory whose touching arm is ``toucher``:
+    the touching hand points (:data:`.hand.POINTING_HAND_DEG`), the target hand is open
+    (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's posture)."""
+    if toucher not in ("left", "right"):
+        raise SimError(f"touching arm must be 'left' or 'right', got {toucher!r}")
+    other = "right" if toucher == "left" else "left"
+    return {toucher: hand.POINTING_HAND_DEG.copy(), other: hand.DEFAULT_HAND_DEG.copy()}
+
+
+def set_hands(sm: SimModel, toucher: str) -> dict[str, np.ndarray]:
+    """Pose both hands of ``sm`` as :func:`hand_postures` says; returns those postures (deg)."""
+    hands = hand_postures(toucher)
+    for arm, q in hands.items():
+        sm.set_hand(arm, q)
+    return hands
+
+
 def _pair(arm: str, q: np.ndarray, other: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (q, other) if arm == "left" else (other, q)
 
 
-def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True) -> bool:
-    """The touch posture's contacts are fingertips of ``toucher`` on the other arm's skin only."""
+def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exact: bool = False) -> bool:
+    """The touch posture's contacts are fingertips of ``toucher`` on the other arm's skin only, and they
+    touch ``target`` (``exact``), ``target`` or a neighbour (``strict``) or any region (neither)."""
     m, d = sm.model, sm.data
     sm.collide()
     tips = {g for g in sm.finger_geoms[toucher] if sm.geom_region[g] > 0}
@@ -153,6 +178,8 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True) -> b
             return False
     touched = skin.touched(skin.skin_contacts(sm))
     del m
+    if exact:
+        return target in touched
     if not strict:
         return bool(touched)
     return bool(touched & ({target} | skin.neighbours(target, model=sm.name)))
@@ -281,12 +308,19 @@ def _reach_seed(
 def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan:
     """Plan one double touch of region ``target`` (a palm or forearm region) with the other arm's index.
 
-    Passes, each a number of presentation + reach attempts, until one yields a plan (``Plan.mode``):
-    aim at the region, then at each of its neighbours, the finger within 45 deg of the normal
+    Both hands are posed first (:func:`set_hands`: the touching hand points) and stay so; the plan
+    records them in ``Plan.hand_deg``. Passes, each a number of presentation + reach attempts, until
+    one yields a plan (``Plan.mode``): aim at the region and touch it, then aim at each of its
+    neighbours and touch the region or a neighbour, the finger within 45 deg of the normal
     ("target"); the same with the finger up to ``OBLIQUE_ANGLE`` off the normal ("oblique"); aim at
     the region, accepting a touch anywhere on the target arm's skin ("any"). Failing all, the target arm
     presents the region and the touching arm stays home ("none": no touch, as the manifest shows).
     """
+    reg = body.region(target)
+    if reg.kind not in ("palm", "forearm"):
+        raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
+    toucher = "right" if reg.arm == "left" else "left"
+    hands = set_hands(sm, toucher)
     near = sorted(skin.neighbours(target, model=sm.name))
     passes: list[tuple[int, float, bool, bool, str]] = [(target, 45.0, False, True, "target")]
     passes += [(r, 45.0, False, True, "target") for r in near]
@@ -296,12 +330,13 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
     for aim, angle, relaxed, strict, mode in passes:
         share = 3 * budget[mode] // 4 // max(1, len(near))  # the neighbours share 3/4 of the budget
         n_try = budget[mode] if aim == target else max(1, share)
-        plan = _search(sm, target, aim, rng, n_try, angle, relaxed, strict)
+        if aim == target and mode == "target":
+            n_try = TARGET_ATTEMPTS
+        plan = _search(sm, target, aim, rng, n_try, angle, relaxed, strict, strict and aim == target)
         if plan is not None:
             plan.mode = mode
+            plan.hand_deg = hands
             return plan
-    reg = body.region(target)
-    toucher = "right" if reg.arm == "left" else "left"
     site = skin.region_sites(sm.name)[target]
     home = body.HOME_DEG[:7].copy()
     q = _present(sm, reg.arm, toucher, site, home, rng)
@@ -309,15 +344,18 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
         q = home
     plan = _timeline(toucher, target, q, [(home, home)], 1.0, rng, 2 * ATTEMPTS)
     plan.mode = "none"
+    plan.hand_deg = hands
     return plan
 
 
 def _search(
     sm: SimModel, target: int, aim: int, rng: np.random.Generator, attempts: int, angle: float,
-    relaxed: bool, strict: bool,
+    relaxed: bool, strict: bool, exact: bool = False,
 ) -> Plan | None:  # fmt: skip
     """Up to ``attempts`` tries at touching ``target`` by aiming the fingertip at region ``aim`` (the
-    target or a neighbour) with the finger within ``angle`` deg of the normal."""
+    target or a neighbour) with the finger within ``angle`` deg of the normal; accepted when the touch
+    posture touches the target itself (``exact``), the target or a neighbour (``strict``) or any region
+    of the target arm (neither; see :func:`_final_ok`)."""
     reg = body.region(target)
     if reg.kind not in ("palm", "forearm"):
         raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
@@ -347,7 +385,7 @@ def _search(
         qa, qb, cut = legs[-1]
         q_end = min_jerk(qa, qb, 1.0, np.array([cut]))[0]
         sm.set_arms(*_pair(toucher, q_end, q_pres))
-        if not _final_ok(sm, toucher, target, strict):
+        if not _final_ok(sm, toucher, target, strict, exact):
             continue
         release = _release_fraction(sm, toucher, q_end, q_pres)
         plan = _timeline(toucher, target, q_pres, [(x, y) for x, y, _ in legs], cut, rng, attempt, release)

@@ -23,6 +23,15 @@ import numpy as np
 #: double-touch recording holds throughout (fingers spread and nearly straight, thumb opposed).
 DEFAULT_HAND_DEG = np.array([59.0, 20.0, 75.0, 20.0, 10.0, 10.0, 10.0, 10.0, 10.0])
 
+#: Pointing posture of the touching hand (9 hand joints, deg, arm state values 7..15; Table A.1 ranges):
+#: fingers together (adduction 0), the index extended as in the recording (proximal 10, distal 10: a
+#: slight curl, with which the reach plans succeed more often than with a straight index); the middle
+#: finger flexed (proximal 90, distal 180: 90 at each distal joint), ring and little curled (270: 90 at
+#: each of their three joints); the thumb opposed and curled under the fingers (opposition 90, proximal
+#: 90, distal 180). Every other phalanx then lies at least 61 mm behind the index fingertip along the
+#: finger's distal axis, so only the index tip can meet the skin that the finger points at.
+POINTING_HAND_DEG = np.array([0.0, 90.0, 90.0, 180.0, 10.0, 10.0, 90.0, 180.0, 270.0])
+
 #: Capsule radius of a phalanx, m (iCub's fingers are about 14 mm thick).
 FINGER_RADIUS = 0.007
 

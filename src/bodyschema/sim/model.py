@@ -17,6 +17,7 @@ What is built (:func:`get_model`, cached per process and model name):
   are placed on the top forearm patch's row nearest the elbow, at the lateral positions of modules 29
   and 24 (the top row at the wrist end) and with their normals, two triangle rows (2 x 0.0164 m) back
   along the forearm, next to regions 1 (24, 25, 29) and 2 (17, 28) that Table B.1 puts beside them.
+* A light grey gradient skybox, the background of the renders (visual only).
 
 Units: m and rad inside MuJoCo; the API of the simulator takes deg.
 """
@@ -343,6 +344,11 @@ def _build(name: str) -> SimModel:
                 group=2,
             )
 
+    # a light grey gradient sky behind the renders (visual only)
+    spec.add_texture(
+        name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.93, 0.93, 0.93], rgb2=[0.72, 0.72, 0.72], width=32, height=192,
+    )  # fmt: skip
     try:
         m = spec.compile()
     except Exception as exc:

@@ -1,6 +1,8 @@
 """Run the double-touch simulator and record it as YARP dumps (the iCub_SIM dumper layout).
 
-Output folder: ``joints_leftArm/``, ``joints_rightArm/`` (arm state: 7 arm joints + 9 hand joints, deg),
+Output folder: ``joints_leftArm/``, ``joints_rightArm/`` (arm state: 7 arm joints + 9 hand joints, deg;
+the hand joints are constant over a trajectory: the touching hand's pointing posture
+:data:`.hand.POINTING_HAND_DEG`, the target hand's open :data:`.hand.DEFAULT_HAND_DEG`),
 ``skin_events/`` (``skinContactList``; a line for every sample, empty when nothing touches), each with
 ``data.log`` and ``info.log``, and ``manifest.json``.
 
@@ -63,15 +65,13 @@ def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODE
     """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target``."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
     sm = get_model(model)
-    for a in ("left", "right"):
-        sm.set_hand(a, hand.DEFAULT_HAND_DEG)
-    plan = behaviour.plan_trajectory(sm, target, rng)
+    plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ("left", "right"):
         t = _times(rng, ARM_DT, plan.duration)
         q = plan.joints(a, t)
         arm_t[a] = t
-        arm_q[a] = np.hstack([q, np.tile(hand.DEFAULT_HAND_DEG, (len(t), 1))])
+        arm_q[a] = np.hstack([q, np.tile(plan.hand_deg[a], (len(t), 1))])
         arm_lat[a] = rng.uniform(*LATENCY, size=len(t))
     skin_t = _times(rng, SKIN_DT, plan.duration)
     ql, qr = plan.joints("left", skin_t), plan.joints("right", skin_t)
@@ -173,11 +173,12 @@ def simulate(
 ) -> dict:
     """Simulate ``trajectories`` double touches and write the dumps and ``manifest.json`` into ``out``.
 
-    Returns the manifest: ``{"seed", "model", "trajectories": [{"id", "start", "end", "touching_arm",
-    "target_region", "touched_regions", "plan", "touch_start", "touch_end"}], "duration", "epoch",
-    ...}`` with times in s on the dump clock; ``touched_regions`` are those in contact during the hold,
-    ``plan`` how the touch was planned (:attr:`.behaviour.Plan.mode`).
-    The output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
+        Returns the manifest: ``{"seed", "model", "trajectories": [{"id", "start", "end", "touching_arm",
+        "target_region", "touched_regions", "plan", "touch_start", "touch_end"}], "duration", "epoch",
+        ...}`` with times in s on the dump clock; ``touched_regions`` are those in contact during the hold,
+        ``plan`` how the touch was planned (:attr:`.behaviour.Plan.mode`); ``hand_deg``: the 9 hand
+    joints (deg) of the touching hand (``"touching"``) and of the target hand (``"target"``).
+        The output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
     """
     if trajectories < 1:
         raise SimError(f"trajectories must be >= 1, got {trajectories}")
@@ -218,7 +219,10 @@ def simulate(
         "model": model,
         "epoch": EPOCH,
         "duration": entries[-1]["end"] - EPOCH,
-        "hand_deg": hand.DEFAULT_HAND_DEG.tolist(),
+        "hand_deg": {
+            "touching": hand.POINTING_HAND_DEG.tolist(),
+            "target": hand.DEFAULT_HAND_DEG.tolist(),
+        },
         "float_style": float_style,
         "trajectories": entries,
     }
