@@ -3,9 +3,10 @@
 ``run(dataset_path=None) -> list[dict]``; as a script it prints the list as JSON
 (``python benchmarks/bench_model.py [DATASET.parquet] [--synthetic]``).
 
-Datasets. With a path, that Parquet dataset. Without one, the shared iCub_SIM recording (prepared with
-``every=5``) when present, else a synthetic dataset (below); ``--synthetic`` (or ``synthetic=True``) adds the
-synthetic dataset to the run.
+Datasets. With a path, that Parquet dataset. Without one, a default simulated dataset (``sim.simulate``
+at thesis scale, 200 trajectories, seed 0, prepared with ``every=5``) and the shared iCub_SIM recording
+(prepared the same way) when present; ``--synthetic`` (or ``synthetic=True``) adds the synthetic dataset
+(below) to the run.
 
 Synthetic dataset (thesis scale: 200 trajectories, ~60 min, about 17,000 records at ~0.18 s). Each
 trajectory starts at the home posture (``body.HOME_DEG``), moves the left arm and then the right arm along
@@ -44,7 +45,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bodyschema import body, dataset, model
+from bodyschema import body, dataset, model, sim
 from bodyschema.model.forward import PREDICT_WORKERS
 from bodyschema.model.network import blas_threads
 
@@ -203,10 +204,14 @@ def run(dataset_path: str | Path | None = None, synthetic: bool = False) -> list
         sets: list[tuple[str, pd.DataFrame]] = []
         if dataset_path is not None:
             sets.append((Path(dataset_path).stem, dataset.load(dataset_path)))
-        elif (REAL_RECORDING / "skin_events" / "data.log").is_file():
-            dataset.prepare(REAL_RECORDING, work / "real.parquet", every=5, progress=False)
-            sets.append(("icubsim-2015", dataset.load(work / "real.parquet")))
-        if synthetic or not sets:
+        else:
+            sim.simulate(work / "sim", trajectories=200, seed=0, workers=2, progress=False)
+            dataset.prepare(work / "sim", work / "sim.parquet", every=5, progress=False)
+            sets.append(("simulated-default", dataset.load(work / "sim.parquet")))
+            if (REAL_RECORDING / "skin_events" / "data.log").is_file():
+                dataset.prepare(REAL_RECORDING, work / "real.parquet", every=5, progress=False)
+                sets.append(("icubsim-2015", dataset.load(work / "real.parquet")))
+        if synthetic:
             sets.append(("synthetic", synthetic_dataset()))
         for name, df in sets:
             results.append(bench_dataset(df, name, work))
