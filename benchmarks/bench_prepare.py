@@ -4,7 +4,7 @@ The recording is written with the package's own dump writers (YARP 3 float style
 folder: two arm streams at 50 Hz (180 000 lines each, 16 values in deg, two stamps), a skin stream at
 20 Hz (72 000 lines; about half carry 1-4 contacts with 12-taxel hand patches, fake taxels and other skin
 parts, as iCub_SIM writes them) and a manifest of 20 s trajectories. ``prepare`` then runs in a fresh
-subprocess, which reports its wall time and peak resident memory (``ru_maxrss``).
+subprocess, which reports its wall time and peak resident memory (``VmHWM``, Linux).
 
 Target: <= 10 s and <= 1024 MB. Run ``python benchmarks/bench_prepare.py`` (prints JSON) or via
 ``benchmarks/run.py``.
@@ -121,15 +121,18 @@ def build_recording(folder: Path, duration_s: float = DURATION_S, seed: int = 0)
     return counts
 
 
+# Peak memory is the child's VmHWM (the high-water mark of its own address space since exec): unlike
+# ru_maxrss, it does not inherit the resident size of the process that forked it.
 _CHILD = """
-import json, resource, sys, time
+import json, sys, time
 t0 = time.perf_counter()
 from bodyschema import dataset
 t1 = time.perf_counter()
 meta = dataset.prepare(sys.argv[1], sys.argv[2], progress=False)
 t2 = time.perf_counter()
-print(json.dumps({"seconds": t2 - t1, "import_s": t1 - t0, "records": meta["records"],
-                  "maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}))
+with open("/proc/self/status") as fh:
+    hwm_kb = next(int(ln.split()[1]) for ln in fh if ln.startswith("VmHWM:"))
+print(json.dumps({"seconds": t2 - t1, "import_s": t1 - t0, "records": meta["records"], "maxrss_kb": hwm_kb}))
 """
 
 

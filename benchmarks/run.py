@@ -1,6 +1,8 @@
 """Run every benchmark (``benchmarks/bench_*.py``) and print their results.
 
-Each benchmark module exposes ``run()`` returning one result dict or a list of them. A result names
+Each benchmark module exposes ``run()`` returning one result dict or a list of them, and prints them
+as JSON when run as a script. Every module runs in a process of its own, so that no benchmark's memory
+or threads colour another's numbers. A result names
 what it measured, the numbers, the target and, where there is one, the peer measured in the same run and
 the ratio against it. Results are printed as a table and written to ``runs/bench.json``.
 
@@ -9,8 +11,8 @@ Usage: ``make bench`` or ``python benchmarks/run.py [NAME ...]`` (e.g. ``prepare
 
 from __future__ import annotations
 
-import importlib.util
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -18,12 +20,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def _load(path: Path):
-    spec = importlib.util.spec_from_file_location(path.stem, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def _run_module(path: Path) -> list[dict]:
+    """Run one benchmark script in its own process; its stdout is its result as JSON."""
+    res = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        raise RuntimeError(f"exit status {res.returncode}: {res.stderr.strip()[-2000:]}")
+    out = json.loads(res.stdout)
+    return out if isinstance(out, list) else [out]
 
 
 def main(names: list[str]) -> int:
@@ -36,11 +39,11 @@ def main(names: list[str]) -> int:
         print(f"== {path.stem}", flush=True)
         t0 = time.perf_counter()
         try:
-            out = _load(path).run()
+            out = _run_module(path)
         except Exception as exc:  # a broken benchmark is reported, and the others still run
             failed += 1
-            out = {"name": path.stem, "error": f"{type(exc).__name__}: {exc}"}
-        for r in out if isinstance(out, list) else [out]:
+            out = [{"name": path.stem, "error": f"{type(exc).__name__}: {exc}"}]
+        for r in out:
             r.setdefault("benchmark", path.stem)
             results.append(r)
             print(json.dumps(r, default=str), flush=True)
