@@ -266,7 +266,6 @@ _INT_RE = re.compile(_INT_PAT)
 _FLOAT_RE = re.compile(_FLOAT_PAT, re.IGNORECASE)
 # "%f" output with its trailing zeros: keep the first decimal, drop the zeros after the last non-zero one.
 _TRIM_RE = re.compile(r"(\.[0-9]*?[0-9])0+(?![0-9])")
-_INTEGRAL_RE = re.compile(r"^([-+]?[0-9]+)$", re.MULTILINE)
 
 
 def _format_many(values: np.ndarray | Sequence[float], style: str) -> list[str]:
@@ -280,10 +279,16 @@ def _format_many(values: np.ndarray | Sequence[float], style: str) -> list[str]:
         part = flat[start : start + chunk]
         if style == "yarp2":
             text = _TRIM_RE.sub(r"\1", ("%f\n" * len(part)) % tuple(part))
+            out.extend(text.split("\n")[:-1])
         else:
-            fmt = f"%.{YARP3_DIGITS}g\n"
-            text = _INTEGRAL_RE.sub(r"\1.0", (fmt * len(part)) % tuple(part))
-        out.extend(text.split("\n")[:-1])
+            strs = ((f"%.{YARP3_DIGITS}g\n" * len(part)) % tuple(part)).split("\n")[:-1]
+            # "%g" writes an integral double below 1e21 without a point: YARP appends ".0"
+            arr = np.asarray(part)
+            with np.errstate(invalid="ignore"):
+                integral = np.isfinite(arr) & (arr == np.trunc(arr)) & (np.abs(arr) < 1e21)
+            for i in np.flatnonzero(integral).tolist():
+                strs[i] += ".0"
+            out.extend(strs)
     return out
 
 
