@@ -121,7 +121,11 @@ def test_manifest_trajectories_and_seeded_split(tmp_path: Path) -> None:
     _arms(rec, t, t)
     ts = np.arange(0.01, 40, 0.1)
     _skin(rec, ts, [()] * len(ts))
-    trajs = [{"id": 10 + i, "start": 5.0 * i, "end": 5.0 * i + 4.0, "touching_arm": "left"} for i in range(8)]
+    trajs = [
+        {"id": 10 + i, "start": 5.0 * i, "end": 5.0 * i + 4.0, "touching_arm": "left"}
+        | {"target_region": 27 + i % 2, "touched_regions": [1, 27 + i % 3]}
+        for i in range(8)
+    ]
     (rec / "manifest.json").write_text(json.dumps({"seed": 1, "model": "m", "trajectories": trajs}))
     m1 = dataset.prepare(rec, tmp_path / "a.parquet", every=1, seed=5, progress=False)
     m2 = dataset.prepare(rec, tmp_path / "b.parquet", every=1, seed=5, progress=False)
@@ -139,7 +143,13 @@ def test_manifest_trajectories_and_seeded_split(tmp_path: Path) -> None:
         m = dataset.prepare(rec, tmp_path / "c.parquet", seed=seed, progress=False)
         splits.add(tuple(m["split_trajectories"]["test"]))
     assert len(splits) > 1  # the seed does choose
-    assert dataset.inspect_path(rec, progress=False)["manifest"]["trajectories"] == 8
+    summary = dataset.inspect_path(rec, progress=False)["manifest"]
+    assert summary["trajectories"] == 8
+    assert summary["target_region_counts"][27] == 4 and summary["target_region_counts"][28] == 4
+    assert summary["touched_region_counts"][1] == 8
+    assert [summary["touched_region_counts"][r] for r in (27, 28, 29)] == [3, 3, 2]
+    assert summary["reached_target"] == 4  # i = 0, 6 touch their target 27; i = 1, 7 their 28
+    assert sum(summary["target_region_counts"].values()) == 8
 
 
 def test_learning_pairs_hand_values() -> None:

@@ -516,6 +516,12 @@ def _inspect_dataset(path: Path) -> dict[str, Any]:
     }
 
 
+def _region_counts(numbers: Any) -> dict[int, int]:
+    """{region 1..42: how many of ``numbers`` name it}, every region listed (None and others dropped)."""
+    counts = Counter(int(n) for n in numbers if n is not None)
+    return {r.number: counts.get(r.number, 0) for r in body.REGIONS}
+
+
 def inspect_path(
     path: str | os.PathLike[str], *, stamp: str | None = None, skip_bad: bool = False, progress: bool = True
 ) -> dict[str, Any]:
@@ -545,6 +551,14 @@ def inspect_path(
                 "trajectories": len(trajs),
                 "robot_time_s": float(sum(t["end"] - t["start"] for t in trajs)),
                 "touching_arm": dict(Counter(str(t.get("touching_arm")) for t in trajs)),
+                # region distribution over trajectories: {region 1..42: trajectories}
+                "target_region_counts": _region_counts(t.get("target_region") for t in trajs),
+                "touched_region_counts": _region_counts(
+                    r for t in trajs for r in set(t.get("touched_regions") or ())
+                ),
+                "reached_target": sum(
+                    t.get("target_region") in (t.get("touched_regions") or ()) for t in trajs
+                ),
             }
         return out
     raise DatasetError(
