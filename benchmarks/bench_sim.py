@@ -2,8 +2,9 @@
 
 ``run()`` returns one record per case: building the model, a 20-trajectory run (1 and 2 workers) and
 the default 200-trajectory run (2 workers). Real-time factor = robot time (s, the dumps' span) /
-wall time (s). Peak memory: the largest resident set (MiB) of this process and of its worker
-processes (``getrusage``, Linux KiB). Also: the share of trajectories that end touching their
+wall time (s). Peak memory: the largest resident set (MiB) of this process and of the largest of
+its finished worker processes so far (``getrusage``, Linux KiB; a high-water mark over the cases run
+until then, not per case). Also: the share of trajectories that end touching their
 target region or a neighbour, and how many of the 32 palm/forearm regions were targeted.
 
 Run as a script to print the records as JSON: ``python benchmarks/bench_sim.py [--quick]``.
@@ -23,12 +24,14 @@ from bodyschema.sim.model import get_model
 
 
 def _peak_mib() -> tuple[float, float]:
+    """Peak resident set (MiB) of this process and of its largest finished child so far."""
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     return own, kids
 
 
 def _case(trajectories: int, workers: int) -> dict:
+    """Simulate ``trajectories`` (seed 0) with ``workers`` processes into a temporary folder; its record."""
     with tempfile.TemporaryDirectory(prefix="bench_sim_") as out:
         t0 = time.perf_counter()
         man = simulate(out, trajectories=trajectories, seed=0, workers=workers, progress=False)

@@ -52,7 +52,7 @@ def test_left_hand_mirrors_right_in_dh_z():
         np.testing.assert_allclose(left[f] * [1, 1, -1], right[f], atol=3e-4 if f == "thumb" else 1e-9)
 
 
-def test_index_flexion_curls_toward_the_palm(sm):
+def test_index_flexion_curls_toward_the_palm():
     # flexing index proximal joint (q11) by 90 deg moves the tip toward +z (right hand's palm side)
     q = np.zeros(9)
     tip0 = hand.finger_points("right", q)["index"][-1]
@@ -84,12 +84,14 @@ def test_pointing_hand_leaves_only_the_index_tip_in_front():
             assert lead < -0.06, (arm, f, lead)  # every other finger > 6 cm behind the index tip
 
 
-def test_hand_postures_point_the_touching_hand(sm):
+def test_hand_postures_point_the_touching_hand():
     hp = behaviour.hand_postures("left")
     np.testing.assert_array_equal(hp["left"], hand.POINTING_HAND_DEG)
     np.testing.assert_array_equal(hp["right"], hand.DEFAULT_HAND_DEG)
     with pytest.raises(SimError, match="touching arm"):
         behaviour.hand_postures("both")
+    with pytest.raises(SimError, match="9 finite hand joint angles"):
+        hand.finger_points("left", np.zeros(8))
 
 
 # ------------------------------------------------------------------------------------- skin/oracle
@@ -97,6 +99,20 @@ def test_hand_postures_point_the_touching_hand(sm):
 
 def test_home_touches_nothing():
     assert touch_regions(HOME, HOME) == set()
+
+
+def test_modules_missing_from_the_urdf_mirror_across_the_arms(sm):
+    """Modules 21 and 26 (no URDF frame) sit two triangle rows (32.8 mm) from modules 29 and 24 toward
+    the elbow (the forearm link's origin) on both arms, so the two forearms stay mirror images."""
+    for new, ref in ((21, 29), (26, 24)):
+        left, right = sm.modules["left"][new], sm.modules["right"][new]
+        assert left.synthetic and right.synthetic
+        assert left.pos[0] == pytest.approx(-right.pos[0], abs=1e-3)
+        for arm in ("left", "right"):
+            m, r = sm.modules[arm][new], sm.modules[arm][ref]
+            assert abs(m.pos[0]) == pytest.approx(abs(r.pos[0]) - 0.0328, abs=1e-6)
+            wrist_x = 0.1035  # the wrist pitch joint along the forearm link's x axis, m
+            assert abs(m.pos[0]) < wrist_x - 0.05
 
 
 def test_neighbours_are_symmetric_and_local():
@@ -196,7 +212,7 @@ def test_skin_contact_values_are_plausible(sm):
 
 def test_ik_respects_joint_limits_and_reaches(sm):
     rng = np.random.default_rng(0)
-    lo, hi = ik.arm_limits(sm, "left")
+    lo, hi = ik.arm_limits("left")
     np.testing.assert_array_equal(lo, body.JOINT_LO[:7])
     np.testing.assert_array_equal(hi, body.JOINT_HI[:7])
     tip_p, tip_u = ik.fingertip_local(sm, "left")
@@ -369,8 +385,14 @@ def test_dumps_read_back_with_the_yarp_reader(tiny_run):
 
 
 def test_simulate_rejects_bad_arguments(tmp_path):
-    with pytest.raises(SimError, match="trajectories"):
+    with pytest.raises(SimError, match="trajectories: expected an integer >= 1"):
         simulate(tmp_path, trajectories=0, progress=False)
+    with pytest.raises(SimError, match="workers: expected an integer >= 1"):
+        simulate(tmp_path, trajectories=1, workers=0, progress=False)
+    with pytest.raises(SimError, match="seed: expected an integer >= 0"):
+        simulate(tmp_path, trajectories=1, seed=-1, progress=False)
+    with pytest.raises(SimError, match="trajectories: expected an integer"):
+        simulate(tmp_path, trajectories=2.5, progress=False)
     with pytest.raises(SimError, match="float_style"):
         simulate(tmp_path, trajectories=1, float_style="yarp9", progress=False)
     with pytest.raises(SimError, match="no model"):

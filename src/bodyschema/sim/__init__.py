@@ -18,24 +18,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: he
 import numpy as np
 
 from bodyschema import body
-from bodyschema.sim import hand
 from bodyschema.sim.errors import SimError
-from bodyschema.sim.model import DEFAULT_MODEL, get_model
+from bodyschema.sim.model import DEFAULT_MODEL
 from bodyschema.sim.record import simulate
-from bodyschema.sim.render import render, touching_arm
+from bodyschema.sim.render import check_touching, pose, render, touching_arm
 from bodyschema.sim.skin import neighbours, skin_contacts, touched
 
 __all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions", "touching_arm"]
-
-
-def _arm(q: np.ndarray, what: str) -> np.ndarray:
-    a = np.asarray(q, dtype=float)
-    if a.shape != (7,) or not np.all(np.isfinite(a)):
-        raise SimError(f"{what}: expected 7 finite joint angles in deg, got shape {a.shape}")
-    return a
-
-
-_TOUCHING = ("auto", "left", "right", None)
 
 
 def touch_regions(
@@ -52,15 +41,7 @@ def touch_regions(
     :func:`simulate`'s data): the arm that :func:`touching_arm` picks points; None: both hands open
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands).
     """
-    if touching not in _TOUCHING:
-        raise SimError(f"touching must be one of {_TOUCHING}, got {touching!r}")
-    sm = get_model(model)
-    ql, qr = _arm(left_q_deg, "left_q_deg"), _arm(right_q_deg, "right_q_deg")
-    if touching == "auto":
-        touching = touching_arm(sm, ql, qr)
-    for a in ("left", "right"):
-        sm.set_hand(a, hand.POINTING_HAND_DEG if a == touching else hand.DEFAULT_HAND_DEG)
-    sm.set_arms(ql, qr)
+    sm, _ = pose(left_q_deg, right_q_deg, touching, model, "")
     sm.collide()
     return touched(skin_contacts(sm)) if sm.data.ncon else set()
 
@@ -68,11 +49,13 @@ def touch_regions(
 def touch_matrix(
     q_deg: np.ndarray, *, model: str = DEFAULT_MODEL, touching: str | None = "auto"
 ) -> np.ndarray:
-    """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors;
-    ``touching``: the hand postures, as in :func:`touch_regions` (per row for ``"auto"``)."""
+    """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors
+    (column r - 1 for region r); ``touching``: the hand postures, as in :func:`touch_regions` (per row
+    for ``"auto"``)."""
     q = np.asarray(q_deg, dtype=float)
     if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
         raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    check_touching(touching)
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
         for r in touch_regions(row[:7], row[7:], model=model, touching=touching):

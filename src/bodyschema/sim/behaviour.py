@@ -13,15 +13,15 @@ Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory`
    ``MAX_EXCURSION`` of home) and keep the collision-free one whose region normal faces the touching
    arm's shoulder most squarely, within that arm's reach (see :func:`_present`).
 2. Reach: solve the touching arm's IK (:mod:`.ik`) putting the index fingertip ``TOUCH_DEPTH`` into
-   the region's surface, pointing along ``-normal`` (within 3 mm and 45 deg; ``OBLIQUE_ANGLE`` in the
-   oblique pass), within ``MAX_REACH_EXCURSION`` of home.
+   the region's surface, pointing along ``-normal`` (within ``REACH_POS_TOL`` and ``ALIGN_ANGLE``),
+   within ``MAX_REACH_EXCURSION`` of home.
 3. Approach: home -> reach posture directly if that path is free of contact until the touch, else via
    a posture ``STANDOFF`` in front of the target along its normal. The approach stops where any
    penetration first reaches ``TOUCH_DEPTH``. Accept only if the contacts there are all between
    fingertips of the touching hand and the target arm's skin, the intended region (when aiming at it)
    or, aiming at a neighbour, the region or a neighbour (:func:`.skin.neighbours`) is among them, and
-   no penetration exceeds ``MAX_PLAN_DEPTH``; the paths
-   are checked at ``3 s / CHECK_DT`` points per move. Else retry with a new presentation.
+   no penetration exceeds ``MAX_PLAN_DEPTH``; the paths are checked at ``CHECK_MOVE / CHECK_DT``
+   points per move. Else retry with a new presentation.
 
 Motion: minimum-jerk joint trajectories ``q(t) = q0 + (q1 - q0) (10 s^3 - 15 s^4 + 6 s^5)``, s = t/T,
 whose peak speed ``1.875 |q1 - q0| / T`` is kept <= ``PEAK_SPEED`` deg/s (T >= ``MIN_MOVE`` s); a plan
@@ -37,7 +37,7 @@ import numpy as np
 from bodyschema import body
 from bodyschema.sim import hand, ik, skin
 from bodyschema.sim.errors import SimError
-from bodyschema.sim.model import ARM_PREFIX, SimModel
+from bodyschema.sim.model import ARM_PREFIX, ARMS, SimModel, other_arm
 
 #: Penetration (m) of the fingertip into the target at the end of the approach.
 TOUCH_DEPTH = 0.002
@@ -53,15 +53,24 @@ HOLD_JITTER = 0.5
 REST = (0.4, 1.2)
 #: Longest trajectory (s).
 MAX_TRAJECTORY = 19.8
-#: Attempts at a presentation + reach aimed at the target (3/4 as many over its neighbours, as many
-#: for an oblique touch, 1/4 for a touch anywhere on the target arm).
+#: Presentation + reach attempts of the oblique pass aimed at the target; in each of the first two
+#: passes its neighbours share 3/4 as many, and the last pass (a touch anywhere) takes 1/4 as many.
 ATTEMPTS = 20
 #: Attempts of the first pass, which aims at the target and must touch it.
 TARGET_ATTEMPTS = 40
-#: Largest angle (deg) between the finger and the inward normal in an oblique touch.
-OBLIQUE_ANGLE = 75.0
-#: Step (s) of the planning checks along the paths.
+#: Step (s) of the planning checks along the paths, taken on a move of nominal length CHECK_MOVE (s).
 CHECK_DT = 0.02
+CHECK_MOVE = 3.0
+#: Largest angle (deg) between the finger and the inward normal of a reach (and of its via posture).
+ALIGN_ANGLE = 45.0
+#: Largest distance (m) of the reached fingertip from its goal, and of the via posture's.
+REACH_POS_TOL = 0.003
+VIA_POS_TOL = 0.005
+#: Steps of the touching arm's approach scan (per unit fraction of the move) and of its release scan.
+APPROACH_STEPS = 400
+RELEASE_STEPS = 50
+#: Minimum-jerk peak speed = MIN_JERK_PEAK x |q1 - q0| / T: the profile's slope at s = 1/2, 30/16.
+MIN_JERK_PEAK = 1.875
 
 #: A nominal reaching posture (deg), always among the reach IK's starting candidates.
 _Q_REACH = np.array([-50.0, 30.0, 30.0, 70.0, 0.0, -20.0, 0.0])
@@ -90,7 +99,7 @@ def min_jerk(q0: np.ndarray, q1: np.ndarray, duration: float, t: np.ndarray) -> 
 
 def move_duration(q0: np.ndarray, q1: np.ndarray, rng: np.random.Generator) -> float:
     """Duration (s) of a minimum-jerk move: peak speed <= PEAK_SPEED, at least MIN_MOVE, jittered +0-10%."""
-    base = max(MIN_MOVE, 1.875 * float(np.max(np.abs(q1 - q0))) / PEAK_SPEED)
+    base = max(MIN_MOVE, MIN_JERK_PEAK * float(np.max(np.abs(q1 - q0))) / PEAK_SPEED)
     return base * rng.uniform(1.0, 1.1)
 
 
@@ -119,7 +128,7 @@ class Plan:
     touch_start: float
     touch_end: float
     attempts: int
-    mode: str = "target"  # "target": region or neighbour; "any": other skin of the target arm; "none"
+    mode: str = "target"  # how it was planned: "target", "oblique", "any" or "none" (plan_trajectory)
     hand_deg: dict[str, np.ndarray] = field(default_factory=dict)  # arm -> its 9 hand joints (deg)
 
     def joints(self, arm: str, t: np.ndarray) -> np.ndarray:
@@ -144,15 +153,13 @@ def hand_postures(toucher: str) -> dict[str, np.ndarray]:
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's posture)."""
     if toucher not in ("left", "right"):
         raise SimError(f"touching arm must be 'left' or 'right', got {toucher!r}")
-    other = "right" if toucher == "left" else "left"
-    return {toucher: hand.POINTING_HAND_DEG.copy(), other: hand.DEFAULT_HAND_DEG.copy()}
+    return {toucher: hand.POINTING_HAND_DEG.copy(), other_arm(toucher): hand.DEFAULT_HAND_DEG.copy()}
 
 
 def set_hands(sm: SimModel, toucher: str) -> dict[str, np.ndarray]:
     """Pose both hands of ``sm`` as :func:`hand_postures` says; returns those postures (deg)."""
     hands = hand_postures(toucher)
-    for arm, q in hands.items():
-        sm.set_hand(arm, q)
+    sm.set_hands(toucher)
     return hands
 
 
@@ -163,10 +170,10 @@ def _pair(arm: str, q: np.ndarray, other: np.ndarray) -> tuple[np.ndarray, np.nd
 def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exact: bool = False) -> bool:
     """The touch posture's contacts are fingertips of ``toucher`` on the other arm's skin only, and they
     touch ``target`` (``exact``), ``target`` or a neighbour (``strict``) or any region (neither)."""
-    m, d = sm.model, sm.data
+    d = sm.data
     sm.collide()
     tips = {g for g in sm.finger_geoms[toucher] if sm.geom_region[g] > 0}
-    other = 1 if toucher == "left" else 0
+    other = ARMS.index(other_arm(toucher))  # SimModel.geom_arm of the target arm
     for i in range(d.ncon):
         c = d.contact[i]
         if c.dist >= 0:
@@ -177,7 +184,6 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exac
         if g1 not in tips or sm.geom_arm[g2] != other or sm.geom_part[g2] == 0 or -c.dist > MAX_PLAN_DEPTH:
             return False
     touched = skin.touched(skin.skin_contacts(sm))
-    del m
     if exact:
         return target in touched
     if not strict:
@@ -189,7 +195,7 @@ def _path_free(
     sm: SimModel, arm: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, upto: float
 ) -> bool:
     """No contact at all along the min-jerk path from q0 to q1 before fraction ``upto`` of it."""
-    n = max(2, int(np.ceil(upto * 3.0 / CHECK_DT)))
+    n = max(2, int(np.ceil(upto * CHECK_MOVE / CHECK_DT)))
     s = np.linspace(0.0, upto, n)
     qs = min_jerk(q0, q1, 1.0, s)
     for q in qs:
@@ -201,11 +207,11 @@ def _path_free(
 
 
 def _approach_cut(
-    sm: SimModel, toucher: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, start: float = 0.7
+    sm: SimModel, toucher: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, start: float
 ) -> float:
     """Fraction of the move q0 -> q1 at which a contact first penetrates TOUCH_DEPTH (1.0 if never),
-    scanned from fraction ``start`` in steps of 1/400."""
-    s = np.linspace(start, 1.0, round((1.0 - start) * 400) + 1)
+    scanned from fraction ``start`` in steps of 1/``APPROACH_STEPS``."""
+    s = np.linspace(start, 1.0, round((1.0 - start) * APPROACH_STEPS) + 1)
     for si, q in zip(s, min_jerk(q0, q1, 1.0, s), strict=True):
         sm.set_arms(*_pair(toucher, q, other))
         sm.collide()
@@ -222,6 +228,17 @@ PRESENT_HI = np.array([-10.0, 80.0, 80.0, 100.0, 90.0, 0.0, 25.0])
 PRESENT_SAMPLES = 150
 #: Distance (m) from the index fingertip back to the wrist joint.
 HAND_REACH = 0.14
+#: A presentation qualifies when the cosine between the region normal and the direction to the
+#: touching shoulder exceeds FACING_COS and the touching wrist would be WRIST_RANGE (m) from that
+#: shoulder; the relaxed values for oblique touches.
+FACING_COS = 0.3
+FACING_COS_RELAXED = -0.2
+WRIST_RANGE = (0.17, 0.28)
+WRIST_RANGE_RELAXED = (0.12, 0.33)
+#: The region must lie this far in front of the chest (world x, m; the robot faces -x).
+FRONT_X = -0.10
+#: Best-facing qualifying candidates checked for collision, in order, before giving up.
+PRESENT_CHECKS = 4
 
 
 def _present(
@@ -231,14 +248,15 @@ def _present(
     """A target-arm posture (deg) presenting ``site`` to the touching arm, or None.
 
     Candidates are sampled in the presentation box within ``MAX_EXCURSION`` of home; one qualifies
-    when the region lies in front of the chest, its normal points back toward the touching shoulder
-    (cosine > 0.3, so the finger can come along ``-normal``), and the touching wrist, a hand length
-    (``HAND_REACH``) out along the normal, would be 17-28 cm from that shoulder (the arm's reach with
-    the elbow between about 30 and 100 deg).
-    Of the collision-free qualifying candidates the most squarely facing one is kept. ``relaxed``
-    (for oblique touches): cosine > -0.2 and a wrist 12-33 cm from the shoulder.
+    when the region lies in front of the chest (world x < ``FRONT_X``), its normal points back toward
+    the touching shoulder (cosine > ``FACING_COS`` = 0.3, so the finger can come along ``-normal``),
+    and the touching wrist, a hand length (``HAND_REACH``) out along the normal, would be 17-28 cm
+    (``WRIST_RANGE``) from that shoulder (the arm's reach with the elbow between about 30 and 100 deg).
+    Of the ``PRESENT_CHECKS`` most squarely facing qualifying candidates the first collision-free one
+    is kept, if its path from home is free too. ``relaxed`` (for oblique touches): cosine > -0.2 and a
+    wrist 12-33 cm from the shoulder.
     """
-    lo, hi = ik.arm_limits(sm, tarm)
+    lo, hi = ik.arm_limits(tarm)
     lo = np.maximum(np.maximum(PRESENT_LO, lo), home - MAX_EXCURSION)
     hi = np.minimum(np.minimum(PRESENT_HI, hi), home + MAX_EXCURSION)
     qs = rng.uniform(lo, hi, size=(PRESENT_SAMPLES, 7))
@@ -257,10 +275,11 @@ def _present(
     v = s - p
     score = np.einsum("ij,ij->i", n, v) / np.linalg.norm(v, axis=1)
     wrist = np.linalg.norm(p + HAND_REACH * n - s, axis=1)
-    wmin, wmax = (0.12, 0.33) if relaxed else (0.17, 0.28)
-    ok = (score > (-0.2 if relaxed else 0.3)) & (wrist >= wmin) & (wrist <= wmax) & (p[:, 0] < -0.10)
+    wmin, wmax = WRIST_RANGE_RELAXED if relaxed else WRIST_RANGE
+    cos_min = FACING_COS_RELAXED if relaxed else FACING_COS
+    ok = (score > cos_min) & (wrist >= wmin) & (wrist <= wmax) & (p[:, 0] < FRONT_X)
     best = None
-    for k in np.flatnonzero(ok)[np.argsort(-score[ok], kind="stable")][:4]:
+    for k in np.flatnonzero(ok)[np.argsort(-score[ok], kind="stable")][:PRESENT_CHECKS]:
         sm.set_arms(*_pair(tarm, qs[k], home))
         sm.collide()
         if d.ncon == 0:
@@ -279,6 +298,11 @@ MAX_EXCURSION = 65.0
 MAX_REACH_EXCURSION = 80.0
 #: Random starting postures tried for the reach IK; the one whose fingertip lies nearest is used.
 REACH_SEEDS = 40
+#: Weight (m) of the direction term ``1 - cos`` in the reach seeds' cost.
+SEED_ANGLE_WEIGHT = 0.05
+#: Iterations of the reach IK and of the via posture's IK.
+REACH_ITERATIONS = 150
+VIA_ITERATIONS = 60
 
 
 def _reach_seed(
@@ -286,9 +310,9 @@ def _reach_seed(
     goal: np.ndarray, goal_dir: np.ndarray, rng: np.random.Generator,
 ) -> np.ndarray:  # fmt: skip
     """Start of the reach IK: of ``REACH_SEEDS`` postures sampled within the joint limits and
-    ``MAX_EXCURSION`` of home, the one minimising ``|tip - goal| + 0.05 (1 - cos angle(finger,
-    goal_dir))`` (m)."""
-    lo, hi = ik.arm_limits(sm, arm)
+    ``MAX_EXCURSION`` of home, the one minimising ``|tip - goal| + SEED_ANGLE_WEIGHT (1 - cos
+    angle(finger, goal_dir))`` (m); the first candidate is the nominal reach posture ``_Q_REACH``."""
+    lo, hi = ik.arm_limits(arm)
     home = body.HOME_DEG[:7]
     qs = rng.uniform(
         np.maximum(lo, home - MAX_EXCURSION), np.minimum(hi, home + MAX_EXCURSION), (REACH_SEEDS, 7)
@@ -299,7 +323,7 @@ def _reach_seed(
         sm.set_arms(*_pair(arm, q, other))
         tip = sm.to_world(link, tip_p)
         a = sm.rot(link) @ tip_u
-        cost = float(np.linalg.norm(tip - goal)) + 0.05 * (1.0 - float(a @ goal_dir))
+        cost = float(np.linalg.norm(tip - goal)) + SEED_ANGLE_WEIGHT * (1.0 - float(a @ goal_dir))
         if cost < best_cost:
             best, best_cost = q, cost
     return best
@@ -310,29 +334,28 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
 
     Both hands are posed first (:func:`set_hands`: the touching hand points) and stay so; the plan
     records them in ``Plan.hand_deg``. Passes, each a number of presentation + reach attempts, until
-    one yields a plan (``Plan.mode``): aim at the region and touch it, then aim at each of its
-    neighbours and touch the region or a neighbour, the finger within 45 deg of the normal
-    ("target"); the same with the finger up to ``OBLIQUE_ANGLE`` off the normal ("oblique"); aim at
-    the region, accepting a touch anywhere on the target arm's skin ("any"). Failing all, the target arm
-    presents the region and the touching arm stays home ("none": no touch, as the manifest shows).
+    one yields a plan (``Plan.mode``): aim at the region and touch it (``TARGET_ATTEMPTS``), then aim
+    at each of its neighbours and touch the region or a neighbour ("target"); the same with the relaxed
+    presentation of :func:`_present`, the region facing the shoulder less squarely ("oblique"); aim at
+    the region, relaxed, accepting a touch anywhere on the target arm's skin ("any"). Every reach keeps
+    the finger within ``ALIGN_ANGLE`` of the normal. Failing all, the target arm presents the region
+    and the touching arm stays home ("none": no touch, as the manifest shows).
     """
     reg = body.region(target)
     if reg.kind not in ("palm", "forearm"):
         raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
-    toucher = "right" if reg.arm == "left" else "left"
+    toucher = other_arm(reg.arm)
     hands = set_hands(sm, toucher)
     near = sorted(skin.neighbours(target, model=sm.name))
-    passes: list[tuple[int, float, bool, bool, str]] = [(target, 45.0, False, True, "target")]
-    passes += [(r, 45.0, False, True, "target") for r in near]
-    passes += [(r, OBLIQUE_ANGLE, True, True, "oblique") for r in [target, *near]]
-    passes += [(target, OBLIQUE_ANGLE, True, False, "any")]
-    budget = {"target": ATTEMPTS, "oblique": ATTEMPTS, "any": ATTEMPTS // 4}
-    for aim, angle, relaxed, strict, mode in passes:
-        share = 3 * budget[mode] // 4 // max(1, len(near))  # the neighbours share 3/4 of the budget
-        n_try = budget[mode] if aim == target else max(1, share)
-        if aim == target and mode == "target":
-            n_try = TARGET_ATTEMPTS
-        plan = _search(sm, target, aim, rng, n_try, angle, relaxed, strict, strict and aim == target)
+    passes = [("target", r) for r in [target, *near]] + [("oblique", r) for r in [target, *near]]
+    passes.append(("any", target))
+    for mode, aim in passes:
+        relaxed, strict = mode != "target", mode != "any"
+        if aim != target:  # the neighbours share 3/4 of the pass's budget
+            n_try = max(1, 3 * _PASS_ATTEMPTS[mode] // 4 // len(near))
+        else:
+            n_try = TARGET_ATTEMPTS if mode == "target" else _PASS_ATTEMPTS[mode]
+        plan = _search(sm, target, aim, rng, n_try, relaxed, strict, exact=strict and aim == target)
         if plan is not None:
             plan.mode = mode
             plan.hand_deg = hands
@@ -348,19 +371,20 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
     return plan
 
 
+#: Attempts of a pass aimed at the target (the first pass takes ``TARGET_ATTEMPTS``).
+_PASS_ATTEMPTS = {"target": ATTEMPTS, "oblique": ATTEMPTS, "any": ATTEMPTS // 4}
+
+
 def _search(
-    sm: SimModel, target: int, aim: int, rng: np.random.Generator, attempts: int, angle: float,
-    relaxed: bool, strict: bool, exact: bool = False,
+    sm: SimModel, target: int, aim: int, rng: np.random.Generator, attempts: int, relaxed: bool,
+    strict: bool, exact: bool = False,
 ) -> Plan | None:  # fmt: skip
-    """Up to ``attempts`` tries at touching ``target`` by aiming the fingertip at region ``aim`` (the
-    target or a neighbour) with the finger within ``angle`` deg of the normal; accepted when the touch
-    posture touches the target itself (``exact``), the target or a neighbour (``strict``) or any region
-    of the target arm (neither; see :func:`_final_ok`)."""
-    reg = body.region(target)
-    if reg.kind not in ("palm", "forearm"):
-        raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
-    tarm = reg.arm
-    toucher = "right" if tarm == "left" else "left"
+    """Up to ``attempts`` tries at touching ``target`` (a palm or forearm region) by aiming the fingertip
+    at region ``aim`` (the target or a neighbour; ``relaxed``: the presentation of :func:`_present`);
+    accepted when the touch posture touches the target itself (``exact``), the target or a neighbour
+    (``strict``) or any region of the target arm (neither; see :func:`_final_ok`)."""
+    tarm = body.region(target).arm
+    toucher = other_arm(tarm)
     site = skin.region_sites(sm.name)[aim]
     home = body.HOME_DEG[:7].copy()
     tip_p, tip_u = ik.fingertip_local(sm, toucher)
@@ -375,9 +399,9 @@ def _search(
         goal = p - TOUCH_DEPTH * n
         q0 = _reach_seed(sm, toucher, q_pres, hand_link, tip_p, tip_u, goal, -n, rng)
         reach = ik.solve(
-            sm, toucher, q_pres, hand_link, tip_p, tip_u, goal, -n, q0, iterations=150, rest=home
+            sm, toucher, q_pres, hand_link, tip_p, tip_u, goal, -n, q0, iterations=REACH_ITERATIONS, rest=home
         )
-        if not reach.ok(0.003, 45.0) or np.max(np.abs(reach.q - home)) > MAX_REACH_EXCURSION:
+        if not reach.ok(REACH_POS_TOL, ALIGN_ANGLE) or np.max(np.abs(reach.q - home)) > MAX_REACH_EXCURSION:
             continue
         legs = _approach(sm, toucher, q_pres, reach.q, hand_link, tip_p, tip_u, goal, n)
         if legs is None:
@@ -396,6 +420,16 @@ def _search(
 
 #: Stand-off (m) of the via posture in front of the target, along its normal.
 STANDOFF = 0.04
+#: Fraction of the direct approach from which its touch is searched for (contact earlier is a collision).
+DIRECT_SCAN_START = 0.6
+#: Share of a move, before its touch, that is not checked for contact (the fingertip nears the skin):
+#: on the direct approach and on the via posture's last leg.
+DIRECT_MARGIN = 0.05
+VIA_MARGIN = 0.1
+#: Pause (s) between the presentation and the approach, uniform; delay (s) of the target arm's
+#: return after the fingertip has left the skin, uniform.
+PAUSE = (0.1, 0.4)
+FOLLOW_LAG = (0.1, 0.3)
 
 
 def _approach(
@@ -405,26 +439,28 @@ def _approach(
     """Legs (q0, q1, cut) of the touching arm's approach: home -> reach directly when that path is free of
     contact until the touch, else home -> a via posture ``STANDOFF`` in front of the target -> reach."""
     home = body.HOME_DEG[:7]
-    cut = _approach_cut(sm, toucher, home, q_reach, other, 0.6)
-    if _path_free(sm, toucher, home, q_reach, other, max(0.0, cut - 0.05)):
+    cut = _approach_cut(sm, toucher, home, q_reach, other, DIRECT_SCAN_START)
+    if _path_free(sm, toucher, home, q_reach, other, max(0.0, cut - DIRECT_MARGIN)):
         return [(home.copy(), q_reach, cut)]
+    via_goal = goal + STANDOFF * n
     via = ik.solve(
-        sm, toucher, other, link, tip_p, tip_u, goal + STANDOFF * n, -n, q_reach, iterations=60, rest=home
+        sm, toucher, other, link, tip_p, tip_u, via_goal, -n, q_reach, iterations=VIA_ITERATIONS, rest=home
     )
-    if not via.ok(0.005, 45.0):
+    if not via.ok(VIA_POS_TOL, ALIGN_ANGLE):
         return None
-    cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
     if not _path_free(sm, toucher, home, via.q, other, 1.0):
         return None
-    if not _path_free(sm, toucher, via.q, q_reach, other, max(0.0, cut - 0.1)):
+    cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
+    if not _path_free(sm, toucher, via.q, q_reach, other, max(0.0, cut - VIA_MARGIN)):
         return None
     return [(home.copy(), via.q, 1.0), (via.q, q_reach, cut)]
 
 
 def _release_fraction(sm: SimModel, toucher: str, q_touch: np.ndarray, other: np.ndarray) -> float:
-    """Fraction of the touching arm's move home after which it no longer touches anything (steps of 2%)."""
+    """Fraction of the touching arm's move home after which it no longer touches anything (steps of
+    1/``RELEASE_STEPS``)."""
     home = body.HOME_DEG[:7]
-    s = np.linspace(0.0, 1.0, 51)
+    s = np.linspace(0.0, 1.0, RELEASE_STEPS + 1)
     for si, q in zip(s, min_jerk(q_touch, home, 1.0, s), strict=True):
         sm.set_arms(*_pair(toucher, q, other))
         sm.collide()
@@ -437,16 +473,17 @@ def _timeline(
     toucher: str, target: int, q_present: np.ndarray, legs: list[tuple[np.ndarray, np.ndarray]], cut: float,
     rng: np.random.Generator, attempts: int, release: float = 0.0,
 ) -> Plan:  # fmt: skip
-    """Times the moves: present, approach legs (the last one cut at ``cut``), hold, return; the target
-    arm starts home 0.1-0.3 s after the fingertip has left the skin (``release``: fraction of the
-    touching arm's return at which it does)."""
-    tarm = "left" if toucher == "right" else "right"
+    """Times the moves (s): rest (``REST``), present, pause (``PAUSE``), approach legs (the last one cut
+    at ``cut``), hold (``HOLD`` +- ``HOLD_JITTER``), return; the target arm starts home ``FOLLOW_LAG``
+    after the fingertip has left the skin (``release``: fraction of the touching arm's return at which
+    it does)."""
+    tarm = other_arm(toucher)
     home = body.HOME_DEG[:7].copy()
     t = rng.uniform(*REST)
     segs = []
     d1 = move_duration(home, q_present, rng)
     segs.append(Segment(tarm, home, q_present, t, d1))
-    t += d1 + rng.uniform(0.1, 0.4)
+    t += d1 + rng.uniform(*PAUSE)
     for k, (qa, qb) in enumerate(legs):
         last = k == len(legs) - 1
         dk = move_duration(qa, qb, rng)
@@ -460,7 +497,7 @@ def _timeline(
     reached = min_jerk(qa, qb, 1.0, np.array([cut]))[0]
     d3 = move_duration(reached, home, rng)
     segs.append(Segment(toucher, reached, home, t, d3))
-    lag = release * d3 + rng.uniform(0.1, 0.3)  # the target arm follows once the finger is off
+    lag = release * d3 + rng.uniform(*FOLLOW_LAG)  # the target arm follows once the finger is off
     d4 = move_duration(q_present, home, rng)
     segs.append(Segment(tarm, q_present, home, t + lag, d4))
     t += max(d3, lag + d4)

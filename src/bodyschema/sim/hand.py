@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bodyschema.sim.errors import SimError
+
 #: Default hand posture (9 hand joints, deg, arm state values 7..15): the one that the iCub_SIM
 #: double-touch recording holds throughout (fingers spread and nearly straight, thumb opposed).
 DEFAULT_HAND_DEG = np.array([59.0, 20.0, 75.0, 20.0, 10.0, 10.0, 10.0, 10.0, 10.0])
@@ -34,6 +36,9 @@ POINTING_HAND_DEG = np.array([0.0, 90.0, 90.0, 180.0, 10.0, 10.0, 90.0, 180.0, 2
 
 #: Capsule radius of a phalanx, m (iCub's fingers are about 14 mm thick).
 FINGER_RADIUS = 0.007
+
+#: Shortest chain segment (m) that becomes a capsule (the zero-length DH links of the chains do not).
+MIN_PHALANX = 1e-3
 
 FINGER_ORDER = ("index", "middle", "ring", "little", "thumb")
 
@@ -139,8 +144,8 @@ def finger_angles(hand_deg: np.ndarray) -> dict[str, np.ndarray]:
     iCub's couplings (see the module docstring); the thumb's second angle is its fixed metacarpal.
     """
     q = np.deg2rad(np.asarray(hand_deg, dtype=float))
-    if q.shape != (9,):
-        raise ValueError(f"expected 9 hand joint angles, got shape {q.shape}")
+    if q.shape != (9,) or not np.all(np.isfinite(q)):
+        raise SimError(f"hand_deg: expected 9 finite hand joint angles in deg, got shape {q.shape}")
     return {
         "thumb": np.array([q[1], 0.0, q[2], q[3] / 2, q[3] / 2]),
         "index": np.array([q[0] / 3, q[4], q[5] / 2, q[5] / 2]),
@@ -189,11 +194,13 @@ def finger_points(arm: str, hand_deg: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def phalanges(arm: str, hand_deg: np.ndarray) -> list[Phalanx]:
-    """The capsules of the five fingers (hand DH frame, m): every segment longer than 1 mm."""
+    """The capsules of the five fingers (hand DH frame, m): every segment longer than ``MIN_PHALANX``."""
     result: list[Phalanx] = []
     for finger, pts in finger_points(arm, hand_deg).items():
         segs = [
-            (pts[i], pts[i + 1]) for i in range(len(pts) - 1) if np.linalg.norm(pts[i + 1] - pts[i]) > 1e-3
+            (pts[i], pts[i + 1])
+            for i in range(len(pts) - 1)
+            if np.linalg.norm(pts[i + 1] - pts[i]) > MIN_PHALANX
         ]
         for i, (p0, p1) in enumerate(segs):
             result.append(Phalanx(finger, i, p0, p1, i == len(segs) - 1))

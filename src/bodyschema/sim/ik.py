@@ -6,7 +6,10 @@ Levenberg-Marquardt on the 7 arm joints with MuJoCo's Jacobians (``mj_jac``): re
 direction (``-n``, into the surface), ``w = ORIENT_WEIGHT`` (m per unit direction error). Step
 ``dq = (J^T J + lambda I)^-1 J^T e`` over the joints not held at a limit by the descent direction,
 clamped to the limits; accepted if it lowers ``|e|`` (then lambda shrinks), else lambda grows.
-The limits are ``body.JOINT_LO/HI`` (:func:`arm_limits`).
+The limits are ``body.JOINT_LO/HI`` (:func:`arm_limits`). A step changes no joint by more than
+``MAX_STEP`` deg; the solve stops when the tip is within 0.3 mm (``DONE_POS_SQ``) and ``DONE_ANGLE``
+deg of the goal, after ``iterations`` steps, or after three steps running that gain less than
+``STALL_GAIN`` of ``|e|^2``.
 """
 
 from __future__ import annotations
@@ -18,23 +21,31 @@ import numpy as np
 
 from bodyschema import body
 from bodyschema.sim import hand as handgeo
-from bodyschema.sim.model import ARM_PREFIX, SimModel
+from bodyschema.sim.model import SimModel
 
 #: Weight of the direction error against the position error (m).
 ORIENT_WEIGHT = 0.03
 #: Weight (m per rad) of the pull toward a rest posture, when one is given.
 REST_WEIGHT = 0.004
-#: Damping of the least-squares step (lambda, m).
+#: Damping of the least-squares step (lambda, m); lambda^2 stays within ``LAMBDA2_RANGE`` (m^2).
 DAMPING = 0.01
+LAMBDA2_RANGE = (1e-7, 1.0)
+#: Largest change of one joint in one step (deg).
+MAX_STEP = 20.0
+#: Converged: tip within sqrt(DONE_POS_SQ) = 0.3 mm of the goal (m^2) and its direction within
+#: ``DONE_ANGLE`` (deg).
+DONE_POS_SQ = 9e-8
+DONE_ANGLE = 5.0
+#: A step that lowers ``|e|^2`` by less than this fraction of it counts toward stalling.
+STALL_GAIN = 1e-4
 
 
-def arm_limits(sm: SimModel, arm: str) -> tuple[np.ndarray, np.ndarray]:
+def arm_limits(arm: str) -> tuple[np.ndarray, np.ndarray]:
     """Joint limits (deg) of ``arm``'s 7 joints: ``body.JOINT_LO/HI``, the limits of the thesis robot.
 
     (The V2_5 URDF is stricter on the wrist, e.g. pronosupination +-60 deg against the thesis's +-90;
     the simulator moves within the thesis's limits, as iCub_SIM did.)
     """
-    del sm
     k = 0 if arm == "left" else 7
     return body.JOINT_LO[k : k + 7].copy(), body.JOINT_HI[k : k + 7].copy()
 
@@ -49,21 +60,17 @@ class IKResult:
     iterations: int
 
     def ok(self, pos_tol: float = 0.002, angle_tol: float = 35.0) -> bool:
+        """Within ``pos_tol`` (m) and ``angle_tol`` (deg) of the goal."""
         return self.pos_err <= pos_tol and self.angle_err <= angle_tol
 
 
 def fingertip(sm: SimModel, arm: str, finger: str = "index") -> tuple[np.ndarray, np.ndarray]:
     """World position (m) of the fingertip's extreme point and its distal unit direction, current posture."""
-    gid = sm.finger_geoms[arm][_tip_slot(arm, finger)]
+    gid = sm.tip_geom(arm, finger)
     d = sm.data
     axis = d.geom_xmat[gid].reshape(3, 3)[:, 2]
     half = sm.model.geom_size[gid, 1]
     return d.geom_xpos[gid] + (half + handgeo.FINGER_RADIUS) * axis, axis.copy()
-
-
-def _tip_slot(arm: str, finger: str) -> int:
-    phs = handgeo.phalanges(arm, handgeo.DEFAULT_HAND_DEG)
-    return next(i for i, ph in enumerate(phs) if ph.finger == finger and ph.tip)
 
 
 def solve(
@@ -80,19 +87,20 @@ def solve(
     iterations: int = 80,
     rest: np.ndarray | None = None,
     rest_weight: float = REST_WEIGHT,
-    orient_weight: float | None = None,
+    orient_weight: float = ORIENT_WEIGHT,
 ) -> IKResult:
     """Joints (deg) of ``arm`` that put ``point`` of body ``link`` (link frame, m) at world ``target`` (m)
     with the link-frame unit ``direction`` along world ``target_dir``; the other arm stays at ``other_q``
     (deg). Starts from ``q0`` (deg); the result is within :func:`arm_limits`. With ``rest`` (deg), the
-    residual also holds ``rest_weight * (rest - q)`` (rad), which pulls the redundant arm toward it."""
+    residual also holds ``rest_weight * (rest - q)`` (rad), which pulls the redundant arm toward it;
+    ``orient_weight``: ``w`` of the direction error (m)."""
     m, d = sm.model, sm.data
-    lo, hi = arm_limits(sm, arm)
+    lo, hi = arm_limits(arm)
     q = np.clip(np.asarray(q0, float), lo, hi)
     other = np.asarray(other_q, float)
     b = np.asarray(target_dir, float) / np.linalg.norm(target_dir)
     u = np.asarray(direction, float) / np.linalg.norm(direction)
-    dofs = np.array([m.jnt_dofadr[m.joint(f"{ARM_PREFIX[arm]}_{k}").id] for k in body.ARM_JOINT_KINDS])
+    dofs = sm.arm_dofadr[arm]
     hb = sm.body_id[link]
     jacp = np.zeros((3, m.nv))
     jacr = np.zeros((3, m.nv))
@@ -103,7 +111,7 @@ def solve(
         return sm.to_world(link, point), sm.rot(link) @ u
 
     wr = 0.0 if rest is None else rest_weight
-    wo = ORIENT_WEIGHT if orient_weight is None else orient_weight
+    wo = orient_weight
     q_rest = np.zeros(7) if rest is None else np.asarray(rest, float)
 
     def residual(c: np.ndarray, a: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -113,13 +121,13 @@ def solve(
     e = residual(c, a, q)
     lam = DAMPING**2
     eye7 = np.eye(7)
-    lo_r, hi_r = np.deg2rad(lo) + 1e-9, np.deg2rad(hi) - 1e-9
-    cos_done = np.cos(np.radians(5.0))
+    lo_r, hi_r = np.deg2rad(lo) + 1e-9, np.deg2rad(hi) - 1e-9  # at a limit, within rounding (rad)
+    cos_done = np.cos(np.radians(DONE_ANGLE))
     it = 0
     stalled = 0
     while it < iterations and stalled < 3:
         it += 1
-        if e[0] ** 2 + e[1] ** 2 + e[2] ** 2 < 9e-8 and a @ b > cos_done:
+        if e[0] ** 2 + e[1] ** 2 + e[2] ** 2 < DONE_POS_SQ and a @ b > cos_done:
             break
         mujoco.mj_comPos(m, d)
         mujoco.mj_jac(m, d, jacp, jacr, c, hb)
@@ -135,20 +143,20 @@ def solve(
         dq = np.linalg.solve(jf.T @ jf + lam * eye7, jf.T @ e) * free
         step = np.rad2deg(dq)
         big = np.max(np.abs(step))
-        if big > 20.0:
-            step *= 20.0 / big
+        if big > MAX_STEP:
+            step *= MAX_STEP / big
         q_new = np.clip(q + step, lo, hi)
         c_new, a_new = pose(q_new)
         e_new = residual(c_new, a_new, q_new)
         old, new = float(e @ e), float(e_new @ e_new)
         if new < old:
-            # progress below 0.01% of the squared residual, three times running: converged or stuck
-            stalled = stalled + 1 if old - new < 1e-4 * old else 0
+            # little progress three times running: converged or stuck
+            stalled = stalled + 1 if old - new < STALL_GAIN * old else 0
             q, c, a, e = q_new, c_new, a_new, e_new
-            lam = max(lam * 0.3, 1e-7)
+            lam = max(lam * 0.3, LAMBDA2_RANGE[0])
         else:
-            lam = min(lam * 5.0, 1.0)
-            stalled += lam >= 1.0
+            lam = min(lam * 5.0, LAMBDA2_RANGE[1])
+            stalled += lam >= LAMBDA2_RANGE[1]
             pose(q)
     c, a = pose(q)
     ang = float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
@@ -157,7 +165,7 @@ def solve(
 
 def fingertip_local(sm: SimModel, arm: str, finger: str = "index") -> tuple[np.ndarray, np.ndarray]:
     """The fingertip's extreme point (m) and distal direction in the hand link frame (current hand pose)."""
-    gid = sm.finger_geoms[arm][_tip_slot(arm, finger)]
+    gid = sm.tip_geom(arm, finger)
     m = sm.model
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, m.geom_quat[gid])

@@ -14,9 +14,9 @@ What is built (:func:`get_model`, cached per process and model name):
 * The forearm skin modules: the URDF's ``{l,r}_forearm_skin_N`` frames (fixed links that MuJoCo's URDF
   import fuses, so their poses are read from the URDF XML); each frame's origin is the module centre
   and its z axis the outward normal. Table B.1 names two modules that the model lacks (21 and 26): they
-  are placed on the top forearm patch's row nearest the elbow, at the lateral positions of modules 29
-  and 24 (the top row at the wrist end) and with their normals, two triangle rows (2 x 0.0164 m) back
-  along the forearm, next to regions 1 (24, 25, 29) and 2 (17, 28) that Table B.1 puts beside them.
+  are placed at the lateral positions of modules 29 and 24 and with their normals, two triangle rows
+  (2 x 0.0164 m) from them toward the elbow (the forearm link's origin: along -x on the left forearm,
+  +x on the right), next to regions 1 (24, 25, 29) and 2 (17, 28) that Table B.1 puts beside them.
 * A light grey gradient skybox, the background of the renders (visual only).
 
 Units: m and rad inside MuJoCo; the API of the simulator takes deg.
@@ -38,7 +38,14 @@ from bodyschema.sim.errors import SimError
 
 DEFAULT_MODEL = "iCubGazeboV2_5"
 
+#: The two arms, in body.JOINTS order (index 0 left, 1 right, as in ``SimModel.geom_arm``).
+ARMS = ("left", "right")
 ARM_PREFIX = {"left": "l", "right": "r"}
+#: Number of the arm's first region less one (Table B.1): left 1..21, right 22..42; per arm, 5
+#: fingertips (in ``hand.FINGER_ORDER``), 5 palm tiles, then the 11 forearm regions.
+REGION_OFFSET = {"left": 0, "right": 21}
+N_FINGERTIPS = 5
+N_PALM_TILES = 5
 ARM_LINKS = ("shoulder_1", "shoulder_2", "shoulder_3", "upper_arm", "elbow_1", "forearm", "wrist_1", "hand")
 TRUNK_BODIES = ("world", "root_link", "torso_1", "torso_2", "chest", "neck_1", "neck_2", "head")
 ARM_BIT = {"left": 1, "right": 2}
@@ -60,10 +67,47 @@ PALM_FACE_Z = 0.008
 PALM_SLAB = 0.008
 #: Back of the hand under the palm slab: z from this to the slab (m).
 HAND_BACK_Z = -0.030
+#: Centre (x, y) and half extents (x, y) of the back-of-hand box in the hand DH frame (m).
+HAND_BACK_CENTRE_XY = (-0.0075, -0.001)
+HAND_BACK_HALF_XY = (0.0375, 0.031)
+#: Radius and half thickness (m) of the forearm module markers (visual only; a module is ~3 cm across).
+MODULE_MARKER_SIZE = (0.009, 0.0008)
 
-#: Row pitch of the forearm's top patch along the forearm (m) for the two modules the URDF lacks.
+#: Offset (m) toward the elbow of the two modules the URDF lacks from their reference modules: two rows
+#: of the skin's triangles (0.0164 m per row).
 _MODULE_ROW_PITCH = 2 * 0.0164
+#: Missing module -> the module whose lateral position and normal it takes.
 _SYNTHETIC_MODULES = {21: 29, 26: 24}
+
+
+def other_arm(arm: str) -> str:
+    """The arm that is not ``arm`` (``"left"`` <-> ``"right"``)."""
+    return "right" if arm == "left" else "left"
+
+
+def palm_sign(arm: str) -> float:
+    """Sign of the palm's outward z in the hand DH frame: +1 right hand, -1 left (mirrored)."""
+    return 1.0 if arm == "right" else -1.0
+
+
+def arm_angles(q_deg: np.ndarray, what: str) -> np.ndarray:
+    """``q_deg`` as 7 finite arm joint angles (deg), else :class:`SimError` naming ``what``."""
+    a = np.asarray(q_deg, dtype=float)
+    if a.shape != (7,) or not np.all(np.isfinite(a)):
+        raise SimError(f"{what}: expected 7 finite joint angles in deg, got shape {a.shape}")
+    return a
+
+
+def _collision_bits(arm: str) -> dict[str, int]:
+    """An arm geom's ``contype`` (its arm's bit) and ``conaffinity`` (the other arm and the trunk)."""
+    return {"contype": ARM_BIT[arm], "conaffinity": ARM_BIT[other_arm(arm)] + TRUNK_BIT}
+
+
+@functools.cache
+def _tip_slot(arm: str, finger: str) -> int:
+    """Position of ``finger``'s distal capsule in ``SimModel.finger_geoms[arm]``."""
+    phs = hand.phalanges(arm, hand.DEFAULT_HAND_DEG)
+    return next(i for i, ph in enumerate(phs) if ph.finger == finger and ph.tip)
 
 
 def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
@@ -104,6 +148,7 @@ class SimModel:
     model: mujoco.MjModel
     data: mujoco.MjData
     arm_qadr: dict[str, np.ndarray]  # qpos addresses of the 7 arm joints of each arm
+    arm_dofadr: dict[str, np.ndarray]  # dof (Jacobian column) addresses of the 7 arm joints of each arm
     body_id: dict[str, int]
     dh_frame: dict[str, tuple[np.ndarray, np.ndarray]]  # hand link -> DH frame (pos, rot)
     modules: dict[str, dict[int, Module]]  # arm -> module number -> Module (forearm frame)
@@ -132,6 +177,16 @@ class SimModel:
             m.geom_rbound[gid] = half + hand.FINGER_RADIUS
             m.geom_aabb[gid, 3:] = (hand.FINGER_RADIUS, hand.FINGER_RADIUS, half + hand.FINGER_RADIUS)
         self.hand_deg[arm] = hand_deg.copy()
+
+    def set_hands(self, touching: str | None) -> None:
+        """The ``touching`` arm's hand points (:data:`.hand.POINTING_HAND_DEG`), any other hand is open
+        (:data:`.hand.DEFAULT_HAND_DEG`); ``touching`` None: both open."""
+        for arm in ARMS:
+            self.set_hand(arm, hand.POINTING_HAND_DEG if arm == touching else hand.DEFAULT_HAND_DEG)
+
+    def tip_geom(self, arm: str, finger: str = "index") -> int:
+        """Geom id of the distal (fingertip) capsule of ``finger`` of ``arm``'s hand."""
+        return self.finger_geoms[arm][_tip_slot(arm, finger)]
 
     def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
         """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
@@ -181,10 +236,9 @@ def _urdf_root(name: str) -> tuple[ET.Element, Path]:
         raise SimError("the icub-models package is required for the simulator") from exc
     try:
         urdf = Path(icub_models.get_model_file(name))
-    except Exception as exc:
-        raise SimError(f"icub-models has no model {name!r}: {exc}") from exc
-    if not urdf.is_file():
-        raise SimError(f"icub-models model {name!r}: URDF not found at {urdf}")
+    except OSError as exc:  # FileNotFoundError: no such robot
+        known = sorted(p.parent.name for p in Path(icub_models.get_models_path()).glob("*/model.urdf"))
+        raise SimError(f"icub-models has no model {name!r}; expected one of {known}") from exc
     share = urdf.parents[2]  # .../share/iCub/robots/<name>/model.urdf -> .../share/iCub
     try:
         root = ET.parse(urdf).getroot()
@@ -227,9 +281,9 @@ def _modules(root: ET.Element, arm: str) -> dict[int, Module]:
     for n, ref in _SYNTHETIC_MODULES.items():
         if n in mods or ref not in mods:
             continue
-        # one row back along the forearm: the patch's rows run along the mean module x axis
-        axis = np.array([1.0, 0.0, 0.0])
-        mods[n] = Module(n, mods[ref].pos - _MODULE_ROW_PITCH * axis, mods[ref].normal, synthetic=True)
+        # toward the elbow, which is the forearm link's origin: -x on the left arm, +x on the right
+        shift = np.array([-np.sign(mods[ref].pos[0]) * _MODULE_ROW_PITCH, 0.0, 0.0])  # forearm frame, m
+        mods[n] = Module(n, mods[ref].pos + shift, mods[ref].normal, synthetic=True)
     missing = needed - set(mods)
     if missing:
         raise SimError(f"forearm skin modules {sorted(missing)} of Table B.1 cannot be placed on this model")
@@ -250,7 +304,7 @@ def _build(name: str) -> SimModel:
     ET.SubElement(mj, "compiler", discardvisual="false", fusestatic="true", strippath="false")
     try:
         spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
-    except Exception as exc:
+    except ValueError as exc:
         raise SimError(f"{urdf}: MuJoCo cannot load it: {exc}") from exc
     # Kinematics only. The mid-phase prunes geom pairs with bounding boxes built at compile time,
     # which the moving finger capsules would outgrow: it is off (a hand has only 25 primitives).
@@ -268,8 +322,8 @@ def _build(name: str) -> SimModel:
             g.group = 3
             arm = arm_of_body.get(b.name)
             if arm is not None and not b.name.endswith("_hand"):
-                g.contype = ARM_BIT[arm]
-                g.conaffinity = ARM_BIT["left"] + ARM_BIT["right"] - ARM_BIT[arm] + TRUNK_BIT
+                bits = _collision_bits(arm)
+                g.contype, g.conaffinity = bits["contype"], bits["conaffinity"]
             elif b.name in TRUNK_BODIES:
                 g.contype, g.conaffinity = TRUNK_BIT, 0
             else:  # legs and the hand mesh
@@ -284,9 +338,9 @@ def _build(name: str) -> SimModel:
     for arm, p in ARM_PREFIX.items():
         hb = bodies[f"{p}_hand"]
         pos0, rot = hand_dh[arm]
-        zsign = 1.0 if arm == "right" else -1.0
-        first = 1 if arm == "left" else 22
-        bits = {"contype": ARM_BIT[arm], "conaffinity": 7 - ARM_BIT[arm]}
+        zsign = palm_sign(arm)
+        first = REGION_OFFSET[arm] + 1
+        bits = _collision_bits(arm)
         part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
         for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
             c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
@@ -301,13 +355,13 @@ def _build(name: str) -> SimModel:
                 group=2,
                 **bits,
             )
-            names.append((gname, arm, first + 5 + i, int(part)))
+            names.append((gname, arm, first + N_FINGERTIPS + i, int(part)))
         zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
-        c = np.array([-0.0075, -0.001, zsign * (zb0 + zb1) / 2])
+        c = np.array([*HAND_BACK_CENTRE_XY, zsign * (zb0 + zb1) / 2])
         hb.add_geom(
             name=f"{p}_hand_back",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[0.0375, 0.031, (zb1 - zb0) / 2],
+            size=[*HAND_BACK_HALF_XY, (zb1 - zb0) / 2],
             pos=pos0 + rot @ c,
             quat=_quat(rot),
             rgba=[0.6, 0.6, 0.6, 1.0],
@@ -331,11 +385,11 @@ def _build(name: str) -> SimModel:
             region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
             names.append((gname, arm, region, int(part)))
         fb = bodies[f"{p}_forearm"]
-        for mod in modules[arm].values():  # visual markers of the modules (triangles ~ 3 cm)
+        for mod in modules[arm].values():  # visual markers of the modules
             fb.add_geom(
                 name=f"{p}_module_{mod.number}",
                 type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                size=[0.009, 0.0008, 0.0],
+                size=[*MODULE_MARKER_SIZE, 0.0],
                 pos=mod.pos,
                 quat=_quat(_frame_from_z(mod.normal)),
                 rgba=[0.95, 0.8, 0.2, 1.0] if not mod.synthetic else [0.2, 0.9, 0.3, 1.0],
@@ -351,14 +405,15 @@ def _build(name: str) -> SimModel:
     )  # fmt: skip
     try:
         m = spec.compile()
-    except Exception as exc:
+    except ValueError as exc:
         raise SimError(f"{urdf}: MuJoCo cannot compile the simulator model: {exc}") from exc
     d = mujoco.MjData(m)
     body_id = {m.body(i).name: i for i in range(m.nbody)}
-    arm_qadr = {
-        arm: np.array([m.jnt_qposadr[m.joint(f"{p}_{k}").id] for k in body.ARM_JOINT_KINDS])
-        for arm, p in ARM_PREFIX.items()
+    arm_joints = {
+        arm: [m.joint(f"{p}_{k}").id for k in body.ARM_JOINT_KINDS] for arm, p in ARM_PREFIX.items()
     }
+    arm_qadr = {arm: m.jnt_qposadr[ids] for arm, ids in arm_joints.items()}
+    arm_dofadr = {arm: m.jnt_dofadr[ids] for arm, ids in arm_joints.items()}
     geom_region = np.zeros(m.ngeom, dtype=np.int64)
     geom_part = np.zeros(m.ngeom, dtype=np.int64)
     geom_arm = np.full(m.ngeom, -1, dtype=np.int64)
@@ -366,25 +421,25 @@ def _build(name: str) -> SimModel:
     hand_geoms: dict[str, list[int]] = {"left": [], "right": []}
     for gname, arm, region, part in names:
         gid = m.geom(gname).id
-        geom_region[gid], geom_part[gid], geom_arm[gid] = region, part, 0 if arm == "left" else 1
+        geom_region[gid], geom_part[gid], geom_arm[gid] = region, part, ARMS.index(arm)
         hand_geoms[arm].append(gid)
         if "_palm_" not in gname and not gname.endswith("_hand_back"):
             finger_geoms[arm].append(gid)
     forearm_geom: dict[str, int] = {}
     for arm, p in ARM_PREFIX.items():
+        links = {f"{p}_{lk}" for lk in ARM_LINKS}
         for gid in range(m.ngeom):
             bname = m.body(m.geom_bodyid[gid]).name
-            if bname in (f"{p}_{lk}" for lk in ARM_LINKS):
-                geom_arm[gid] = 0 if arm == "left" else 1
+            if bname in links:
+                geom_arm[gid] = ARMS.index(arm)
             if bname == f"{p}_forearm" and m.geom_contype[gid]:
                 forearm_geom[arm] = gid
                 geom_part[gid] = body.SkinPart.LEFT_FOREARM if arm == "left" else body.SkinPart.RIGHT_FOREARM
     sm = SimModel(
-        name, m, d, arm_qadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
+        name, m, d, arm_qadr, arm_dofadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
         finger_geoms, hand_geoms, forearm_geom,
     )  # fmt: skip
-    for arm in ARM_PREFIX:
-        sm.set_hand(arm, hand.DEFAULT_HAND_DEG)
+    sm.set_hands(None)
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
     return sm
 

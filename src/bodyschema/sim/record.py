@@ -15,7 +15,10 @@ run's output depends on the seed only, whatever the number of workers.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
+import multiprocessing.pool
+import numbers
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,13 +29,19 @@ from bodyschema import body, yarp
 from bodyschema._io import write_json
 from bodyschema.sim import behaviour, hand, skin
 from bodyschema.sim.errors import SimError
-from bodyschema.sim.model import DEFAULT_MODEL, get_model
+from bodyschema.sim.model import ARMS, DEFAULT_MODEL, get_model
 
 #: Start of the dump clock (s since the Unix epoch): 2015-12-13 09:46:40 UTC.
 EPOCH = 1450000000.0
+#: Interval (s) between an arm's state samples, uniform.
 ARM_DT = (0.010, 0.030)
+#: Interval (s) between skin event samples, uniform.
 SKIN_DT = (0.030, 0.070)
+#: Latency rx - tx (s) of every sample, uniform.
 LATENCY = (0.0002, 0.003)
+#: Trajectories a worker process takes at a time.
+CHUNKSIZE = 2
+#: The ports the dumps name in their ``info.log``, per dump folder.
 PORTS = {
     "joints_leftArm": "/icubSim/left_arm/state:o",
     "joints_rightArm": "/icubSim/right_arm/state:o",
@@ -46,16 +55,18 @@ class TrajectoryRecord:
 
     index: int
     plan: behaviour.Plan
-    arm_t: dict[str, np.ndarray]
-    arm_q: dict[str, np.ndarray]  # (n, 16) deg
-    arm_lat: dict[str, np.ndarray]
-    skin_t: np.ndarray
-    skin_lat: np.ndarray
-    skin: list[list[skin.SkinContact]]
-    touched: list[int]
+    arm_t: dict[str, np.ndarray]  # arm -> sample times (s)
+    arm_q: dict[str, np.ndarray]  # arm -> (n, 16) arm states (deg)
+    arm_lat: dict[str, np.ndarray]  # arm -> latencies rx - tx (s)
+    skin_t: np.ndarray  # skin sample times (s)
+    skin_lat: np.ndarray  # their latencies (s)
+    skin: list[list[skin.SkinContact]]  # the contacts of each skin sample
+    touched: list[int]  # regions touched during the hold, sorted
 
 
 def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -> np.ndarray:
+    """Sample times (s) in [0, duration): a first offset uniform in [0, dt[1]), then intervals uniform
+    in ``dt`` (s)."""
     n = int(duration / dt[0]) + 2
     t = rng.uniform(0.0, dt[1]) + np.concatenate([[0.0], np.cumsum(rng.uniform(*dt, size=n))])
     return t[t < duration]
@@ -67,7 +78,7 @@ def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODE
     sm = get_model(model)
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
-    for a in ("left", "right"):
+    for a in ARMS:
         t = _times(rng, ARM_DT, plan.duration)
         q = plan.joints(a, t)
         arm_t[a] = t
@@ -91,10 +102,12 @@ def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODE
 
 
 def _worker(args: tuple[int, int, int, str]) -> TrajectoryRecord:
+    """:func:`run_trajectory` on one ``(index, seed, target, model)`` job (picklable for the pool)."""
     return run_trajectory(*args)
 
 
 def _contact(cid: int, c: skin.SkinContact) -> yarp.Contact:
+    """The ``yarp.Contact`` of skin contact ``c`` with id ``cid`` (link frame, m, N, N m)."""
     bp = body.BodyPart.LEFT_ARM if c.arm == "left" else body.BodyPart.RIGHT_ARM
 
     def v3(x: np.ndarray) -> tuple[float, float, float]:
@@ -106,18 +119,20 @@ def _contact(cid: int, c: skin.SkinContact) -> yarp.Contact:
     )  # fmt: skip
 
 
-def _write(out: Path, records: list[TrajectoryRecord], float_style: str, pool) -> list[dict]:
+def _write(
+    out: Path, records: list[TrajectoryRecord], float_style: str, pool: multiprocessing.pool.Pool | None
+) -> list[dict]:
     """Lay the trajectories end to end on the dump clock and write the three dumps (the two arm dumps
     in ``pool``'s processes when there is one, beside the skin dump). Returns the manifest entries."""
     start = 0.0
-    arm_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {"left": [], "right": []}
+    arm_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {a: [] for a in ARMS}
     skin_tx: list[np.ndarray] = []
     skin_rx: list[np.ndarray] = []
     events: list[list[yarp.Contact]] = []
     entries = []
     cid = 0
     for rec in records:
-        for a in ("left", "right"):
+        for a in ARMS:
             tx = EPOCH + start + rec.arm_t[a]
             arm_rows[a].append((tx, tx + rec.arm_lat[a], rec.arm_q[a]))
         tx = EPOCH + start + rec.skin_t
@@ -173,17 +188,17 @@ def simulate(
 ) -> dict:
     """Simulate ``trajectories`` double touches and write the dumps and ``manifest.json`` into ``out``.
 
-        Returns the manifest: ``{"seed", "model", "trajectories": [{"id", "start", "end", "touching_arm",
-        "target_region", "touched_regions", "plan", "touch_start", "touch_end"}], "duration", "epoch",
-        ...}`` with times in s on the dump clock; ``touched_regions`` are those in contact during the hold,
-        ``plan`` how the touch was planned (:attr:`.behaviour.Plan.mode`); ``hand_deg``: the 9 hand
-    joints (deg) of the touching hand (``"touching"``) and of the target hand (``"target"``).
-        The output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
+    Returns the manifest: ``{"seed", "model", "epoch", "duration", "hand_deg", "float_style",
+    "trajectories": [{"id", "start", "end", "touching_arm", "target_region", "touched_regions", "plan",
+    "touch_start", "touch_end"}]}`` with times in s on the dump clock (``duration``: s from ``epoch``);
+    ``touched_regions`` are those in contact during the hold, ``plan`` how the touch was planned
+    (:attr:`.behaviour.Plan.mode`); ``hand_deg``: the 9 hand joints (deg) of the touching hand
+    (``"touching"``) and of the target hand (``"target"``). ``seed``: a non-negative integer. The
+    output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
     """
-    if trajectories < 1:
-        raise SimError(f"trajectories must be >= 1, got {trajectories}")
-    if workers < 1:
-        raise SimError(f"workers must be >= 1, got {workers}")
+    for name, value, least in (("trajectories", trajectories, 1), ("workers", workers, 1), ("seed", seed, 0)):
+        if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < least:
+            raise SimError(f"{name}: expected an integer >= {least}, got {value!r}")
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
     get_model(model)  # fail early on a bad model name
@@ -194,24 +209,16 @@ def simulate(
     tqdm.monitor_interval = 0  # no monitor thread alive when the worker processes fork
     bar = tqdm(total=trajectories, desc="simulating", unit="traj", disable=not progress)
     out = Path(out)
+    # fork (where there is one) shares the compiled model and needs no import guard in __main__
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     try:
-        if workers == 1:
+        with mp.get_context(method).Pool(workers) if workers > 1 else contextlib.nullcontext() as pool:
             records = []
-            for j in jobs:
-                records.append(_worker(j))
+            for rec in map(_worker, jobs) if pool is None else pool.imap(_worker, jobs, chunksize=CHUNKSIZE):
+                records.append(rec)
                 bar.update()
             bar.close()
-            entries = _write(out, records, float_style, None)
-        else:
-            # fork (where there is one) shares the compiled model and needs no import guard in __main__
-            method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-            with mp.get_context(method).Pool(workers) as pool:
-                records = []
-                for rec in pool.imap(_worker, jobs, chunksize=2):
-                    records.append(rec)
-                    bar.update()
-                bar.close()
-                entries = _write(out, records, float_style, pool)
+            entries = _write(out, records, float_style, pool)
     finally:
         bar.close()
     manifest = {

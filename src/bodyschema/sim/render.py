@@ -19,9 +19,8 @@ import mujoco
 import numpy as np
 
 from bodyschema._io import atomic_path
-from bodyschema.sim import hand
 from bodyschema.sim.errors import SimError
-from bodyschema.sim.model import ARM_PREFIX, DEFAULT_MODEL, SimModel, get_model
+from bodyschema.sim.model import ARM_PREFIX, ARMS, DEFAULT_MODEL, SimModel, arm_angles, get_model, other_arm
 
 #: Candidate views (deg): azimuth 0 looks along the robot's +x, i.e. from its front; negative
 #: elevation looks down. The default view is the first of them, in this order of preference, from
@@ -38,42 +37,60 @@ HEADLIGHT = (0.45, 0.6)
 
 #: Colour of the contact discs (RGBA).
 CONTACT_RGBA = (0.0, 0.85, 0.9, 1.0)
+#: Contact disc size (width, height) as fractions of the model's mean size (~0.1 m): a 12 mm wide,
+#: 2 mm thick disc around each contact point.
+CONTACT_DISC = (0.12, 0.02)
+#: The last stretch (m) of a sight line that may be blocked (the contact lies within the surfaces).
+VISIBLE_SLACK = 0.015
+#: Distance (m) beyond which :func:`touching_arm` does not look for the nearest skin.
+_FAR = 1.0
 
-_TOUCHING_CHOICES = ("auto", "left", "right", None)
+#: The values of the ``touching`` argument of :func:`render` and :func:`bodyschema.sim.touch_regions`.
+TOUCHING_CHOICES = ("auto", "left", "right", None)
+
+
+def check_touching(touching: str | None) -> None:
+    """:class:`SimError` unless ``touching`` is one of :data:`TOUCHING_CHOICES`."""
+    if touching not in TOUCHING_CHOICES:
+        raise SimError(f"touching must be one of {TOUCHING_CHOICES}, got {touching!r}")
+
+
+def pose(
+    left_q_deg: np.ndarray, right_q_deg: np.ndarray, touching: str | None, model: str, what: str
+) -> tuple[SimModel, str | None]:
+    """Check and set a posture (7 arm joints per arm, deg) and its hands (``touching`` as in
+    :func:`render`; ``"auto"`` resolved by :func:`touching_arm`) on ``model``'s compiled model; returns
+    the model and the touching arm. Errors name ``what`` (the caller)."""
+    check_touching(touching)
+    ql, qr = arm_angles(left_q_deg, f"{what}left_q_deg"), arm_angles(right_q_deg, f"{what}right_q_deg")
+    sm = get_model(model)
+    if touching == "auto":
+        touching = touching_arm(sm, ql, qr)
+    sm.set_hands(touching)
+    sm.set_arms(ql, qr)
+    return sm, touching
 
 
 def touching_arm(sm: SimModel, left_q_deg: np.ndarray, right_q_deg: np.ndarray) -> str:
     """The arm that touches in a posture (7 arm joints per arm, deg): the one whose pointing index
     fingertip (:data:`.hand.POINTING_HAND_DEG`, the other hand open) comes nearest (signed distance, m,
-    ``mj_geomDistance``) to the other arm's skin (palm tiles and forearm). Ties go to the left arm."""
-    best: tuple[float, str] | None = None
-    for arm in ("left", "right"):
-        other = "right" if arm == "left" else "left"
-        sm.set_hand(arm, hand.POINTING_HAND_DEG)
-        sm.set_hand(other, hand.DEFAULT_HAND_DEG)
-        sm.set_arms(left_q_deg, right_q_deg)
-        tip = _index_tip_geom(sm, arm)
+    ``mj_geomDistance``, looked for up to ``_FAR``) to the other arm's skin (palm tiles and forearm).
+    Ties go to the left arm. Leaves the hands posed for the right arm touching."""
+    ql = arm_angles(left_q_deg, "touching_arm: left_q_deg")
+    qr = arm_angles(right_q_deg, "touching_arm: right_q_deg")
+    dist = {}
+    for arm in ARMS:
+        other = other_arm(arm)
+        sm.set_hands(arm)
+        sm.set_arms(ql, qr)
+        tip = sm.tip_geom(arm)
         skin_geoms = [g for g in sm.hand_geoms[other] if g not in sm.finger_geoms[other]]
         skin_geoms.append(sm.forearm_geom[other])
-        dist = 1.0
+        d = _FAR
         for g in skin_geoms:
-            dist = min(dist, mujoco.mj_geomDistance(sm.model, sm.data, tip, g, dist, None))
-        if best is None or dist < best[0]:
-            best = (dist, arm)
-    assert best is not None
-    return best[1]
-
-
-def _index_tip_geom(sm: SimModel, arm: str) -> int:
-    phs = hand.phalanges(arm, hand.DEFAULT_HAND_DEG)
-    slot = next(i for i, ph in enumerate(phs) if ph.finger == "index" and ph.tip)
-    return sm.finger_geoms[arm][slot]
-
-
-def _pose_hands(sm: SimModel, touching: str | None) -> None:
-    for arm in ("left", "right"):
-        pointing = touching == arm
-        sm.set_hand(arm, hand.POINTING_HAND_DEG if pointing else hand.DEFAULT_HAND_DEG)
+            d = min(d, mujoco.mj_geomDistance(sm.model, sm.data, tip, g, d, None))
+        dist[arm] = d
+    return "right" if dist["right"] < dist["left"] else "left"
 
 
 def _forward(azimuth: float, elevation: float) -> np.ndarray:
@@ -83,13 +100,14 @@ def _forward(azimuth: float, elevation: float) -> np.ndarray:
 
 
 def _visible(sm: SimModel, eye: np.ndarray, point: np.ndarray) -> bool:
-    """Nothing drawn (geom groups 1 and 2) lies between ``eye`` and ``point`` (m), but for the last 15 mm."""
+    """Nothing drawn (geom groups 1 and 2) lies between ``eye`` and ``point`` (m), but for the last
+    ``VISIBLE_SLACK``."""
     v = point - eye
     dist = float(np.linalg.norm(v))
     groups = np.array([0, 1, 1, 0, 0, 0], dtype=np.uint8)
     gid = np.array([-1], dtype=np.int32)
     hit = mujoco.mj_ray(sm.model, sm.data, eye, v / dist, groups, 1, -1, gid)
-    return hit < 0 or hit >= dist - 0.015
+    return hit < 0 or hit >= dist - VISIBLE_SLACK
 
 
 def default_camera(sm: SimModel, touching: str | None = None) -> dict:
@@ -111,7 +129,7 @@ def default_camera(sm: SimModel, touching: str | None = None) -> dict:
     distance = float(np.clip(FRAME_SCALE * np.linalg.norm(hl - hr) + FRAME_MARGIN, *DISTANCE_RANGE))
     axis = None
     if touching is not None:
-        axis = d.geom_xmat[_index_tip_geom(sm, touching)].reshape(3, 3)[:, 2]
+        axis = d.geom_xmat[sm.tip_geom(touching)].reshape(3, 3)[:, 2]
     best, best_score = (AZIMUTHS[0], ELEVATIONS[0]), -np.inf
     for el in ELEVATIONS:
         for az in AZIMUTHS:
@@ -150,18 +168,9 @@ def render(
     fingertips red, phalanges and back of the hand grey), the forearm skin modules (yellow discs; the
     two placed ones green) and the contact points (cyan discs, ``CONTACT_RGBA``).
     """
-    sm = get_model(model)
     if width < 1 or height < 1:
-        raise SimError(f"render size must be positive, got {width}x{height}")
-    if touching not in _TOUCHING_CHOICES:
-        raise SimError(f"touching must be one of {_TOUCHING_CHOICES}, got {touching!r}")
-    ql, qr = np.asarray(left_q_deg, float), np.asarray(right_q_deg, float)
-    if ql.shape != (7,) or qr.shape != (7,):
-        raise SimError(f"render: expected 7 arm joint angles (deg) per arm, got {ql.shape} and {qr.shape}")
-    if touching == "auto":
-        touching = touching_arm(sm, ql, qr)
-    _pose_hands(sm, touching)
-    sm.set_arms(ql, qr)
+        raise SimError(f"render size: expected positive width and height in pixels, got {width}x{height}")
+    sm, touching = pose(left_q_deg, right_q_deg, touching, model, "render: ")
     d = sm.data
     cfg = default_camera(sm, touching)  # also fills the contacts that the picture shows
     cfg.update(camera or {})
@@ -192,8 +201,7 @@ def render(
     m.geom_rgba[visual, 3] = alpha
     m.vis.headlight.ambient[:] = HEADLIGHT[0]
     m.vis.headlight.diffuse[:] = HEADLIGHT[1]
-    # x the model's mean size (~0.1 m): a 12 mm wide, 2 mm thick disc around each contact point
-    m.vis.scale.contactwidth, m.vis.scale.contactheight = 0.12, 0.02
+    m.vis.scale.contactwidth, m.vis.scale.contactheight = CONTACT_DISC
     m.vis.rgba.contactpoint[:] = CONTACT_RGBA
     try:
         try:

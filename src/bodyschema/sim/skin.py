@@ -26,7 +26,19 @@ import numpy as np
 
 from bodyschema import body
 from bodyschema.sim import hand as handgeo
-from bodyschema.sim.model import ARM_PREFIX, PALM_FACE_Z, PALM_TILES, SimModel, get_model
+from bodyschema.sim.model import (
+    ARM_PREFIX,
+    ARMS,
+    DEFAULT_MODEL,
+    N_FINGERTIPS,
+    N_PALM_TILES,
+    PALM_FACE_Z,
+    PALM_TILES,
+    REGION_OFFSET,
+    SimModel,
+    get_model,
+    palm_sign,
+)
 
 #: Contact stiffness of the penetration-based force, N/m (2 mm -> 2 N, a firm fingertip press).
 K_CONTACT = 1000.0
@@ -37,8 +49,8 @@ LINK_FOREARM = 4
 LINK_HAND = 6
 #: Two regions of one body part are neighbours when their skin points come within this distance (m).
 NEIGHBOUR_DISTANCE = 0.025
-
-_ARMS = ("left", "right")
+#: The ray onto the forearm mesh (:func:`_project_to_forearm`) starts this far outside the point (m).
+RAY_START = 0.05
 
 
 @dataclass
@@ -59,25 +71,25 @@ class SkinContact:
     depth: float
 
 
+_FOREARM_OFFSET = N_FINGERTIPS + N_PALM_TILES  # the first forearm region of an arm, less one
+
+
+@functools.cache
 def _module_region(arm: str) -> dict[int, int]:
-    first = 11 if arm == "left" else 32
+    """Forearm module number -> its Table B.1 region on ``arm`` (modules of no region absent)."""
+    first = REGION_OFFSET[arm] + _FOREARM_OFFSET + 1
     return {m: first + i for i, mods in enumerate(body.FOREARM_REGION_MODULES) for m in mods}
 
 
-def _palm_centre(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, np.ndarray]:
-    """Centre of palm tile ``tile`` (0..4) on the palm face and the outward normal, hand link frame."""
+def _palm_tile(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Palm tile ``tile`` (0..4) on the palm face, hand link frame (m): its centre, its four corners
+    (4, 3) and the outward unit normal."""
     pos0, rot = sm.dh_frame[arm]
-    zs = 1.0 if arm == "right" else -1.0
+    zs = palm_sign(arm)
     x0, x1, y0, y1 = PALM_TILES[tile]
-    return pos0 + rot @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, zs * PALM_FACE_Z]), rot[:, 2] * zs
-
-
-def _palm_corners(sm: SimModel, arm: str, tile: int) -> np.ndarray:
-    pos0, rot = sm.dh_frame[arm]
-    zs = 1.0 if arm == "right" else -1.0
-    x0, x1, y0, y1 = PALM_TILES[tile]
-    pts = [(x, y, zs * PALM_FACE_Z) for x in (x0, x1) for y in (y0, y1)]
-    return np.array([pos0 + rot @ np.array(p) for p in pts])
+    centre = pos0 + rot @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, zs * PALM_FACE_Z])
+    corners = np.array([pos0 + rot @ np.array([x, y, zs * PALM_FACE_Z]) for x in (x0, x1) for y in (y0, y1)])
+    return centre, corners, rot[:, 2] * zs
 
 
 def _fingertip_points(sm: SimModel, arm: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -105,39 +117,47 @@ class RegionSite:
 
 
 @functools.cache
-def region_sites(model: str = "iCubGazeboV2_5") -> dict[int, RegionSite]:
-    """The 42 regions' sites on ``model``: forearm centres are module centres projected on the surface."""
+def region_sites(model: str = DEFAULT_MODEL) -> dict[int, RegionSite]:
+    """The 42 regions' sites on ``model``: forearm centres are module centres projected on the surface
+    (cast with both arms at ``body.HOME_DEG``, whatever the model's current posture, which is kept)."""
     sm = get_model(model)
+    qpos = sm.data.qpos.copy()
+    sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
     sites: dict[int, RegionSite] = {}
-    for arm in _ARMS:
+    for arm in ARMS:
         p = ARM_PREFIX[arm]
-        first = 1 if arm == "left" else 22
+        first = REGION_OFFSET[arm] + 1
         hand_link, fore_link = f"{p}_hand", f"{p}_forearm"
         tips = _fingertip_points(sm, arm)
         for i, f in enumerate(handgeo.FINGER_ORDER):
             pt, u = tips[f]
             sites[first + i] = RegionSite(first + i, hand_link, pt, u, pt[None, :])
-        for t in range(5):
-            c, n = _palm_centre(sm, arm, t)
-            sites[first + 5 + t] = RegionSite(first + 5 + t, hand_link, c, n, _palm_corners(sm, arm, t))
+        for t in range(N_PALM_TILES):
+            c, corners, n = _palm_tile(sm, arm, t)
+            r = first + N_FINGERTIPS + t
+            sites[r] = RegionSite(r, hand_link, c, n, corners)
         mods = sm.modules[arm]
         for i, ms in enumerate(body.FOREARM_REGION_MODULES):
             pts = np.array([mods[m].pos for m in ms])
             n = np.sum([mods[m].normal for m in ms], axis=0)
             n /= np.linalg.norm(n)
             c = _project_to_forearm(sm, arm, pts.mean(axis=0), n)
-            sites[first + 10 + i] = RegionSite(first + 10 + i, fore_link, c, n, pts)
+            r = first + _FOREARM_OFFSET + i
+            sites[r] = RegionSite(r, fore_link, c, n, pts)
+    sm.data.qpos[:] = qpos
+    mujoco.mj_kinematics(sm.model, sm.data)
     return sites
 
 
 def _project_to_forearm(sm: SimModel, arm: str, p_link: np.ndarray, n_link: np.ndarray) -> np.ndarray:
-    """Cast a ray from 5 cm outside ``p_link`` along ``-n_link`` onto the forearm's collision mesh."""
+    """Cast a ray from ``RAY_START`` outside ``p_link`` along ``-n_link`` onto the forearm's collision
+    mesh (link frame, m); the point itself when the ray misses it."""
     link = f"{ARM_PREFIX[arm]}_forearm"
-    start = sm.to_world(link, p_link + 0.05 * n_link)
+    start = sm.to_world(link, p_link + RAY_START * n_link)
     direction = -(sm.rot(link) @ n_link)
     geomid = np.array([-1], dtype=np.int32)
-    groups = np.zeros(6, dtype=np.uint8)
-    groups[3] = 1
+    groups = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+    groups[3] = 1  # the collision geoms (model.py puts them in group 3)
     m, d = sm.model, sm.data
     gid = sm.forearm_geom[arm]
     dist = mujoco.mj_ray(m, d, start, direction, groups, 1, -1, geomid)
@@ -147,7 +167,7 @@ def _project_to_forearm(sm: SimModel, arm: str, p_link: np.ndarray, n_link: np.n
 
 
 @functools.cache
-def _neighbour_table(model: str = "iCubGazeboV2_5") -> dict[int, frozenset[int]]:
+def _neighbour_table(model: str = DEFAULT_MODEL) -> dict[int, frozenset[int]]:
     sites = region_sites(model)
     table: dict[int, frozenset[int]] = {}
     for r in body.REGIONS:
@@ -162,7 +182,7 @@ def _neighbour_table(model: str = "iCubGazeboV2_5") -> dict[int, frozenset[int]]
     return table
 
 
-def neighbours(region: int, *, model: str = "iCubGazeboV2_5") -> frozenset[int]:
+def neighbours(region: int, *, model: str = DEFAULT_MODEL) -> frozenset[int]:
     """Regions next to ``region`` (1..42) on the same link: skin points within ``NEIGHBOUR_DISTANCE``.
 
     Skin points: forearm module centres, palm tile corners, the fingertip's extreme point. Forearm
@@ -190,7 +210,7 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
             part = int(sm.geom_part[g])
             if part == 0:
                 continue
-            arm = _ARMS[int(sm.geom_arm[g])]
+            arm = ARMS[int(sm.geom_arm[g])]
             if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
                 key = int(sm.geom_region[g])
                 link = f"{ARM_PREFIX[arm]}_hand"
@@ -235,10 +255,16 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
     return out
 
 
+@functools.cache
+def _module_table(model: str, arm: str) -> tuple[tuple[int, ...], np.ndarray]:
+    """The module numbers of ``arm``'s forearm and their centres (forearm frame, m), (n, 3)."""
+    mods = get_model(model).modules[arm]
+    return tuple(mods), np.array([m.pos for m in mods.values()])
+
+
 def _nearest_module(sm: SimModel, arm: str, p_link: np.ndarray) -> int:
-    mods = sm.modules[arm]
-    nums = list(mods)
-    pos = np.array([mods[k].pos for k in nums])
+    """The forearm module whose centre is nearest the point ``p_link`` (forearm frame, m)."""
+    nums, pos = _module_table(sm.name, arm)
     return nums[int(np.argmin(np.linalg.norm(pos - p_link, axis=1)))]
 
 

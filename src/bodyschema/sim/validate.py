@@ -22,18 +22,24 @@ from bodyschema.sim.model import DEFAULT_MODEL, get_model
 
 #: Contact tolerance (m) of the hand-hand label: iCub_SIM's hands were coarser boxes and cylinders.
 TOLERANCE = 0.01
+#: Distance (m) beyond which :func:`hand_distance` does not look further.
+_FAR = 1.0
 
 
 def hand_distance(left_state: np.ndarray, right_state: np.ndarray, *, model: str = DEFAULT_MODEL) -> float:
-    """Smallest signed distance (m) between the two hands for two 16-value arm states (deg)."""
-    sm = get_model(model)
+    """Smallest signed distance (m) between the two hands for two 16-value arm states (deg), looked for
+    up to ``_FAR``."""
     ls, rs = np.asarray(left_state, float), np.asarray(right_state, float)
     if ls.shape != (body.ARM_STATE_SIZE,) or rs.shape != (body.ARM_STATE_SIZE,):
-        raise SimError(f"expected two arm states of {body.ARM_STATE_SIZE} values (deg)")
+        raise SimError(
+            f"hand_distance: expected two arm states of {body.ARM_STATE_SIZE} values (deg), "
+            f"got shapes {ls.shape} and {rs.shape}"
+        )
+    sm = get_model(model)
     sm.set_hand("left", ls[7:])
     sm.set_hand("right", rs[7:])
     sm.set_arms(ls[:7], rs[:7])
-    best = 1.0
+    best = _FAR
     for a in sm.hand_geoms["left"]:
         for b in sm.hand_geoms["right"]:
             best = min(best, mujoco.mj_geomDistance(sm.model, sm.data, a, b, best, None))
@@ -54,7 +60,10 @@ def hand_contact_agreement(
     skin = yarp.read_skin_dump(root / "skin_events", stamp="tx")
     for d, name in ((left, "joints_leftArm"), (right, "joints_rightArm")):
         if d.values.shape[1] != body.ARM_STATE_SIZE:
-            raise SimError(f"{root / name / 'data.log'}: {d.values.shape[1]} values per line, expected 16")
+            raise SimError(
+                f"{root / name / 'data.log'}: {d.values.shape[1]} values per line, "
+                f"expected {body.ARM_STATE_SIZE} (7 arm + 9 hand joints, deg)"
+            )
     t = skin.time("tx")
     parts = skin.skin_part
     line = skin.contact_line
