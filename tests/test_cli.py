@@ -37,6 +37,19 @@ def test_missing_input_is_one_clear_error(tmp_path: Path) -> None:
     assert not (tmp_path / "d.parquet").exists()
 
 
+def test_a_closed_pipe_is_not_an_error(real_recording: Path) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bodyschema", "inspect", str(real_recording / "skin_events"), "-q"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # the reader goes away before the summary is written, as `| head -0` does
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0
+    assert "Traceback" not in err
+
+
 def test_inspect_real_skin_dump_prints_json(real_recording: Path) -> None:
     res = _run("inspect", str(real_recording / "skin_events"), "-q")
     assert res.returncode == 0, res.stderr

@@ -325,6 +325,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("bodyschema: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``bodyschema inspect X | head``): not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover
