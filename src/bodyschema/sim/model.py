@@ -80,6 +80,15 @@ _MODULE_ROW_PITCH = 2 * 0.0164
 _SYNTHETIC_MODULES = {21: 29, 26: 24}
 
 
+def _as_slice(addresses: np.ndarray) -> np.ndarray | slice:
+    """``addresses`` as a slice when they are consecutive (a slice assigns about twice as fast as an
+    index array, and :meth:`SimModel.set_arms` runs for every sampled posture), else unchanged."""
+    a = np.asarray(addresses)
+    if len(a) and np.array_equal(a, np.arange(a[0], a[0] + len(a))):
+        return slice(int(a[0]), int(a[0]) + len(a))
+    return a
+
+
 def other_arm(arm: str) -> str:
     """The arm that is not ``arm`` (``"left"`` <-> ``"right"``)."""
     return "right" if arm == "left" else "left"
@@ -147,7 +156,7 @@ class SimModel:
     name: str
     model: mujoco.MjModel
     data: mujoco.MjData
-    arm_qadr: dict[str, np.ndarray]  # qpos addresses of the 7 arm joints of each arm
+    arm_qadr: dict[str, np.ndarray | slice]  # qpos addresses of the 7 arm joints of each arm
     arm_dofadr: dict[str, np.ndarray]  # dof (Jacobian column) addresses of the 7 arm joints of each arm
     body_id: dict[str, int]
     dh_frame: dict[str, tuple[np.ndarray, np.ndarray]]  # hand link -> DH frame (pos, rot)
@@ -412,7 +421,7 @@ def _build(name: str) -> SimModel:
     arm_joints = {
         arm: [m.joint(f"{p}_{k}").id for k in body.ARM_JOINT_KINDS] for arm, p in ARM_PREFIX.items()
     }
-    arm_qadr = {arm: m.jnt_qposadr[ids] for arm, ids in arm_joints.items()}
+    arm_qadr = {arm: _as_slice(m.jnt_qposadr[ids]) for arm, ids in arm_joints.items()}
     arm_dofadr = {arm: m.jnt_dofadr[ids] for arm, ids in arm_joints.items()}
     geom_region = np.zeros(m.ngeom, dtype=np.int64)
     geom_part = np.zeros(m.ngeom, dtype=np.int64)

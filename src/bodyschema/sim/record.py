@@ -206,7 +206,8 @@ def simulate(
     jobs = [(i, seed, targets[i], model) for i in range(trajectories)]
     from tqdm import tqdm
 
-    tqdm.monitor_interval = 0  # no monitor thread alive when the worker processes fork
+    # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
+    monitor_interval, tqdm.monitor_interval = tqdm.monitor_interval, 0
     bar = tqdm(total=trajectories, desc="simulating", unit="traj", disable=not progress)
     out = Path(out)
     # fork (where there is one) shares the compiled model and needs no import guard in __main__
@@ -221,6 +222,7 @@ def simulate(
             entries = _write(out, records, float_style, pool)
     finally:
         bar.close()
+        tqdm.monitor_interval = monitor_interval
     manifest = {
         "seed": seed,
         "model": model,
