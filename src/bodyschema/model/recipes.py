@@ -141,6 +141,22 @@ def _sizes(enc: Encoded, hidden: int | Sequence[int]) -> list[int]:
     return [enc.X_train.shape[1], *hs, enc.Y_train.shape[1]]
 
 
+def _delta_rule(
+    enc: Encoded, hidden: int | Sequence[int], bias: str, rng: np.random.RandomState, batch: int
+) -> tuple[Network, np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray], list[np.ndarray], _Evaluator]:
+    """What both thesis recipes start from (float64): the network with weights drawn from U(-1, 1) by
+    ``rng``, the training arrays X and Y, activation and back-propagation buffers for ``batch`` rows at a
+    time, zeroed gradient buffers (one per weight matrix) and the test evaluator."""
+    sizes = _sizes(enc, hidden)
+    net = Network.uniform(sizes, bias, rng)
+    X = np.ascontiguousarray(enc.X_train, dtype=np.float64)
+    Y = np.ascontiguousarray(enc.Y_train, dtype=np.float64)
+    buffers = [np.empty((batch, k)) for k in sizes[1:]]
+    scratch = [np.empty((batch, k)) for k in sizes[1:-1]]
+    grads = [np.zeros_like(w) for w in net.weights]
+    return net, X, Y, buffers, scratch, grads, _Evaluator(enc.X_test, enc.Y_test, np.float64)
+
+
 def fit_thesis(
     enc: Encoded,
     *,
@@ -155,18 +171,12 @@ def fit_thesis(
 ) -> Fit:
     """The thesis's full-batch gradient descent (module docstring), float64."""
     epochs = THESIS_EPOCHS if epochs is None else int(epochs)
-    sizes = _sizes(enc, hidden)
-    net = Network.uniform(sizes, bias, np.random.RandomState(seed))
-    X = np.ascontiguousarray(enc.X_train, dtype=np.float64)
-    Y = np.ascontiguousarray(enc.Y_train, dtype=np.float64)
-    n = len(X)
-    buffers = [np.empty((n, k)) for k in sizes[1:]]
-    scratch = [np.empty((n, k)) for k in sizes[1:-1]]
+    net, X, Y, buffers, scratch, grads, test = _delta_rule(
+        enc, hidden, bias, np.random.RandomState(seed), len(enc.X_train)
+    )
     delta = np.empty_like(Y)
     one_minus = np.empty_like(Y)
-    grads = [np.zeros_like(w) for w in net.weights]
     steps = [np.zeros_like(w) for w in net.weights]
-    test = _Evaluator(enc.X_test, enc.Y_test, np.float64)
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
     with _bar(epochs, "thesis", progress) as bar:
@@ -205,16 +215,9 @@ def fit_thesis_online(
 ) -> Fit:
     """Per-pair online updates (eqs. 3.4-3.7), float64; see the module docstring."""
     epochs = ONLINE_EPOCHS if epochs is None else int(epochs)
-    sizes = _sizes(enc, hidden)
     rng = np.random.RandomState(seed)
-    net = Network.uniform(sizes, bias, rng)
-    X = np.ascontiguousarray(enc.X_train, dtype=np.float64)
-    Y = np.ascontiguousarray(enc.Y_train, dtype=np.float64)
-    buffers = [np.empty((1, k)) for k in sizes[1:]]
-    scratch = [np.empty((1, k)) for k in sizes[1:-1]]
-    delta = np.empty((1, sizes[-1]))
-    grads = [np.zeros_like(w) for w in net.weights]
-    test = _Evaluator(enc.X_test, enc.Y_test, np.float64)
+    net, X, Y, buffers, scratch, grads, test = _delta_rule(enc, hidden, bias, rng, 1)
+    delta = np.empty((1, Y.shape[1]))
     rows: list[dict[str, float]] = []
     t0 = time.perf_counter()
     with _bar(epochs, "thesis-online", progress) as bar:
