@@ -448,11 +448,6 @@ def _is_skin(folder: Path) -> bool:
         return b"(" in fh.read(1 << 16)
 
 
-def _count_lines(path: Path) -> int:
-    with open(path, "rb") as fh:
-        return sum(1 for raw in fh if raw.strip())
-
-
 def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
     d = yarp.read_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress)
     touch = _touch_matrix(d)
@@ -461,7 +456,7 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
     return {
         "kind": "skin_events",
         "path": d.path,
-        "lines": _count_lines(Path(d.path)),
+        "lines": len(d) + d.skipped,  # non-empty lines: each is parsed or skipped
         "parsed_lines": len(d),
         "stamps": list(d.stamps),
         "stamp": d.stamp,
@@ -483,7 +478,7 @@ def _inspect_vector(folder: Path, stamp: str | None, skip_bad: bool, progress: b
     return {
         "kind": "vector",
         "path": d.path,
-        "lines": _count_lines(Path(d.path)),
+        "lines": len(d) + d.skipped,  # non-empty lines: each is parsed or skipped
         "parsed_lines": len(d),
         "joints_per_line": int(d.values.shape[1]),
         "stamps_per_line": len(d.stamps),
