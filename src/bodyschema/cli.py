@@ -57,6 +57,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     manifest = sim.simulate(
         args.output,
         trajectories=args.trajectories,
+        hours=args.hours,
         seed=args.seed,
         workers=args.workers,
         model=args.model,
@@ -248,7 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = add("simulate", cmd_simulate, "simulate double-touch trajectories into a recording folder")
     sp.add_argument("-o", "--output", type=Path, required=True, help="recording folder to write")
-    sp.add_argument("--trajectories", type=int, default=200, help="number of trajectories (default 200)")
+    size = sp.add_mutually_exclusive_group()
+    size.add_argument("--trajectories", type=int, help="number of trajectories (default 200, ~1 h)")
+    size.add_argument(
+        "--hours", type=float, help="hours of robot time instead: the fewest trajectories that reach it"
+    )
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sp.add_argument("--workers", type=int, default=1, help="worker processes; output is the same for any N")
     sp.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")

@@ -7,7 +7,8 @@ the hand joints are constant over a trajectory: the touching hand's pointing pos
 ``data.log`` and ``info.log``, and ``manifest.json``.
 
 Sampling (thesis §4.1): each arm's state every 10-30 ms (uniform, independently per arm), skin events
-every 30-70 ms; every stream has its own ``seq`` (from 0) and tx/rx stamps (s), rx = tx + 0.2-3 ms.
+every 30-70 ms; every stream has its own ``seq`` (from 0) and tx/rx stamps (s): rx = tx + a latency of
+0.2-3 ms, but never before the previous message's rx, as on one connection (:func:`receive_stamps`).
 Time runs continuously across trajectories from ``EPOCH`` (s, the dump clock). Trajectory ``i`` uses
 the RNG ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of ``SeedSequence(seed).spawn``), so a
 run's output depends on the seed only, whatever the number of workers.
@@ -41,6 +42,9 @@ SKIN_DT = (0.030, 0.070)
 LATENCY = (0.0002, 0.003)
 #: Trajectories a worker process takes at a time.
 CHUNKSIZE = 2
+#: Mean trajectory duration (s) of the behaviour, measured on 1,000 trajectories; ``simulate(hours=H)``
+#: sizes its first batch by it (the run itself stops on the measured durations, not on this estimate).
+MEAN_TRAJECTORY_S = 18.1
 #: The ports the dumps name in their ``info.log``, per dump folder.
 PORTS = {
     "joints_leftArm": "/icubSim/left_arm/state:o",
@@ -106,6 +110,18 @@ def _worker(args: tuple[int, int, int, str]) -> TrajectoryRecord:
     return run_trajectory(*args)
 
 
+def receive_stamps(tx: np.ndarray, latency: np.ndarray) -> np.ndarray:
+    """Receive stamps (s) of messages sent at ``tx`` (s, non-decreasing) on one connection.
+
+    ``rx_i = max(tx_i + latency_i, rx_{i-1})``: a message is received ``latency_i`` s after it is sent,
+    but never before the one sent ahead of it, since a connection delivers in order. Without the running
+    maximum, a message sent just after a long-delayed one (at a trajectory boundary, where sample times
+    restart close to the previous trajectory's end) could be stamped as received before it.
+    """
+    rx = np.asarray(tx, dtype=np.float64) + np.asarray(latency, dtype=np.float64)
+    return np.maximum.accumulate(rx) if len(rx) else rx
+
+
 def _contact(cid: int, c: skin.SkinContact) -> yarp.Contact:
     """The ``yarp.Contact`` of skin contact ``c`` with id ``cid`` (link frame, m, N, N m)."""
     bp = body.BodyPart.LEFT_ARM if c.arm == "left" else body.BodyPart.RIGHT_ARM
@@ -127,17 +143,17 @@ def _write(
     start = 0.0
     arm_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {a: [] for a in ARMS}
     skin_tx: list[np.ndarray] = []
-    skin_rx: list[np.ndarray] = []
+    skin_lat: list[np.ndarray] = []
     events: list[list[yarp.Contact]] = []
     entries = []
     cid = 0
     for rec in records:
         for a in ARMS:
             tx = EPOCH + start + rec.arm_t[a]
-            arm_rows[a].append((tx, tx + rec.arm_lat[a], rec.arm_q[a]))
+            arm_rows[a].append((tx, rec.arm_lat[a], rec.arm_q[a]))
         tx = EPOCH + start + rec.skin_t
         skin_tx.append(tx)
-        skin_rx.append(tx + rec.skin_lat)
+        skin_lat.append(rec.skin_lat)
         for cs in rec.skin:
             events.append([_contact(cid + k, c) for k, c in enumerate(cs)])
             cid += len(cs)
@@ -158,7 +174,7 @@ def _write(
     pending = []
     for a, folder in (("left", "joints_leftArm"), ("right", "joints_rightArm")):
         tx = np.concatenate([r[0] for r in arm_rows[a]])
-        rx = np.concatenate([r[1] for r in arm_rows[a]])
+        rx = receive_stamps(tx, np.concatenate([r[1] for r in arm_rows[a]]))
         vals = np.vstack([r[2] for r in arm_rows[a]])
         args = (out / folder, np.arange(len(tx)), tx, rx, vals)
         kwds = {"port": PORTS[folder], "float_style": float_style}
@@ -166,7 +182,8 @@ def _write(
             yarp.write_vector_dump(*args, **kwds)
         else:
             pending.append(pool.apply_async(yarp.write_vector_dump, args, kwds))
-    stx, srx = np.concatenate(skin_tx), np.concatenate(skin_rx)
+    stx = np.concatenate(skin_tx)
+    srx = receive_stamps(stx, np.concatenate(skin_lat))
     yarp.write_skin_dump(
         out / "skin_events", np.arange(len(stx)), stx, srx, events, port=PORTS["skin_events"],
         float_style=float_style,
@@ -176,17 +193,54 @@ def _write(
     return entries
 
 
+def _run_jobs(
+    seed: int, model: str, hours: float | None, trajectories: int, pool: multiprocessing.pool.Pool | None, bar
+) -> list[TrajectoryRecord]:
+    """Trajectories 0, 1, ... of a run, in order: ``trajectories`` of them, or with ``hours`` the fewest
+    whose durations add up to at least ``hours`` h of robot time (simulated in batches sized by
+    :data:`MEAN_TRAJECTORY_S`; a batch that overshoots is cut to that prefix). Trajectory ``i`` depends
+    on ``(seed, i)`` only and the target schedule of ``n`` is a prefix of that of ``m > n``, so the result
+    is the same whatever the pool."""
+    goal_s = None if hours is None else hours * 3600.0
+    records: list[TrajectoryRecord] = []
+    total_s = 0.0
+    n = trajectories
+    while True:
+        targets = behaviour.schedule(n, seed)
+        jobs = [(i, seed, targets[i], model) for i in range(len(records), n)]
+        it = map(_worker, jobs) if pool is None else pool.imap(_worker, jobs, chunksize=CHUNKSIZE)
+        for rec in it:
+            records.append(rec)
+            total_s += rec.plan.duration
+            bar.update()
+        if goal_s is None:
+            return records
+        if total_s >= goal_s:
+            cum = np.cumsum([r.plan.duration for r in records])
+            return records[: int(np.searchsorted(cum, goal_s)) + 1]
+        # too short: another batch, sized by the mean duration so far
+        more = int(np.ceil((goal_s - total_s) / (total_s / len(records)) * 1.05)) + 1
+        n += more
+        bar.total = n
+        bar.refresh()
+
+
 def simulate(
     out: str | os.PathLike[str],
     *,
-    trajectories: int = 200,
+    trajectories: int | None = None,
+    hours: float | None = None,
     seed: int = 0,
     workers: int = 1,
     model: str = DEFAULT_MODEL,
     progress: bool = True,
     float_style: str = "yarp3",
 ) -> dict:
-    """Simulate ``trajectories`` double touches and write the dumps and ``manifest.json`` into ``out``.
+    """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
+
+    Experience: ``trajectories`` double touches (default 200, ~1 h: the thesis's scale), or ``hours``:
+    the fewest trajectories, in order, whose robot time adds up to at least ``hours`` h (the run of
+    ``hours=H`` is a prefix of any longer run with the same seed). Give one of the two, not both.
 
     Returns the manifest: ``{"seed", "model", "epoch", "duration", "hand_deg", "float_style",
     "trajectories": [{"id", "start", "end", "touching_arm", "target_region", "touched_regions", "plan",
@@ -196,14 +250,21 @@ def simulate(
     (``"touching"``) and of the target hand (``"target"``). ``seed``: a non-negative integer. The
     output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
     """
+    if trajectories is not None and hours is not None:
+        raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
+    if hours is not None:
+        if isinstance(hours, bool) or not isinstance(hours, numbers.Real) or not 0 < hours < 1e5:
+            raise SimError(f"hours: expected a number of hours of robot time > 0, got {hours!r}")
+        hours = float(hours)
+        trajectories = max(1, int(np.ceil(hours * 3600.0 / MEAN_TRAJECTORY_S)))
+    elif trajectories is None:
+        trajectories = 200
     for name, value, least in (("trajectories", trajectories, 1), ("workers", workers, 1), ("seed", seed, 0)):
         if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < least:
             raise SimError(f"{name}: expected an integer >= {least}, got {value!r}")
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
     get_model(model)  # fail early on a bad model name
-    targets = behaviour.schedule(trajectories, seed)
-    jobs = [(i, seed, targets[i], model) for i in range(trajectories)]
     from tqdm import tqdm
 
     # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
@@ -214,10 +275,7 @@ def simulate(
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     try:
         with mp.get_context(method).Pool(workers) if workers > 1 else contextlib.nullcontext() as pool:
-            records = []
-            for rec in map(_worker, jobs) if pool is None else pool.imap(_worker, jobs, chunksize=CHUNKSIZE):
-                records.append(rec)
-                bar.update()
+            records = _run_jobs(seed, model, hours, trajectories, pool, bar)
             bar.close()
             entries = _write(out, records, float_style, pool)
     finally:
@@ -228,6 +286,7 @@ def simulate(
         "model": model,
         "epoch": EPOCH,
         "duration": entries[-1]["end"] - EPOCH,
+        "hours_requested": hours,
         "hand_deg": {
             "touching": hand.POINTING_HAND_DEG.tolist(),
             "target": hand.DEFAULT_HAND_DEG.tolist(),

@@ -1,0 +1,111 @@
+"""Tests of the simulator's recording layer: stamps of long runs, and experience given in hours."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bodyschema import yarp
+from bodyschema.sim import SimError, simulate
+from bodyschema.sim.record import ARM_DT, LATENCY, SKIN_DT, _write, receive_stamps, run_trajectory
+
+latencies = st.floats(min_value=LATENCY[0], max_value=LATENCY[1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    gaps=st.lists(st.floats(min_value=0.0, max_value=0.05), min_size=1, max_size=200),
+    lat=st.data(),
+)
+def test_receive_stamps_never_go_back_and_never_precede_their_latency(gaps, lat):
+    # tx non-decreasing from the dump clock's epoch; a latency per message in the simulator's range
+    tx = 1450000000.0 + np.cumsum(gaps)
+    latency = np.array(lat.draw(st.lists(latencies, min_size=len(tx), max_size=len(tx))))
+    rx = receive_stamps(tx, latency)
+    assert np.all(np.diff(rx) >= 0.0)
+    assert np.all(rx >= tx + latency - 1e-9)
+    # and a message is never held for longer than the latest latency of the messages up to it
+    assert np.all(rx - tx <= np.maximum.accumulate(latency + tx) - tx + 1e-9)
+    # the %.6f stamps that the dump holds never go back either
+    printed = np.array([float(f"{v:.6f}") for v in rx])
+    assert np.all(np.diff(printed) >= 0.0)
+
+
+def test_receive_stamps_hold_back_a_message_sent_just_after_a_slow_one():
+    # a last sample 0.1 ms before a trajectory's end, 3 ms late; the next trajectory's first sample at
+    # its very start, 0.2 ms late: it is received after the slow one, not 2.7 ms before it
+    tx = np.array([9.9999, 10.0])
+    rx = receive_stamps(tx, np.array([0.003, 0.0002]))
+    np.testing.assert_allclose(rx, [10.0029, 10.0029])
+
+
+def test_a_trajectory_boundary_with_the_worst_latencies_reads_back_strictly(tmp_path):
+    """Lay two trajectories end to end so that the first ends with its slowest possible sample and the
+    second starts with its fastest, on every stream: the dumps must pass the strict reader (rx never goes
+    back), as a long simulation's thousands of boundaries must."""
+    first, second = run_trajectory(0, 5, 12), run_trajectory(1, 5, 33)
+    d = first.plan.duration
+
+    def worst_end(rec):
+        arm_t = {a: np.append(t[t < d - 1e-4], d - 1e-4) for a, t in rec.arm_t.items()}
+        n = {a: len(t) for a, t in arm_t.items()}
+        return dataclasses.replace(
+            rec,
+            arm_t=arm_t,
+            arm_q={a: np.resize(q, (n[a], q.shape[1])) for a, q in rec.arm_q.items()},
+            arm_lat={a: np.full(n[a], LATENCY[1]) for a in arm_t},
+            skin_lat=np.full(len(rec.skin_t), LATENCY[1]),
+        )
+
+    def fastest_start(rec):
+        return dataclasses.replace(
+            rec,
+            arm_t={a: t - t[0] for a, t in rec.arm_t.items()},
+            arm_lat={a: np.full(len(t), LATENCY[0]) for a, t in rec.arm_t.items()},
+            skin_t=rec.skin_t - rec.skin_t[0],
+            skin_lat=np.full(len(rec.skin_t), LATENCY[0]),
+        )
+
+    # the skin stream too: its last sample moved to just before the end
+    a = worst_end(first)
+    a = dataclasses.replace(a, skin_t=np.append(a.skin_t[:-1], d - 1e-4))
+    _write(tmp_path, [a, fastest_start(second)], "yarp3", None)
+    for folder in ("joints_leftArm", "joints_rightArm"):
+        dump = yarp.read_vector_dump(tmp_path / folder)  # strict: raises if rx goes backwards
+        assert np.all(np.diff(dump.rx) >= 0)
+        assert np.all(np.diff(dump.tx) > 0)
+    skin = yarp.read_skin_dump(tmp_path / "skin_events")
+    assert np.all(np.diff(skin.time("rx")) >= 0)
+    assert ARM_DT[0] > LATENCY[1] and SKIN_DT[0] > LATENCY[1]  # within a trajectory, no hold-back needed
+
+
+def test_hours_gives_the_fewest_trajectories_that_reach_it(tmp_path):
+    m = simulate(tmp_path / "h", hours=0.02, seed=4, progress=False)  # 72 s of robot time
+    durations = [t["end"] - t["start"] for t in m["trajectories"]]
+    assert sum(durations) >= 72.0
+    assert sum(durations[:-1]) < 72.0
+    assert m["hours_requested"] == 0.02
+    # the same run as asking for that many trajectories
+    n = simulate(tmp_path / "n", trajectories=len(durations), seed=4, progress=False)
+    assert [t["end"] for t in n["trajectories"]] == [t["end"] for t in m["trajectories"]]
+    for f in ("joints_leftArm/data.log", "skin_events/data.log"):
+        assert (tmp_path / "h" / f).read_bytes() == (tmp_path / "n" / f).read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("kw", "word"),
+    [
+        ({"hours": 0}, "hours"),
+        ({"hours": -1.0}, "hours"),
+        ({"hours": float("nan")}, "hours"),
+        ({"hours": True}, "hours"),
+        ({"hours": 1.0, "trajectories": 5}, "not both"),
+    ],
+)
+def test_simulate_rejects_bad_hours(tmp_path, kw, word):
+    with pytest.raises(SimError, match=word):
+        simulate(tmp_path / "x", progress=False, **kw)
