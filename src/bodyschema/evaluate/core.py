@@ -1,19 +1,32 @@
-"""``evaluate()``: every metric, figure and the HTML report of one trained forward model.
+"""``evaluate()``: every predictor scored one way, the thesis's figures and the HTML report.
 
 Data flow: the dataset's learning pairs (``bodyschema.dataset.learning_pairs``: the posture ``q`` and
 action at record t, the next posture ``q_next`` and touch at record t+1) are split by their ``split``
-column; the model predicts the test pairs (and the training pairs, for the threshold choice and for
-Fig. 5.3); the metrics of :mod:`bodyschema.evaluate.metrics` compare them with the targets; baselines
-(:mod:`bodyschema.evaluate.baselines`) get the same metrics.
+column. Every predictor (:mod:`bodyschema.evaluate.predictors`: the main model, further models, the
+baselines and the simulator's oracle) goes through the one scoring function, :func:`score`, on the test
+pairs; the summary table in the report and ``metrics.json``'s ``predictors`` come from its results, with
+the best predictor marked (:func:`best_predictor`). The steps of :func:`evaluate`, in order:
+
+1. :func:`load_inputs`: the main model and the dataset's pairs;
+2. :func:`make_predictors`: the main model, further models, baselines (fitted on the training pairs);
+3. :func:`score` of each; :func:`best_predictor`;
+4. :func:`main_details`: what only the main model gets (train MSE, touch from posture alone);
+5. :func:`variant_histories`: the learning curves of Figs. 4.3 and 4.5;
+6. :func:`bodyschema.evaluate.curve.experience_curve`: models retrained on less experience, if asked;
+7. :func:`generalisation`: models scored on further datasets (e.g. a recording with another seed);
+8. figures, renders, ``metrics.json`` and ``report.html``.
 
 Choices where the thesis is silent:
 
-* Encoded targets use the model's own codec (``model.codec``), so a Gaussian-target model is scored
-  against Gaussian codes; MSE per output neuron is eq. 4.2 averaged over neurons and test records.
-* The best touch threshold is one threshold shared by the 42 regions, maximising micro F1 on the
-  *training* records, then applied to test.
-* Fig. 4.6 shows the test record whose next left shoulder pitch is closest to the thesis's example
-  (-60.9 deg); Figs. 5.1 and 5.2 a touching test record in the middle of its touch; Fig. 5.5 a touching
+* Encoded targets use each model's own codec, so a Gaussian-target model is scored against Gaussian codes;
+  MSE per output neuron is eq. 4.2 averaged over neurons and test pairs. Baselines without an output
+  code are scored against the main model's codec (their joints and touch encoded by it).
+* Touch decisions use each predictor's own per-region thresholds, chosen on training data only (a
+  model's stored ones; a baseline's on the training pairs); F1 at 0.5 is shown beside them.
+* The best predictor: the oracle aside, the one with the best mean rank over next-joint RMSE, touch
+  AUROC, AP and F1 at its own thresholds (a missing value ranks last); ties go to the lower RMSE.
+* Fig. 4.6 shows the test pair whose next left shoulder pitch is closest to the thesis's example
+  (-60.9 deg); Figs. 5.1 and 5.2 a touching test pair in the middle of its touch; Fig. 5.5 a touching
   test posture (preferring left fingers on the right forearm, the thesis's example) with action = 0.
 * Without ``variants``, the variants of Figs. 4.3/4.5 are trained here with the main model's recipe,
   hidden size and seed, for ``variant_epochs`` epochs (default :data:`VARIANT_EPOCHS`), into
@@ -25,7 +38,8 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,15 +50,15 @@ from tqdm.auto import tqdm
 from bodyschema import __version__, body
 from bodyschema._io import write_json
 from bodyschema.errors import BodyschemaError
-from bodyschema.evaluate import baselines as bl
 from bodyschema.evaluate import figures as fg
 from bodyschema.evaluate import metrics as mt
+from bodyschema.evaluate import predictors as pr
 from bodyschema.evaluate.metrics import EvaluateError
 from bodyschema.evaluate.report import write_report
 from bodyschema.model import recipe_config
 
 METRICS_FORMAT = "bodyschema-metrics"
-METRICS_VERSION = 1
+METRICS_VERSION = 2
 #: Epochs of each variant model trained by evaluate() itself (when no ``variants`` are given).
 VARIANT_EPOCHS = 100
 #: The variants of Figs. 4.3 and 4.5 and the training options that make them.
@@ -62,8 +76,19 @@ FIG46_EXAMPLE_DEG = -60.9
 #: Touch columns (0-based) of the left fingertips and of the right forearm: Fig. 5.5's preferred posture.
 _LEFT_FINGERTIPS = [r.number - 1 for r in body.REGIONS if r.arm == "left" and r.kind == "fingertip"]
 _RIGHT_FOREARM = [r.number - 1 for r in body.REGIONS if r.arm == "right" and r.kind == "forearm"]
+#: The headline numbers of the summary table: key, label, whether higher is better.
+HEADLINE: tuple[tuple[str, str, bool], ...] = (
+    ("joint_rmse_deg_mean", "next-joint RMSE (deg)", False),
+    ("touch_auroc_macro", "touch AUROC macro", True),
+    ("touch_ap_macro", "touch AP macro", True),
+    ("touch_f1_macro", "touch F1 macro @own thresholds", True),
+)
 
 FIGURES: dict[str, tuple[str, str]] = {
+    "experience": (
+        "experience_curve.png",
+        "Experience curve: test metrics against hours of training experience (same test trajectories)",
+    ),
     "fig4_3": (
         "fig4_3_mse_joint_targets.png",
         "Fig. 4.3: training and testing MSE, Gaussian vs sigmoidal joint targets",
@@ -101,12 +126,16 @@ FIGURES: dict[str, tuple[str, str]] = {
 
 
 # ---------------------------------------------------------------------------------------------------
-# loading
+# 1. loading
 
 
-def _load_model(path: str | os.PathLike[str]) -> Any:
+def load_model(path: str | os.PathLike[str]) -> Any:
+    """A model directory as a :class:`bodyschema.model.ForwardModel`; any failure is an
+    :class:`EvaluateError` naming the path."""
     from bodyschema import model
 
+    if not Path(path).exists():
+        raise EvaluateError(f"model {path} does not exist; expected a model directory from model.train")
     try:
         return model.load(path)
     except (BodyschemaError, OSError) as exc:
@@ -120,13 +149,14 @@ def _history(fm: Any) -> pd.DataFrame | None:
     return None
 
 
-class _Data:
+class Data:
     """The learning pairs of a dataset, split into train and test (all angles deg, times s)."""
 
     def __init__(self, df: pd.DataFrame, path: str, touch_target: str | None = None) -> None:
         from bodyschema import dataset
 
         self.df = df
+        self.path = path
         p = dataset.learning_pairs(df, touch_target=touch_target)
         self.q = np.asarray(p.q, dtype=np.float64)
         self.action = np.asarray(p.action, dtype=np.float64)
@@ -138,461 +168,251 @@ class _Data:
         self.time = np.asarray(p.time, dtype=np.float64)
         self.train = np.flatnonzero(self.split == "train")
         self.test = np.flatnonzero(self.split == "test")
-        if self.test.size == 0:
-            raise EvaluateError(
-                f"{path}: the dataset has no test records (column 'split' == 'test'); expected some"
-            )
-        if self.train.size == 0:
-            raise EvaluateError(
-                f"{path}: the dataset has no training records (column 'split' == 'train'); expected some"
-            )
-
-
-def _predict(fm: Any, q: np.ndarray, action: np.ndarray, decoder: str) -> Any:
-    """``fm.predict`` of (N, 14) angles and actions (deg), split into the two arms."""
-    n = len(body.ARM_JOINT_KINDS)
-    return fm.predict(q[:, :n], q[:, n:], action[:, :n], action[:, n:], decoder=decoder)
-
-
-def _model_predictions(fm: Any, data: _Data) -> tuple[Any, Any, Any]:
-    """A model's predictions of the test pairs (``"thesis"`` and ``"lsq"`` decoders) and of the training
-    pairs (``"thesis"``: their touch picks the threshold)."""
-    te, tr = data.test, data.train
-    return (
-        _predict(fm, data.q[te], data.action[te], "thesis"),
-        _predict(fm, data.q[te], data.action[te], "lsq"),
-        _predict(fm, data.q[tr], data.action[tr], "thesis"),
-    )
-
-
-def _predicted(p_test: Any, p_lsq: Any, p_train: Any) -> bl.Predicted:
-    """The predictions of :func:`_model_predictions` as one :class:`bl.Predicted`."""
-    return bl.Predicted(
-        q_next=np.asarray(p_test.q_next, dtype=np.float64),
-        touch=np.asarray(p_test.touch, dtype=np.float64),
-        raw=np.asarray(p_test.raw, dtype=np.float64),
-        train_touch=np.asarray(p_train.touch, dtype=np.float64),
-        q_next_lsq=np.asarray(p_lsq.q_next, dtype=np.float64),
-    )
-
-
-# ---------------------------------------------------------------------------------------------------
-# scoring any predictor the same way
-
-
-def score(
-    pred: bl.Predicted,
-    data: _Data,
-    codec: Any,
-    y_test: np.ndarray | None,
-) -> dict[str, Any]:
-    """Every headline metric of one predictor on the test pairs (see module docstring)."""
-    te = data.test
-    out: dict[str, Any] = {"available": True, "reason": None}
-    raw = pred.raw
-    if raw is None and pred.q_next is not None and codec is not None:
-        raw = codec.encode_targets(pred.q_next, np.clip(pred.touch, 0.0, 1.0))
-    if raw is not None and y_test is not None:
-        # the output code is the joint codes, then the 42 touch outputs
-        n_joint = codec.n_joint_out if codec is not None else raw.shape[1] - body.N_REGIONS
-        out["test_mse"] = mt.output_mse(raw, y_test, n_joint)
-    else:
-        out["test_mse"] = {"all": None, "joints": None, "touch": mt.mse(pred.touch, data.touch[te])}
-    if pred.q_next is not None:
-        je = mt.joint_errors(pred.q_next, data.q_next[te], body.JOINT_NAMES)
-        out["joint_rmse_deg_mean"] = je["rmse_mean"]
-        out["joint_mae_deg_mean"] = je["mae_mean"]
-        out["joints"] = je
-    else:
-        out["joint_rmse_deg_mean"] = out["joint_mae_deg_mean"] = None
-        out["joints"] = None
-    if pred.q_next_lsq is not None:
-        je = mt.joint_errors(pred.q_next_lsq, data.q_next[te], body.JOINT_NAMES)
-        out["joints_lsq"] = je
-        out["joint_rmse_deg_mean_lsq"] = je["rmse_mean"]
-    tm = mt.touch_metrics(
-        pred.touch,
-        data.touch[te],
-        body.REGION_NAMES,
-        train_scores=pred.train_touch,
-        train_labels=data.touch[data.train] if pred.train_touch is not None else None,
-    )
-    out["touch"] = tm
-    for key in (
-        "auroc_macro",
-        "ap_macro",
-        "f1_micro_at_0.5",
-        "f1_macro_at_0.5",
-        "f1_micro_at_best",
-        "f1_macro_at_best",
-        "best_threshold_from_train",
-    ):
-        out[f"touch_{key}"] = tm[key]
-    out["anticipation"] = mt.touch_onset_leads(data.touch[te], pred.touch, data.trajectory[te], data.time[te])
-    return out
-
-
-def _unavailable(reason: str) -> dict[str, Any]:
-    return {"available": False, "reason": reason}
-
-
-def _summary(entry: Mapping[str, Any]) -> dict[str, Any]:
-    """The headline numbers of a scored predictor (for the comparison table)."""
-    if not entry.get("available", False):
-        return {"available": False, "reason": entry.get("reason")}
-    ant = entry.get("anticipation") or {}
-    keys = (
-        "joint_rmse_deg_mean",
-        "joint_mae_deg_mean",
-        "joint_rmse_deg_mean_lsq",
-        "touch_auroc_macro",
-        "touch_ap_macro",
-        "touch_f1_micro_at_0.5",
-        "touch_f1_macro_at_0.5",
-        "touch_f1_micro_at_best",
-        "touch_f1_macro_at_best",
-        "touch_best_threshold_from_train",
-    )
-    out = {"available": True, "reason": None, "test_mse": entry.get("test_mse")}
-    out.update({k: entry.get(k) for k in keys})
-    out["anticipation_ms_median"] = ant.get("median_ms")
-    out["notes"] = entry.get("notes")
-    out["seconds"] = entry.get("seconds")
-    return out
-
-
-# ---------------------------------------------------------------------------------------------------
-# helpers for picking example records
-
-
-def _touch_run_middles(touching: np.ndarray, trajectory: np.ndarray) -> list[int]:
-    """Index of the middle record of each run of touching records (runs do not cross trajectories)."""
-    return [
-        lo + (start + stop - 1) // 2
-        for lo, hi in mt.trajectory_blocks(trajectory)
-        for start, stop in mt.runs(touching[lo:hi])
-    ]
-
-
-def untrained_network(fm: Any) -> Any:
-    """The network of ``fm``'s recipe and seed before any training update (thesis Fig. 5.1a):
-    :func:`bodyschema.model.untrained`."""
-    from bodyschema import model
-
-    return model.untrained(fm)
-
-
-def _untrained_outputs(fm: Any, x: np.ndarray) -> tuple[np.ndarray | None, str | None]:
-    """Raw outputs of :func:`untrained_network` on encoded inputs ``x``, or (None, the reason)."""
-    try:
-        net = untrained_network(fm)
-        return np.asarray(net.forward(np.asarray(x, dtype=net.dtype)), dtype=np.float64), None
-    except BodyschemaError as exc:  # e.g. a network that does not fit its recorded recipe
-        return None, f"untrained network failed: {type(exc).__name__}: {exc}"
-
-
-# ---------------------------------------------------------------------------------------------------
-# the evaluation
-
-
-def evaluate(
-    model_path: str | os.PathLike[str],
-    dataset_path: str | os.PathLike[str],
-    out_dir: str | os.PathLike[str],
-    *,
-    variants: Mapping[str, str | os.PathLike[str]] | None = None,
-    baselines: bool = True,
-    render: bool = True,
-    progress: bool = True,
-    others: Mapping[str, str | os.PathLike[str]] | None = None,
-    train_variants: bool = True,
-    variant_epochs: int | None = VARIANT_EPOCHS,
-    mlp_max_iter: int = bl.MLP_MAX_ITER,
-) -> dict[str, Any]:
-    """Evaluate the model at ``model_path`` on the dataset at ``dataset_path``; write into ``out_dir``
-    ``metrics.json``, the figures (PNG) and a self-contained ``report.html``. Returns the metrics.
-
-    ``variants``: name -> model directory of the variant models whose histories Figs. 4.3 and 4.5 plot
-    (``gaussian``, ``bias_both``, ``bias_none``). Without it, and with ``train_variants``, they are
-    trained here (main model's recipe, ``variant_epochs`` epochs); with ``train_variants=False`` the
-    figures say "variants not trained". ``others``: name -> model directory of further models scored
-    beside the main one (e.g. the ``fast`` recipe). ``baselines``: score the no-touch, k-NN,
-    scikit-learn MLP and simulator-oracle baselines. ``render``: render touching test postures with the
-    simulator. What another stage cannot provide (the simulator or its renderer, a variant or further
-    model that cannot be loaded or trained, a figure that cannot be drawn) is recorded as unavailable with
-    its reason (exception type and message) instead of stopping the evaluation; errors of the main model
-    and dataset are raised as :class:`EvaluateError`.
-    """
-    from bodyschema import dataset
-
-    t_start = time.perf_counter()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    timing: dict[str, float] = {}
-    unavailable: dict[str, str] = {}
-    steps = [
-        "load",
-        "predict",
-        "metrics",
-        "untrained",
-        "variants",
-        "others",
-        "baselines",
-        "figures",
-        "renders",
-        "report",
-    ]
-    bar = tqdm(total=len(steps), desc="evaluate", disable=not progress, unit="step")
-
-    def step(name: str, fn: Callable[[], Any]) -> Any:
-        bar.set_postfix_str(name)
-        t0 = time.perf_counter()
-        try:
-            return fn()
-        finally:
-            timing[name] = round(time.perf_counter() - t0, 3)
-            bar.update(1)
-
-    # -- load
-    def _load() -> tuple[Any, _Data, Any]:
-        if not Path(model_path).exists():
-            raise EvaluateError(
-                f"model {model_path} does not exist; expected a model directory from model.train"
-            )
-        if not Path(dataset_path).exists():
-            raise EvaluateError(
-                f"dataset {dataset_path} does not exist; expected a Parquet file from dataset.prepare"
-            )
-        fm = _load_model(model_path)
-        try:
-            df = dataset.load(dataset_path)
-        except BodyschemaError as exc:
-            raise EvaluateError(f"cannot load the dataset at {dataset_path}: {exc}") from exc
-        return fm, _Data(df, str(dataset_path), recipe_config(fm)["touch_target"]), fm.codec
-
-    try:
-        fm, data, codec = step("load", _load)
-        te, tr = data.test, data.train
-
-        # -- predict
-        def _pred() -> tuple[Any, Any, Any, np.ndarray]:
-            y_test = codec.encode_targets(data.q_next[te], data.touch[te])
-            return (*_model_predictions(fm, data), y_test)
-
-        p_test, p_lsq, p_train, y_test = step("predict", _pred)
-        touch_test = np.asarray(p_test.touch, dtype=np.float64)
-        touch_train = np.asarray(p_train.touch, dtype=np.float64)
-
-        # -- metrics of the main model
-        def _metrics() -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-            main = score(_predicted(p_test, p_lsq, p_train), data, codec, y_test)
-            y_train = codec.encode_targets(data.q_next[tr], data.touch[tr])
-            main["train_mse"] = mt.output_mse(
-                np.asarray(p_train.raw, dtype=np.float64), y_train, codec.n_joint_out
-            )
-            # zero action at touching test postures (Fig. 5.5, measured): pair indices, predicted touch
-            idx = te[data.touch_now[te].max(axis=1) > 0.5]
-            zero_touch = np.zeros((0, body.N_REGIONS))
-            if idx.size:
-                pz = _predict(fm, data.q[idx], np.zeros_like(data.action[idx]), "thesis")
-                zero_touch = np.asarray(pz.touch, dtype=np.float64)
-            main["zero_action"] = mt.zero_action_metrics(zero_touch, data.touch_now[idx])
-            return main, idx, zero_touch
-
-        main, zero_idx, zero_touch = step("metrics", _metrics)
-
-        # -- the untrained network for Figs. 5.1 / 5.2
-        ex_candidates = _touch_run_middles(data.touch[te].max(axis=1) > 0.5, data.trajectory[te])
-        ex = ex_candidates[len(ex_candidates) // 2] if ex_candidates else 0  # index into te
-        x_ex = codec.encode_inputs(data.q[te][ex : ex + 1], data.action[te][ex : ex + 1])
-        before, why = step("untrained", lambda: _untrained_outputs(fm, x_ex))
-        if before is None:
-            unavailable["untrained_network"] = why or "unavailable"
-
-        # -- variants (Figs. 4.3, 4.5)
-        variant_info: dict[str, Any] = {}
-        histories: dict[str, pd.DataFrame | None] = {}
-
-        def _variants() -> None:
-            cfg = recipe_config(fm)
-            given = dict(variants or {})
-            for name, opts in VARIANT_OPTIONS.items():
-                if name in given:
-                    try:
-                        vm = _load_model(given[name])
-                        histories[name] = _history(vm)
-                        variant_info[name] = {"source": "given", "path": str(given[name])}
-                    except EvaluateError as exc:
-                        histories[name] = None
-                        variant_info[name] = {
-                            "source": "given",
-                            "path": str(given[name]),
-                            "error": f"{type(exc).__name__}: {exc}",
-                        }
-                elif variants is None and train_variants:
-                    variant_info[name] = _train_variant(
-                        cfg, name, opts, dataset_path, out, variant_epochs, progress
-                    )
-                    path = variant_info[name].get("path")
-                    histories[name] = (
-                        _history(_load_model(path)) if variant_info[name].get("trained") else None
-                    )
-                else:
-                    histories[name] = None
-                    variant_info[name] = {"source": None, "error": "variants not trained"}
-                h = histories.get(name)
-                if h is not None:
-                    variant_info[name].update(
-                        epochs=int(h["epoch"].iloc[-1]),
-                        final_train_mse=mt.finite_or_none(h["train_mse"].iloc[-1]),
-                        final_test_mse=mt.finite_or_none(h["test_mse"].iloc[-1]) if "test_mse" in h else None,
-                    )
-
-        step("variants", _variants)
-
-        # -- other models (e.g. the fast recipe)
-        other_scores: dict[str, Any] = {}
-
-        def _others() -> None:
-            for name, path in (others or {}).items():
-                try:
-                    om = _load_model(path)
-                    y_other = om.codec.encode_targets(data.q_next[te], data.touch[te])
-                    entry = score(_predicted(*_model_predictions(om, data)), data, om.codec, y_other)
-                except BodyschemaError as exc:  # a model that cannot be loaded or does not fit the data
-                    other_scores[name] = _unavailable(f"{type(exc).__name__}: {exc}")
-                    continue
-                entry["path"] = str(path)
-                entry["recipe"] = recipe_config(om)["name"]
-                other_scores[name] = entry
-
-        step("others", _others)
-
-        # -- baselines
-        base_scores: dict[str, Any] = {}
-        if baselines:
-            step("baselines", lambda: base_scores.update(_baselines(fm, data, codec, y_test, mlp_max_iter)))
-        else:
-            step("baselines", lambda: None)
-
-        # -- figures
-        figs: dict[str, str | None] = {}
-        step(
-            "figures",
-            lambda: figs.update(
-                _figures(
-                    out,
-                    fm,
-                    data,
-                    codec,
-                    (zero_idx, zero_touch),
-                    p_test,
-                    p_lsq,
-                    touch_train,
-                    y_test,
-                    ex,
-                    before,
-                    histories,
-                    unavailable,
+        for name, idx in (("test", self.test), ("training", self.train)):
+            if idx.size == 0:
+                raise EvaluateError(
+                    f"{path}: the dataset has no {name} records (column 'split' == "
+                    f"'{'test' if name == 'test' else 'train'}'); expected some"
                 )
-            ),
-        )
 
-        # -- renders
-        renders: list[dict[str, Any]] = []
-        if render:
-            step("renders", lambda: renders.extend(_renders(out, data, unavailable)))
-        else:
-            unavailable["renders"] = "rendering switched off (render=False)"
-            step("renders", lambda: None)
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], touch_target: str | None = None) -> Data:
+        """The dataset at ``path``; a missing or bad file is an :class:`EvaluateError` naming it."""
+        from bodyschema import dataset
 
-        # -- assemble
-        rc = recipe_config(fm)
-        metrics: dict[str, Any] = {
-            "format": METRICS_FORMAT,
-            "version": METRICS_VERSION,
-            "bodyschema_version": __version__,
-            "model": {"path": str(model_path), "recipe": rc["name"], "settings": rc},
-            "dataset": {
-                "path": str(dataset_path),
-                "records": len(data.df),
-                "pairs": len(data.q),
-                "train_pairs": int(tr.size),
-                "test_pairs": int(te.size),
-                "test_trajectories": len(np.unique(data.trajectory[te])),
-                "test_touching_pairs": int((data.touch[te].max(axis=1) > 0.5).sum()),
-            },
-            "test_mse": main["test_mse"],
-            "train_mse": main["train_mse"],
-            "history_final_test_mse": _final(fm, "test_mse"),
-            "joint_rmse_deg": {**main["joints"]["rmse_deg"], "mean": main["joints"]["rmse_mean"]},
-            "joint_mae_deg": {**main["joints"]["mae_deg"], "mean": main["joints"]["mae_mean"]},
-            "joint_rmse_deg_lsq": {**main["joints_lsq"]["rmse_deg"], "mean": main["joints_lsq"]["rmse_mean"]},
-            "joint_mae_deg_lsq": {**main["joints_lsq"]["mae_deg"], "mean": main["joints_lsq"]["mae_mean"]},
-            "touch_auroc_macro": main["touch_auroc_macro"],
-            "touch_auroc_defined_regions": main["touch"]["auroc_defined_regions"],
-            "touch_ap_macro": main["touch_ap_macro"],
-            "touch_f1_macro": main["touch_f1_macro_at_0.5"],
-            "touch_f1_micro": main["touch_f1_micro_at_0.5"],
-            "touch_f1_macro_best": main["touch_f1_macro_at_best"],
-            "touch_f1_micro_best": main["touch_f1_micro_at_best"],
-            "touch_best_threshold_from_train": main["touch_best_threshold_from_train"],
-            "touch_f1_defined_regions": main["touch"]["f1_defined_regions"],
-            "touch_per_region": main["touch"]["per_region"],
-            "anticipation_ms_median": main["anticipation"]["median_ms"],
-            "anticipation": main["anticipation"],
-            "anticipation_at_best_threshold": mt.touch_onset_leads(
-                data.touch[te],
-                touch_test,
-                data.trajectory[te],
-                data.time[te],
-                threshold=main["touch_best_threshold_from_train"] or 0.5,
-            ),
-            "zero_action": main["zero_action"],
-            "zero_action_postures": len(zero_idx),
-            "baselines": {k: _summary(v) for k, v in base_scores.items()},
-            "others": {
-                k: {**_summary(v), "recipe": v.get("recipe"), "path": v.get("path")}
-                for k, v in other_scores.items()
-            },
-            "variants": variant_info,
-            "figures": figs,
-            "renders": renders,
-            "unavailable": unavailable,
-            "notes": [
-                "test_mse: eq. 4.2, mean squared error per output neuron over the test pairs, targets "
-                "encoded with the model's codec",
-                "joint errors: decoded next joint angles (deg); 'thesis' decoder (eqs. 4.3-4.4) and 'lsq'",
-                "touch F1 at 0.5 and at the best threshold: one threshold for all regions, chosen to "
-                "maximise micro F1 on the training pairs, applied to the test pairs",
-                "macro AUROC/AP/F1: mean over the regions with at least one positive test pair "
-                "(count in *_defined_regions); undefined per-region values are null",
-                "anticipation: ms by which the predicted any-region touch (max prob > 0.5) began before each "
-                "actual onset in a test trajectory; negative = late; never-predicted onsets counted apart",
-                "zero action: predictions with action = 0 at touching test postures, against the posture's "
-                "own touch",
-            ],
-        }
-        metrics["timing_s"] = timing
-        metrics = mt.sanitize(metrics)
-        bar.set_postfix_str("report")
-        t0 = time.perf_counter()
-        metrics["timing_s"]["before_report"] = round(t0 - t_start, 3)
-        write_report(out / "report.html", metrics, out, FIGURES)
-        metrics["timing_s"]["report"] = round(time.perf_counter() - t0, 3)
-        metrics["timing_s"]["total"] = round(time.perf_counter() - t_start, 3)
-        write_json(out / "metrics.json", metrics)
-        bar.update(1)
-        return metrics
-    finally:
-        bar.close()
+        if not Path(path).exists():
+            raise EvaluateError(
+                f"dataset {path} does not exist; expected a Parquet file from dataset.prepare"
+            )
+        try:
+            df = dataset.load(path)
+        except BodyschemaError as exc:
+            raise EvaluateError(f"cannot load the dataset at {path}: {exc}") from exc
+        return cls(df, str(path), touch_target)
 
 
-def _final(fm: Any, col: str) -> float | None:
-    h = _history(fm)
-    if h is None or col not in h:
+def load_inputs(model_path: str | os.PathLike[str], dataset_path: str | os.PathLike[str]) -> tuple[Any, Data]:
+    """The main model and the dataset's pairs (with the touch target the model was trained on)."""
+    fm = load_model(model_path)
+    return fm, Data.load(dataset_path, recipe_config(fm)["touch_target"])
+
+
+# ---------------------------------------------------------------------------------------------------
+# 2. the predictors
+
+
+def _safely(name: str, make: Callable[[], pr.Predictor], unavailable: dict[str, str]) -> pr.Predictor | None:
+    """``make()``, or None with the reason recorded under ``name`` when another stage cannot provide it."""
+    try:
+        return make()
+    except Exception as exc:  # an optional predictor (simulator, further model) is reported, not fatal
+        unavailable[name] = f"{type(exc).__name__}: {exc}"
         return None
-    return mt.finite_or_none(h[col].iloc[-1])
+
+
+def make_predictors(
+    main: tuple[str, Any, Any],
+    others: Mapping[str, str | os.PathLike[str]],
+    data: Data,
+    *,
+    baselines: bool,
+    mlp_max_iter: int,
+    unavailable: dict[str, str],
+) -> list[pr.Predictor]:
+    """The main model (``(name, ForwardModel, path)``), the further models, and with ``baselines`` the
+    no-change, k-NN, scikit-learn MLP and oracle predictors (fitted on ``data``'s training pairs)."""
+    name, fm, path = main
+    out: list[pr.Predictor | None] = [pr.ModelPredictor(name, fm, path)]
+    for other, opath in others.items():
+        out.append(
+            _safely(
+                other,
+                lambda opath=opath, other=other: pr.ModelPredictor(other, load_model(opath), opath),
+                unavailable,
+            )
+        )
+    if baselines:
+        tr = data.train
+        hidden = recipe_config(fm)["hidden"]
+        hidden = int(hidden if np.isscalar(hidden) else hidden[0])
+        out.append(pr.NoChange())
+        out.append(pr.KNearest(data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr]))
+        out.append(
+            pr.SklearnMLP(
+                fm.codec, data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr],
+                hidden=hidden, max_iter=mlp_max_iter,
+            )
+        )  # fmt: skip
+        out.append(_safely("oracle", pr.Oracle, unavailable))
+    return [p for p in out if p is not None]
+
+
+# ---------------------------------------------------------------------------------------------------
+# 3. scoring: one function for every predictor
+
+
+@dataclass
+class Scored:
+    """A predictor's scores on one dataset's test pairs and its test outputs (for the figures)."""
+
+    predictor: pr.Predictor
+    metrics: dict[str, Any]
+    outputs: pr.Outputs
+
+
+def _joint_entry(q_pred: np.ndarray, q_true: np.ndarray) -> dict[str, Any]:
+    return mt.joint_errors(q_pred, q_true, body.JOINT_NAMES)
+
+
+def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
+    """Every headline metric of ``predictor`` on ``data``'s test pairs: the one scoring path.
+
+    ``codec``: the output codec that predictors without an output code of their own are encoded with for
+    the MSE (eq. 4.2). Metrics: ``test_mse`` (all, joints, touch), next-joint RMSE and MAE (deg; the
+    predictor's own decoding, and each decoding it offers), touch AUROC/AP/F1 (:func:`mt.touch_metrics`,
+    F1 at 0.5 and at the predictor's thresholds), touch onsets predicted per region within one record
+    (:func:`mt.onset_hits`), and the anticipation of touch onsets (:func:`mt.touch_onset_leads`, on the
+    predictor's decisions).
+    """
+    te = data.test
+    t0 = time.perf_counter()
+    out = predictor.predict(data.q[te], data.action[te])
+    predict_s = time.perf_counter() - t0
+    own = predictor.codec if predictor.codec is not None else codec
+    raw = out.raw
+    if raw is None and out.q_next is not None and own is not None:
+        raw = own.encode_targets(out.q_next, np.clip(out.touch, 0.0, 1.0))
+    m: dict[str, Any] = {"name": predictor.name, **predictor.describe(), "available": True}
+    if raw is not None and own is not None:
+        m["test_mse"] = mt.output_mse(
+            raw, own.encode_targets(data.q_next[te], data.touch[te]), own.n_joint_out
+        )
+    else:
+        m["test_mse"] = {"all": None, "joints": None, "touch": mt.mse(out.touch, data.touch[te])}
+    m["joints"] = None if out.q_next is None else _joint_entry(out.q_next, data.q_next[te])
+    m["joint_rmse_deg_mean"] = None if out.q_next is None else m["joints"]["rmse_mean"]
+    m["joint_mae_deg_mean"] = None if out.q_next is None else m["joints"]["mae_mean"]
+    m["decodings"] = {d: _joint_entry(q, data.q_next[te]) for d, q in out.decodings.items()}
+    for d, je in m["decodings"].items():
+        m[f"joint_rmse_deg_mean_{d}"] = je["rmse_mean"]
+    tm = mt.touch_metrics(out.touch, data.touch[te], body.REGION_NAMES, thresholds=predictor.thresholds)
+    m["touch"] = tm
+    for key in ("auroc_macro", "ap_macro", "f1_micro_at_0.5", "f1_macro_at_0.5", "f1_micro", "f1_macro"):
+        m[f"touch_{key}"] = tm[key]
+    m["thresholds"] = [float(t) for t in predictor.thresholds]
+    m["onsets"] = mt.onset_hits(data.touch[te], out.touched, data.trajectory[te])
+    m["onset_rate"] = m["onsets"]["rate"]
+    m["anticipation"] = mt.touch_onset_leads(
+        data.touch[te], out.touched.astype(np.float64), data.trajectory[te], data.time[te]
+    )
+    m["anticipation_ms_median"] = m["anticipation"]["median_ms"]
+    m["predict_s"] = round(predict_s, 3)
+    return Scored(predictor, m, out)
+
+
+def unavailable_entry(name: str, reason: str) -> dict[str, Any]:
+    return {"name": name, "available": False, "reason": reason}
+
+
+def best_predictor(entries: Mapping[str, Mapping[str, Any]]) -> str | None:
+    """The name of the best predictor (module docstring: best mean rank over :data:`HEADLINE`, the oracle
+    and unavailable ones aside; ties to the lower RMSE); None if there is none."""
+    names = [n for n, e in entries.items() if e.get("available") and e.get("kind") != "oracle"]
+    if not names:
+        return None
+    ranks = np.zeros(len(names))
+    for key, _label, higher in HEADLINE:
+        vals = np.array([np.nan if entries[n].get(key) is None else float(entries[n][key]) for n in names])
+        keyed = np.where(np.isnan(vals), np.inf, -vals if higher else vals)
+        ranks += pd.Series(keyed).rank(method="min").to_numpy()
+    rmse = [entries[n].get("joint_rmse_deg_mean") for n in names]
+    order = sorted(range(len(names)), key=lambda i: (ranks[i], np.inf if rmse[i] is None else rmse[i]))
+    return names[order[0]]
+
+
+def summary(m: Mapping[str, Any]) -> dict[str, Any]:
+    """The table row of a scored predictor: headline numbers, without per-joint and per-region detail."""
+    if not m.get("available", False):
+        return dict(m)
+    keep = (
+        "name", "kind", "recipe", "path", "notes", "decoder", "thresholds_chosen_on", "available", "test_mse",
+        "joint_rmse_deg_mean", "joint_mae_deg_mean", "joint_rmse_deg_mean_thesis", "joint_rmse_deg_mean_lsq",
+        "touch_auroc_macro", "touch_ap_macro", "touch_f1_macro_at_0.5", "touch_f1_micro_at_0.5",
+        "touch_f1_macro", "touch_f1_micro", "onset_rate", "anticipation_ms_median", "fit_s", "predict_s",
+    )  # fmt: skip
+    out = {k: m.get(k) for k in keep if k in m}
+    o = m.get("onsets") or {}
+    out.update(onsets=o.get("n_onsets"), onsets_hit=o.get("n_hit"), onset_rate_macro=o.get("macro"))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# 4. what only the main model gets
+
+
+def main_details(fm: Any, data: Data, scored: Scored) -> dict[str, Any]:
+    """Training MSE (eq. 4.2 on the training pairs), and touch predicted from the posture alone (action
+    = 0) at every touching test posture, against that posture's own touch (thesis Fig. 5.5, measured;
+    at the model's thresholds)."""
+    tr, te = data.train, data.test
+    p_train = scored.predictor.predict(data.q[tr], data.action[tr])
+    y_train = fm.codec.encode_targets(data.q_next[tr], data.touch[tr])
+    idx = te[data.touch_now[te].max(axis=1) > 0.5]
+    zero_touch = np.zeros((0, body.N_REGIONS))
+    if idx.size:
+        zero_touch = scored.predictor.predict(data.q[idx], np.zeros_like(data.action[idx])).touch
+    return {
+        "train_mse": mt.output_mse(p_train.raw, y_train, fm.codec.n_joint_out),
+        "train_touch": p_train.touch,
+        "zero_idx": idx,
+        "zero_touch": zero_touch,
+        "zero_action": mt.zero_action_metrics(
+            (zero_touch > scored.predictor.thresholds).astype(np.float64), data.touch_now[idx]
+        ),
+    }
+
+
+# ---------------------------------------------------------------------------------------------------
+# 5. variants (Figs. 4.3, 4.5)
+
+
+def variant_histories(
+    fm: Any,
+    variants: Mapping[str, str | os.PathLike[str]] | None,
+    train_variants: bool,
+    dataset_path: str | os.PathLike[str],
+    out: Path,
+    epochs: int | None,
+    progress: bool,
+) -> tuple[dict[str, pd.DataFrame | None], dict[str, Any]]:
+    """The training histories of the variant models and what is known of each: given ones are read,
+    missing ones trained here (when ``variants`` is None and ``train_variants``) or left empty."""
+    cfg = recipe_config(fm)
+    given = dict(variants or {})
+    histories: dict[str, pd.DataFrame | None] = {}
+    info: dict[str, Any] = {}
+    for name, opts in VARIANT_OPTIONS.items():
+        histories[name] = None
+        if name in given:
+            info[name] = {"source": "given", "path": str(given[name])}
+            try:
+                histories[name] = _history(load_model(given[name]))
+            except EvaluateError as exc:
+                info[name]["error"] = f"{type(exc).__name__}: {exc}"
+        elif variants is None and train_variants:
+            info[name] = _train_variant(cfg, name, opts, dataset_path, out, epochs, progress)
+            if info[name].get("trained"):
+                histories[name] = _history(load_model(info[name]["path"]))
+        else:
+            info[name] = {"source": None, "error": "variants not trained"}
+        h = histories[name]
+        if h is not None:
+            info[name].update(
+                epochs=int(h["epoch"].iloc[-1]),
+                final_train_mse=mt.finite_or_none(h["train_mse"].iloc[-1]),
+                final_test_mse=mt.finite_or_none(h["test_mse"].iloc[-1]) if "test_mse" in h else None,
+            )
+    return histories, info
 
 
 def _train_variant(
@@ -643,76 +463,324 @@ def _train_variant(
     }
 
 
-def _baselines(fm: Any, data: _Data, codec: Any, y_test: np.ndarray, mlp_max_iter: int) -> dict[str, Any]:
-    te, tr = data.test, data.train
-    res: dict[str, Any] = {}
+# ---------------------------------------------------------------------------------------------------
+# 7. generalisation: the models on further datasets
 
-    t0 = time.perf_counter()
-    res["no_touch"] = score(bl.no_touch(data.q[te], len(tr)), data, codec, y_test)
-    res["no_touch"]["notes"] = "touch all 0; joints: no change (q_next = q)"
-    res["no_touch"]["seconds"] = round(time.perf_counter() - t0, 3)
 
-    t0 = time.perf_counter()
-    feats = np.hstack([data.q, data.action])
-    res["knn"] = score(
-        bl.knn(feats[tr], data.q_next[tr], data.touch[tr], feats[te], k=bl.KNN_K), data, codec, y_test
-    )
-    res["knn"]["notes"] = f"k = {bl.KNN_K} on standardised q and action (deg); train touch leave-one-out"
-    res["knn"]["seconds"] = round(time.perf_counter() - t0, 3)
+def generalisation(
+    scored: Sequence[Scored], datasets: Mapping[str, str | os.PathLike[str]], codec: Any
+) -> dict[str, Any]:
+    """Each model of ``scored`` through :func:`score` on each further dataset's test pairs (label -> path;
+    e.g. a recording simulated with another seed, none of whose trajectories any model saw)."""
+    out: dict[str, Any] = {}
+    models = [s.predictor for s in scored if s.predictor.kind == "model"]
+    for label, path in datasets.items():
+        d = Data.load(path)
+        out[label] = {
+            "path": str(path),
+            "test_pairs": int(d.test.size),
+            "test_trajectories": len(np.unique(d.trajectory[d.test])),
+            "predictors": {p.name: summary(score(p, d, codec).metrics) for p in models},
+        }
+    return out
 
-    t0 = time.perf_counter()
-    x_tr = codec.encode_inputs(data.q[tr], data.action[tr], np.float32)
-    y_tr = codec.encode_targets(data.q_next[tr], data.touch[tr], np.float32)
-    x_te = codec.encode_inputs(data.q[te], data.action[te], np.float32)
-    hidden = recipe_config(fm)["hidden"]
-    hidden = int(hidden if np.isscalar(hidden) else hidden[0])
-    raw_te, raw_tr, info = bl.mlp(x_tr, y_tr, x_te, hidden=hidden, max_iter=mlp_max_iter)
-    pred = bl.Predicted(
-        q_next=codec.decode_joints(raw_te, "thesis"),
-        touch=codec.touch(raw_te),
-        raw=raw_te,
-        train_touch=codec.touch(raw_tr),
-        q_next_lsq=codec.decode_joints(raw_te, "lsq"),
-    )
-    res["sklearn_mlp"] = score(pred, data, codec, y_test)
-    res["sklearn_mlp"]["notes"] = (
-        f"MLPRegressor({hidden}, logistic, adam), {info['epochs']} epochs (cap {mlp_max_iter}), "
-        "outputs clipped to [0, 1]"
-    )
-    res["sklearn_mlp"]["seconds"] = round(time.perf_counter() - t0, 3)
 
-    t0 = time.perf_counter()
+def _touch_run_middles(touching: np.ndarray, trajectory: np.ndarray) -> list[int]:
+    """Index of the middle record of each run of touching records (runs do not cross trajectories)."""
+    return [
+        lo + (start + stop - 1) // 2
+        for lo, hi in mt.trajectory_blocks(trajectory)
+        for start, stop in mt.runs(touching[lo:hi])
+    ]
+
+
+def untrained_network(fm: Any) -> Any:
+    """The network of ``fm``'s recipe and seed before any training update (thesis Fig. 5.1a):
+    :func:`bodyschema.model.untrained`."""
+    from bodyschema import model
+
+    return model.untrained(fm)
+
+
+def _untrained_outputs(fm: Any, x: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+    """Raw outputs of :func:`untrained_network` on encoded inputs ``x``, or (None, the reason)."""
     try:
-        res["sim_oracle"] = score(bl.oracle(data.q_next[te]), data, codec, y_test)
-        res["sim_oracle"]["notes"] = "sim.touch_matrix on the true next posture: touch only"
-    except Exception as exc:  # the simulator is optional for the evaluation
-        res["sim_oracle"] = _unavailable(f"simulator oracle failed: {type(exc).__name__}: {exc}")
-    res["sim_oracle"]["seconds"] = round(time.perf_counter() - t0, 3)
-    return res
+        net = untrained_network(fm)
+        return np.asarray(net.forward(np.asarray(x, dtype=net.dtype)), dtype=np.float64), None
+    except BodyschemaError as exc:  # e.g. a network that does not fit its recorded recipe
+        return None, f"untrained network failed: {type(exc).__name__}: {exc}"
+
+
+# ---------------------------------------------------------------------------------------------------
+# the evaluation
+
+
+class _Steps:
+    """Runs named steps with a progress bar and records each one's wall time (s)."""
+
+    def __init__(self, names: Sequence[str], progress: bool) -> None:
+        self.timing: dict[str, float] = {}
+        self.bar = tqdm(total=len(names), desc="evaluate", disable=not progress, unit="step")
+
+    def __call__(self, name: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> Any:
+        self.bar.set_postfix_str(name)
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kw)
+        finally:
+            self.timing[name] = round(time.perf_counter() - t0, 3)
+            self.bar.update(1)
+
+
+def evaluate(
+    model_path: str | os.PathLike[str],
+    dataset_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    variants: Mapping[str, str | os.PathLike[str]] | None = None,
+    baselines: bool = True,
+    render: bool = True,
+    progress: bool = True,
+    others: Mapping[str, str | os.PathLike[str]] | None = None,
+    train_variants: bool = True,
+    variant_epochs: int | None = VARIANT_EPOCHS,
+    mlp_max_iter: int = pr.MLP_MAX_ITER,
+    name: str | None = None,
+    curve: Mapping[str, Sequence[float]] | None = None,
+    further: Mapping[str, str | os.PathLike[str]] | None = None,
+) -> dict[str, Any]:
+    """Evaluate the model at ``model_path`` on the dataset at ``dataset_path``; write into ``out_dir``
+    ``metrics.json``, the figures (PNG) and a self-contained ``report.html``. Returns the metrics.
+
+    ``name``: the main model's name in the table (default: its recipe). ``others``: name -> model
+    directory of further models scored beside it. ``baselines``: also score no change, k-NN, the
+    scikit-learn MLP and the simulator's oracle. ``variants``: name -> model directory of the variant
+    models whose histories Figs. 4.3 and 4.5 plot (``gaussian``, ``bias_both``, ``bias_none``); without
+    it, and with ``train_variants``, they are trained here (``variant_epochs`` epochs). ``curve``: model
+    name (main or other) -> hours of training experience at which to retrain its recipe for the experience
+    curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience).
+    ``further``: label -> dataset on whose test pairs every model is scored too. ``render``: render
+    touching test postures with the simulator. What another stage cannot provide (the simulator, a model
+    that cannot be loaded, a figure that cannot be drawn) is recorded as unavailable with its reason;
+    errors of the main model and dataset are raised as :class:`EvaluateError`.
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    unavailable: dict[str, str] = {}
+    run = _Steps(
+        [
+            "load",
+            "predictors",
+            "score",
+            "main",
+            "variants",
+            "curve",
+            "further",
+            "figures",
+            "renders",
+            "report",
+        ],
+        progress,
+    )
+    try:
+        fm, data = run("load", load_inputs, model_path, dataset_path)
+        main_name = name or recipe_config(fm)["name"]
+        others = dict(others or {})
+        preds = run(
+            "predictors",
+            make_predictors,
+            (main_name, fm, model_path),
+            others,
+            data,
+            baselines=baselines,
+            mlp_max_iter=mlp_max_iter,
+            unavailable=unavailable,
+        )
+        scored: list[Scored] = run("score", lambda: [score(p, data, fm.codec) for p in preds])
+        entries = {s.predictor.name: s.metrics for s in scored}
+        for missing in [n for n in others if n not in entries]:
+            entries[missing] = unavailable_entry(missing, unavailable.pop(missing))
+        if baselines and "oracle" not in entries:
+            entries["oracle"] = unavailable_entry("oracle", unavailable.pop("oracle", "not scored"))
+        main = scored[0]
+        details = run("main", main_details, fm, data, main)
+        histories, variant_info = run(
+            "variants",
+            variant_histories,
+            fm,
+            variants,
+            train_variants,
+            dataset_path,
+            out,
+            variant_epochs,
+            progress,
+        )
+        curve_rows: list[dict[str, Any]] = []
+        if curve:
+            from bodyschema.evaluate.curve import experience_curve
+
+            models = {s.predictor.name: s for s in scored if s.predictor.kind == "model"}
+            curve_rows = run("curve", experience_curve, models, curve, data, dataset_path, out, progress)
+        further_scores = run("further", generalisation, scored, further or {}, fm.codec) if further else {}
+        figs = run(
+            "figures",
+            _figures,
+            out,
+            fm,
+            data,
+            main.outputs,
+            details,
+            histories,
+            unavailable,
+            curve_rows,
+            entries,
+        )
+        renders: list[dict[str, Any]] = []
+        if render:
+            renders = run("renders", _renders, out, data, unavailable)
+        else:
+            unavailable["renders"] = "rendering switched off (render=False)"
+        metrics = _assemble(
+            model_path,
+            dataset_path,
+            fm,
+            data,
+            main,
+            entries,
+            details,
+            variant_info,
+            curve_rows,
+            further_scores,
+        )
+        metrics.update(figures=figs, renders=renders, unavailable=unavailable, timing_s=run.timing)
+        metrics = mt.sanitize(metrics)
+        t0 = time.perf_counter()
+        metrics["timing_s"]["before_report"] = round(t0 - t_start, 3)
+        write_report(out / "report.html", metrics, out, FIGURES)
+        metrics["timing_s"]["report"] = round(time.perf_counter() - t0, 3)
+        metrics["timing_s"]["total"] = round(time.perf_counter() - t_start, 3)
+        write_json(out / "metrics.json", metrics)
+        run.bar.update(1)
+        return metrics
+    finally:
+        run.bar.close()
+
+
+def _assemble(
+    model_path: Any,
+    dataset_path: Any,
+    fm: Any,
+    data: Data,
+    main: Scored,
+    entries: Mapping[str, Mapping[str, Any]],
+    details: Mapping[str, Any],
+    variant_info: Mapping[str, Any],
+    curve_rows: Sequence[Mapping[str, Any]],
+    further_scores: Mapping[str, Any],
+) -> dict[str, Any]:
+    """metrics.json's content: the table of every predictor, the main model's details, the rest."""
+    te, tr = data.test, data.train
+    rc = recipe_config(fm)
+    mm = main.metrics
+    return {
+        "format": METRICS_FORMAT,
+        "version": METRICS_VERSION,
+        "bodyschema_version": __version__,
+        "model": {"path": str(model_path), "name": main.predictor.name, "recipe": rc["name"], "settings": rc},
+        "dataset": {
+            "path": str(dataset_path),
+            "records": len(data.df),
+            "pairs": len(data.q),
+            "train_pairs": int(tr.size),
+            "test_pairs": int(te.size),
+            "test_trajectories": len(np.unique(data.trajectory[te])),
+            "test_touching_pairs": int((data.touch[te].max(axis=1) > 0.5).sum()),
+        },
+        "predictors": {n: summary(e) for n, e in entries.items()},
+        "best": best_predictor(entries),
+        "best_rule": "the oracle aside, the best mean rank over "
+        + ", ".join(label for _k, label, _h in HEADLINE)
+        + "; ties to the lower RMSE",
+        # the main model in detail
+        "test_mse": mm["test_mse"],
+        "train_mse": details["train_mse"],
+        "history_final_test_mse": _final(fm, "test_mse"),
+        "joint_rmse_deg": {**mm["joints"]["rmse_deg"], "mean": mm["joints"]["rmse_mean"]},
+        "joint_mae_deg": {**mm["joints"]["mae_deg"], "mean": mm["joints"]["mae_mean"]},
+        "joint_errors_by_decoder": mm["decodings"],
+        "touch_auroc_macro": mm["touch_auroc_macro"],
+        "touch_auroc_defined_regions": mm["touch"]["auroc_defined_regions"],
+        "touch_ap_macro": mm["touch_ap_macro"],
+        "touch_f1_macro": mm["touch_f1_macro"],
+        "touch_f1_micro": mm["touch_f1_micro"],
+        "touch_f1_macro_at_0.5": mm["touch_f1_macro_at_0.5"],
+        "touch_f1_micro_at_0.5": mm["touch_f1_micro_at_0.5"],
+        "touch_f1_defined_regions": mm["touch"]["f1_defined_regions"],
+        "touch_thresholds": mm["thresholds"],
+        "touch_per_region": mm["touch"]["per_region"],
+        "onsets": mm["onsets"],
+        "anticipation_ms_median": mm["anticipation"]["median_ms"],
+        "anticipation": mm["anticipation"],
+        "zero_action": details["zero_action"],
+        "zero_action_postures": len(details["zero_idx"]),
+        "variants": dict(variant_info),
+        "curve": list(curve_rows),
+        "further": dict(further_scores),
+        "notes": [
+            "test_mse: eq. 4.2, mean squared error per output neuron over the test pairs, targets "
+            "encoded with the model's codec",
+            "joint errors: decoded next joint angles (deg), each predictor's own decoding; models also "
+            "show the 'thesis' (eqs. 4.3-4.4) and 'lsq' decoders",
+            "touch decisions: each predictor's own per-region thresholds, chosen on training data only "
+            "(models: validation trajectories or training pairs, stored in the model); F1 at 0.5 beside",
+            "macro AUROC/AP/F1: mean over the regions with at least one positive test pair "
+            "(count in *_defined_regions); undefined per-region values are null",
+            "onsets: per region, a 0 -> 1 step of the actual touch inside a test trajectory; predicted "
+            "when the predictor's decision is set within one record of it",
+            "anticipation: ms by which the predicted any-region touch began before each actual onset in a "
+            "test trajectory; negative = late; never-predicted onsets counted apart",
+            "zero action: predictions with action = 0 at touching test postures, against the posture's "
+            "own touch",
+        ],
+    }
+
+
+def _final(fm: Any, col: str) -> float | None:
+    h = _history(fm)
+    if h is None or col not in h:
+        return None
+    return mt.finite_or_none(h[col].iloc[-1])
 
 
 def _figures(
     out: Path,
     fm: Any,
-    data: _Data,
-    codec: Any,
-    zero_action: tuple[np.ndarray, np.ndarray],
-    p_test: Any,
-    p_lsq: Any,
-    touch_train: np.ndarray,
-    y_test: np.ndarray,
-    ex: int,
-    before: np.ndarray | None,
+    data: Data,
+    outputs: pr.Outputs,
+    details: Mapping[str, Any],
     histories: Mapping[str, pd.DataFrame | None],
     unavailable: dict[str, str],
+    curve_rows: Sequence[Mapping[str, Any]],
+    entries: Mapping[str, Mapping[str, Any]],
 ) -> dict[str, str | None]:
-    """Draw every figure of :data:`FIGURES` into ``out``; ``y_test`` (N_test, 322) are the encoded
-    targets, ``ex`` the example test pair of Figs. 5.1/5.2, ``zero_action`` (pair indices, touch predicted
-    with action = 0) those of Fig. 5.5. A figure that fails is None, its reason kept
-    in ``unavailable``."""
+    """Draw every figure of :data:`FIGURES` into ``out`` from the main model's test ``outputs`` and
+    ``details`` (:func:`main_details`); the example test pair of Figs. 5.1/5.2 is a touching one in the
+    middle of its touch. A figure that fails is None, its reason kept in ``unavailable``."""
     te, tr = data.test, data.train
+    codec = fm.codec
     figs: dict[str, str | None] = {}
-    raw = np.asarray(p_test.raw, dtype=np.float64)
+    raw = np.asarray(outputs.raw, dtype=np.float64)
+    y_test = codec.encode_targets(data.q_next[te], data.touch[te])
+    candidates = _touch_run_middles(data.touch[te].max(axis=1) > 0.5, data.trajectory[te])
+    ex = candidates[len(candidates) // 2] if candidates else 0  # index into te
+    before, why = _untrained_outputs(
+        fm, codec.encode_inputs(data.q[te][ex : ex + 1], data.action[te][ex : ex + 1])
+    )
+    if before is None:
+        unavailable["untrained_network"] = why or "unavailable"
+    touch_train = details["train_touch"]
+    zero_action = (details["zero_idx"], details["zero_touch"])
     nj = codec.joint_out.n
     y_test_row = y_test[ex]
     main_hist = _history(fm)
@@ -730,6 +798,9 @@ def _figures(
             figs[key] = None
             unavailable[key] = f"{type(exc).__name__}: {exc}"
 
+    if curve_rows:
+        refs = {n: entries[n] for n in ("no_change", "knn", "oracle") if entries.get(n, {}).get("available")}
+        safe("experience", lambda: fg.fig_experience_curve(curve_rows, refs, fname("experience")))
     missing = "variants not trained"
     sig = main_hist if main_target == "sigmoid" else None
     gau = histories.get("gaussian") if main_target == "sigmoid" else main_hist
@@ -769,7 +840,7 @@ def _figures(
             fname("fig4_6"),
             joint=body.JOINT_NAMES[j0],
             true_deg=float(data.q_next[te][r46, j0]),
-            decoded_deg={"thesis": float(p_test.q_next[r46, j0]), "lsq": float(p_lsq.q_next[r46, j0])},
+            decoded_deg={d: float(q[r46, j0]) for d, q in outputs.decodings.items()},
             title=f"first DoF ({body.JOINT_NAMES[j0]}), test pair {r46}: "
             f"outputs vs {main_target}-encoded target",
         ),
@@ -807,7 +878,7 @@ def _figures(
 
     # Fig. 5.3: mean per region over all pairs (train + test), as the thesis did
     allidx = np.r_[tr, te]
-    pred_all = np.vstack([touch_train, np.asarray(p_test.touch, dtype=np.float64)])
+    pred_all = np.vstack([touch_train, outputs.touch])
     safe(
         "fig5_3",
         lambda: fg.fig_mean_touch(
@@ -833,7 +904,7 @@ def _figures(
             tt = data.time[te][m]
             xs.append(tt - tt[0] + offset)
             a.append(data.touch[te][m].mean(axis=1))
-            p.append(np.asarray(p_test.touch)[m].mean(axis=1))
+            p.append(outputs.touch[m].mean(axis=1))
             offset = xs[-1][-1] + (tt[1] - tt[0] if len(tt) > 1 else 0.1)
             bounds.append(offset)
         fg.fig_touch_over_time(
@@ -870,7 +941,7 @@ def _figures(
         "skin_map",
         lambda: fg.fig_skin_map(
             data.touch[te].mean(axis=0),
-            np.asarray(p_test.touch, dtype=np.float64).mean(axis=0),
+            outputs.touch.mean(axis=0),
             fname("skin_map"),
             title="Touch rate per region on the test pairs: "
             "actual (fraction touching) vs predicted (mean probability)",
@@ -879,7 +950,7 @@ def _figures(
     return figs
 
 
-def _renders(out: Path, data: _Data, unavailable: dict[str, str]) -> list[dict[str, Any]]:
+def _renders(out: Path, data: Data, unavailable: dict[str, str]) -> list[dict[str, Any]]:
     """Render up to :data:`N_RENDERS` touching test postures (different trajectories) with ``sim.render``."""
     te = data.test
     touching = data.touch_now[te].max(axis=1) > 0.5

@@ -393,3 +393,54 @@ __all__ = [
     "fig_touch_outputs",
     "fig_touch_over_time",
 ]
+
+
+# ---------------------------------------------------------------------------------------------------
+# the experience curve (beyond the thesis)
+
+#: Panels of the experience curve: metric key, y label, and whether the panel's y axis is logarithmic.
+CURVE_PANELS: tuple[tuple[str, str, bool], ...] = (
+    ("joint_rmse_deg_mean", "next-joint RMSE, mean of 14 joints (deg)", True),
+    ("touch_auroc_macro", "touch AUROC, macro", False),
+    ("touch_ap_macro", "touch AP, macro", False),
+    ("touch_f1_macro", "touch F1, macro, at stored thresholds", False),
+)
+_REF_STYLE = {"no_change": ("0.35", "--"), "knn": ("tab:purple", ":"), "oracle": ("tab:red", "-.")}
+
+
+def fig_experience_curve(
+    rows: Sequence[Mapping[str, object]],
+    refs: Mapping[str, Mapping[str, object]],
+    path: str | os.PathLike[str],
+) -> Path:
+    """Test metrics against hours of training experience (h, log scale), one line per model, with the
+    reference predictors ``refs`` (name -> scored summary: no change, k-NN, oracle) as horizontal lines.
+
+    ``rows``: curve points with ``model``, ``hours`` and the :data:`CURVE_PANELS` metrics.
+    """
+    df = pd.DataFrame(list(rows))
+    fig, axes = _new(4.2 * len(CURVE_PANELS), 3.9, ncols=len(CURVE_PANELS))
+    colours = itertools.cycle(["tab:blue", "tab:orange", "tab:green", "tab:brown", "tab:pink"])
+    lines = {name: next(colours) for name in dict.fromkeys(df["model"].tolist())} if len(df) else {}
+    for ax, (key, label, log) in zip(axes[0], CURVE_PANELS, strict=True):
+        for name, colour in lines.items():
+            d = df[(df["model"] == name) & df[key].notna()].sort_values("hours")
+            ax.plot(d["hours"], d[key], "o-", color=colour, label=name, lw=1.8, ms=4)
+        for ref, e in refs.items():
+            v = e.get(key)
+            if v is None:
+                continue
+            colour, style = _REF_STYLE.get(ref, ("0.5", "--"))
+            ax.axhline(float(v), color=colour, ls=style, lw=1.2, label=ref.replace("_", " "))
+        ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        if log:
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if str(v)[0] in "25" else ""))
+        ax.set_xlabel("training experience (h of robot time, log scale)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=8, loc="best")
+    fig.suptitle("Experience curve: the same held-out test trajectories at every point", fontsize=12)
+    return _save(fig, path)

@@ -144,8 +144,9 @@ def _f1(tp: np.ndarray | float, fp: np.ndarray | float, fn: np.ndarray | float) 
         return np.where(den > 0, 2 * tp / np.where(den > 0, den, 1.0), np.nan)
 
 
-def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: float = 0.5) -> dict[str, Any]:
-    """F1 of "score > threshold" against the labels, per region (columns) and pooled.
+def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: Any = 0.5) -> dict[str, Any]:
+    """F1 of "score > threshold" against the labels, per region (columns) and pooled; ``threshold`` is
+    one number, or one per region (column).
 
     ``micro``: F1 of the pooled counts over all regions, ``2 TP / (2 TP + FP + FN)``. ``macro``: the mean
     of the per-region F1 over the regions with at least one positive label (``n_defined`` of them);
@@ -165,34 +166,14 @@ def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: float = 0.5) ->
     per_list = [finite_or_none(v) if d else None for v, d in zip(per, defined, strict=True)]
     macro = finite_or_none(np.mean(per[defined])) if defined.any() else None
     micro = finite_or_none(_f1(tp.sum(), fp.sum(), fn.sum()))
+    t = np.asarray(threshold, dtype=np.float64)
     return {
-        "threshold": float(threshold),
+        "threshold": float(t) if t.ndim == 0 else [float(v) for v in t],
         "micro": micro,
         "macro": macro,
         "per_region": per_list,
         "n_defined": int(defined.sum()),
     }
-
-
-def best_threshold(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray | None = None) -> float:
-    """The one threshold (shared by all regions) that maximises micro F1 of "score > t" on the given
-    (training) records; ``grid`` defaults to 0.02, 0.04, ..., 0.98. Ties go to the threshold nearest 0.5."""
-    grid = np.arange(0.02, 0.99, 0.02) if grid is None else np.asarray(grid, dtype=np.float64)
-    s = np.asarray(scores, dtype=np.float64).ravel()
-    y = np.asarray(labels).ravel() > 0.5
-    _check_same_shape(s, y, "best_threshold")
-    if not y.any():
-        return 0.5
-    # counts for every threshold at once from the sorted scores
-    pos_scores = np.sort(s[y])
-    all_scores = np.sort(s)
-    n_pred = all_scores.size - np.searchsorted(all_scores, grid, side="right")
-    tp = pos_scores.size - np.searchsorted(pos_scores, grid, side="right")
-    fp = n_pred - tp
-    fn = pos_scores.size - tp
-    f1 = np.nan_to_num(_f1(tp, fp, fn), nan=-1.0)
-    best = np.flatnonzero(f1 == f1.max())
-    return float(grid[best[np.argmin(np.abs(grid[best] - 0.5))]])
 
 
 def per_region_table(
@@ -233,15 +214,13 @@ def touch_metrics(
     labels: np.ndarray,
     names: Sequence[str],
     *,
-    train_scores: np.ndarray | None = None,
-    train_labels: np.ndarray | None = None,
+    thresholds: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Touch classification metrics on test records.
 
     Per-region AUROC and AP with their macro means over the regions where they are defined; micro and
-    macro F1 at 0.5; and at the best threshold, chosen on the *training* records (``train_scores``,
-    ``train_labels``: :func:`best_threshold`) and applied to test. Without training records the best
-    threshold is ``None``.
+    macro F1 at 0.5, and at the predictor's own per-region ``thresholds`` (42,) where given (chosen on
+    training data only, :mod:`bodyschema.model.thresholds`).
     """
     table = per_region_table(scores, labels, names)
     auc_macro, n_auc = macro([r["auroc"] for r in table])
@@ -255,16 +234,16 @@ def touch_metrics(
         "f1_micro_at_0.5": f05["micro"],
         "f1_macro_at_0.5": f05["macro"],
         "f1_defined_regions": f05["n_defined"],
-        "best_threshold_from_train": None,
-        "f1_micro_at_best": None,
-        "f1_macro_at_best": None,
+        "f1_micro": None,
+        "f1_macro": None,
         "touch_mse": mse(scores, np.asarray(labels, dtype=np.float64)),
         "per_region": table,
     }
-    if train_scores is not None and train_labels is not None and np.size(train_labels):
-        t = best_threshold(train_scores, train_labels)
-        fb = f1_scores(scores, labels, t)
-        out.update(best_threshold_from_train=t, f1_micro_at_best=fb["micro"], f1_macro_at_best=fb["macro"])
+    if thresholds is not None:
+        ft = f1_scores(scores, labels, thresholds)
+        out.update(f1_micro=ft["micro"], f1_macro=ft["macro"])
+        for row, t, f in zip(table, np.asarray(thresholds, dtype=np.float64), ft["per_region"], strict=True):
+            row.update(threshold=float(t), f1_at_threshold=f)
     return out
 
 
@@ -358,6 +337,48 @@ def touch_onset_leads(
         "n_never_predicted": int(never),
         "n_early": int((arr > 0).sum()),
         "n_late": int((arr < 0).sum()),
+    }
+
+
+def onset_hits(
+    actual: np.ndarray, touched: np.ndarray, trajectory: np.ndarray, window: int = 1
+) -> dict[str, Any]:
+    """Touch onsets predicted per region: the share of actual onsets with a predicted touch nearby.
+
+    An onset of region r is a 0 -> 1 step of ``actual[:, r]`` (binary, (N, 42)) between two records of
+    one trajectory (records in order, grouped by ``trajectory``; a trajectory that starts touching has no
+    onset there). It is *predicted* when ``touched[:, r]`` (the predictor's decisions, bool (N, 42)) is
+    set on a record within ``window`` records of it (i - window .. i + window, inside the trajectory).
+
+    Returns ``n_onsets``, ``n_hit``, ``rate`` (pooled over all regions' onsets), ``macro`` (the mean of
+    the per-region rates over regions with an onset, ``n_regions`` of them) and ``per_region`` (number ->
+    ``[onsets, hits]``).
+    """
+    a = np.asarray(actual) > 0.5
+    p = np.asarray(touched, dtype=bool)
+    _check_same_shape(a, p, "onset_hits")
+    traj = np.asarray(trajectory)
+    if traj.shape[0] != a.shape[0]:
+        raise EvaluateError(f"onset_hits: trajectory has {traj.shape[0]} entries for {a.shape[0]} records")
+    onsets = np.zeros(a.shape[1], dtype=np.int64)
+    hits = np.zeros(a.shape[1], dtype=np.int64)
+    for lo, hi in trajectory_blocks(traj):
+        seg_a, seg_p = a[lo:hi], p[lo:hi]
+        rows, cols = np.nonzero(seg_a[1:] & ~seg_a[:-1])
+        rows = rows + 1  # the first touching record of each onset
+        for i, r in zip(rows.tolist(), cols.tolist(), strict=True):
+            onsets[r] += 1
+            hits[r] += bool(seg_p[max(0, i - window) : i + window + 1, r].any())
+    has = onsets > 0
+    rates = hits[has] / onsets[has]
+    return {
+        "window_records": int(window),
+        "n_onsets": int(onsets.sum()),
+        "n_hit": int(hits.sum()),
+        "rate": finite_or_none(hits.sum() / onsets.sum()) if onsets.sum() else None,
+        "macro": finite_or_none(rates.mean()) if has.any() else None,
+        "n_regions": int(has.sum()),
+        "per_region": {int(r + 1): [int(onsets[r]), int(hits[r])] for r in np.flatnonzero(has)},
     }
 
 

@@ -71,81 +71,98 @@ def _table(
     return f"<table><tr>{th}</tr>{''.join(body)}</table>"
 
 
-def _comparison(metrics: Mapping[str, Any]) -> str:
-    header = [
-        "predictor",
-        "MSE all",
-        "MSE joints",
-        "MSE touch",
-        "joint RMSE (deg) thesis",
-        "joint RMSE (deg) lsq",
-        "AUROC macro",
-        "AP macro",
-        "F1 micro @0.5",
-        "F1 macro @0.5",
-        "threshold (train)",
-        "F1 micro @best",
-        "F1 macro @best",
-        "anticipation median (ms)",
-    ]
-    rows, classes = [], []
+#: Columns of the summary table: (label, key in a predictor's summary, digits, higher is better or None).
+_COLUMNS: tuple[tuple[str, str, int, bool | None], ...] = (
+    ("MSE all", "test_mse.all", 3, False),
+    ("next-joint RMSE (deg)", "joint_rmse_deg_mean", 3, False),
+    ("RMSE thesis dec.", "joint_rmse_deg_mean_thesis", 3, False),
+    ("RMSE lsq dec.", "joint_rmse_deg_mean_lsq", 3, False),
+    ("AUROC macro", "touch_auroc_macro", 4, True),
+    ("AP macro", "touch_ap_macro", 3, True),
+    ("F1 macro @0.5", "touch_f1_macro_at_0.5", 3, True),
+    ("F1 macro @own thr.", "touch_f1_macro", 3, True),
+    ("F1 micro @own thr.", "touch_f1_micro", 3, True),
+    ("onsets predicted", "onset_rate", 3, True),
+    ("anticipation median (ms)", "anticipation_ms_median", 4, None),
+    ("fit (s)", "fit_s", 3, None),
+)
 
-    def add(name: str, e: Mapping[str, Any], cls: str = "") -> None:
-        if not e.get("available", True):
-            rows.append([name, *([None] * (len(header) - 1))])
-            classes.append(cls)
-            return
-        m = e.get("test_mse") or {}
-        rows.append(
-            [
-                name,
-                m.get("all"),
-                m.get("joints"),
-                m.get("touch"),
-                e.get("joint_rmse_deg_mean"),
-                e.get("joint_rmse_deg_mean_lsq"),
-                e.get("touch_auroc_macro"),
-                e.get("touch_ap_macro"),
-                e.get("touch_f1_micro_at_0.5"),
-                e.get("touch_f1_macro_at_0.5"),
-                e.get("touch_best_threshold_from_train"),
-                e.get("touch_f1_micro_at_best"),
-                e.get("touch_f1_macro_at_best"),
-                e.get("anticipation_ms_median"),
-            ]
-        )
-        classes.append(cls)
 
-    recipe = (metrics.get("model") or {}).get("recipe")
-    add(
-        f"model ({recipe})",
-        {
-            "test_mse": metrics.get("test_mse"),
-            "joint_rmse_deg_mean": (metrics.get("joint_rmse_deg") or {}).get("mean"),
-            "joint_rmse_deg_mean_lsq": (metrics.get("joint_rmse_deg_lsq") or {}).get("mean"),
-            "touch_auroc_macro": metrics.get("touch_auroc_macro"),
-            "touch_ap_macro": metrics.get("touch_ap_macro"),
-            "touch_f1_micro_at_0.5": metrics.get("touch_f1_micro"),
-            "touch_f1_macro_at_0.5": metrics.get("touch_f1_macro"),
-            "touch_best_threshold_from_train": metrics.get("touch_best_threshold_from_train"),
-            "touch_f1_micro_at_best": metrics.get("touch_f1_micro_best"),
-            "touch_f1_macro_at_best": metrics.get("touch_f1_macro_best"),
-            "anticipation_ms_median": metrics.get("anticipation_ms_median"),
-        },
-        "main",
-    )
-    for name, e in (metrics.get("others") or {}).items():
-        add(f"model {name} ({e.get('recipe')})", e)
-    for name, e in (metrics.get("baselines") or {}).items():
-        add(f"baseline: {name}", e)
+def _get(e: Mapping[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        e = e.get(part) if isinstance(e, Mapping) else None
+        if e is None:
+            return None
+    return e
+
+
+def summary_table(predictors: Mapping[str, Mapping[str, Any]], best: str | None) -> str:
+    """The table of every scored predictor (the rows of ``metrics["predictors"]``): the best one's row
+    marked, and in each column the best value among the non-oracle predictors in bold."""
+    names = list(predictors)
+    best_cell: dict[str, float] = {}
+    for _label, key, _d, higher in _COLUMNS:
+        vals = [
+            _get(predictors[n], key)
+            for n in names
+            if predictors[n].get("available") and predictors[n].get("kind") != "oracle"
+        ]
+        vals = [v for v in vals if isinstance(v, int | float)]
+        if vals and higher is not None:
+            best_cell[key] = max(vals) if higher else min(vals)
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in ("predictor", "kind", *(c[0] for c in _COLUMNS)))
+    rows = []
+    for n in names:
+        e = predictors[n]
+        cls = ' class="main"' if n == best else ""
+        label = html.escape(n) + (" &#9733; best" if n == best else "")
+        cells = [f'<td class="l">{label}</td>', f'<td class="l">{html.escape(str(e.get("kind", "")))}</td>']
+        for _label, key, digits, _h in _COLUMNS:
+            v = _get(e, key) if e.get("available") else None
+            text = _fmt(v, digits)
+            if key in best_cell and v is not None and e.get("kind") != "oracle" and v == best_cell[key]:
+                text = f"<b>{text}</b>"
+            cells.append(f"<td>{text}</td>")
+        rows.append(f"<tr{cls}>{''.join(cells)}</tr>")
     notes = []
-    for name, e in {**(metrics.get("others") or {}), **(metrics.get("baselines") or {})}.items():
+    for n in names:
+        e = predictors[n]
         if not e.get("available", True):
-            notes.append(f"<li>{html.escape(name)}: unavailable ({html.escape(str(e.get('reason')))})</li>")
+            notes.append(f"<li>{html.escape(n)}: unavailable ({html.escape(str(e.get('reason')))})</li>")
         elif e.get("notes"):
-            notes.append(f"<li>{html.escape(name)}: {html.escape(str(e['notes']))}</li>")
-    return _table(header, rows, classes=classes) + (
+            notes.append(f"<li>{html.escape(n)}: {html.escape(str(e['notes']))}</li>")
+    return f"<table><tr>{head}</tr>{''.join(rows)}</table>" + (
         f'<ul class="note">{"".join(notes)}</ul>' if notes else ""
+    )
+
+
+def _curve_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    return _table(
+        [
+            "model",
+            "experience (h)",
+            "training pairs",
+            "RMSE (deg)",
+            "AUROC",
+            "AP",
+            "F1 @thr.",
+            "onsets",
+            "train (s)",
+        ],
+        [
+            [
+                str(r.get("model")),
+                r.get("hours"),
+                r.get("train_pairs"),
+                r.get("joint_rmse_deg_mean"),
+                r.get("touch_auroc_macro"),
+                r.get("touch_ap_macro"),
+                r.get("touch_f1_macro"),
+                r.get("onset_rate"),
+                r.get("train_s"),
+            ]
+            for r in rows
+        ],
     )
 
 
@@ -169,31 +186,47 @@ def write_report(
         "<title>bodyschema evaluation</title>",
         f"<style>{_CSS}</style></head><body>",
         "<h1>bodyschema: evaluation of the forward model</h1>",
-        f"<p>Model <code>{html.escape(str(model.get('path')))}</code> (recipe "
+        f"<p>Main model <b>{html.escape(str(model.get('name')))}</b>, "
+        f"<code>{html.escape(str(model.get('path')))}</code> (recipe "
         f"<b>{html.escape(str(model.get('recipe')))}</b>) on dataset "
         f"<code>{html.escape(str(ds.get('path')))}</code>: {_fmt(ds.get('pairs'))} learning pairs, "
         f"{_fmt(ds.get('train_pairs'))} train / {_fmt(ds.get('test_pairs'))} test in "
         f"{_fmt(ds.get('test_trajectories'))} test trajectories ({_fmt(ds.get('test_touching_pairs'))} "
         "test pairs touch). bodyschema " + html.escape(str(m.get("bodyschema_version"))) + ".</p>",
-        "<h2>Summary: model, other models and baselines (test pairs)</h2>",
-        _comparison(m),
+        "<h2>Summary: every predictor, scored one way (test pairs)</h2>",
+        summary_table(m.get("predictors") or {}, m.get("best")),
         '<p class="note">MSE: eq. 4.2 per output neuron (joint codes of the model\'s codec + 42 touch). '
-        "Joint RMSE: decoded next-state angles, mean over the 14 joints. Macro means are over the regions "
-        f"with positives in test ({_fmt(m.get('touch_auroc_defined_regions'))} of 42). The best threshold is "
-        "chosen on the training pairs (max micro F1) and applied to test.</p>",
+        "Joint RMSE: decoded next-state angles (each predictor's own decoder), mean over the 14 joints. "
+        "Macro means are over the regions with positives in test "
+        f"({_fmt(m.get('touch_auroc_defined_regions'))} of 42). Touch decisions use each predictor's own per-region thresholds, chosen on training data "
+        "only. Onsets: share of per-region touch onsets with a predicted touch within one record. Best: "
+        f"{html.escape(str(m.get('best_rule', '')))}.</p>",
     ]
-    # anticipation and zero action
+    if m.get("curve"):
+        parts += ["<h2>Experience curve</h2>", _curve_table(m["curve"])]
+    for label, g in (m.get("further") or {}).items():
+        parts += [
+            f"<h2>The models on a further dataset: {html.escape(label)}</h2>",
+            f"<p>{html.escape(str(g.get('path')))}: {_fmt(g.get('test_pairs'))} test pairs in "
+            f"{_fmt(g.get('test_trajectories'))} trajectories, none seen in training.</p>",
+            summary_table(g.get("predictors") or {}, None),
+        ]
+    # anticipation, onsets and zero action
     a = m.get("anticipation") or {}
     z = m.get("zero_action") or {}
-    ab = m.get("anticipation_at_best_threshold") or {}
-    t_best = m.get("touch_best_threshold_from_train")
-    thr = "n/a" if t_best is None else f"{t_best:.2f}"
+    o = m.get("onsets") or {}
     parts += [
-        "<h2>Anticipation of touch and touch from posture</h2>",
+        f"<h2>Touch onsets, anticipation and touch from posture ({html.escape(str(model.get('name')))})</h2>",
         _table(
             ["measure", "value"],
             [
-                ["touch onsets in test trajectories", a.get("n_onsets")],
+                ["per-region touch onsets in test trajectories", o.get("n_onsets")],
+                ["of them predicted within one record (at the stored thresholds)", o.get("n_hit")],
+                [
+                    "share predicted: pooled / mean over regions",
+                    _Raw(f"{_fmt(o.get('rate'))} / {_fmt(o.get('macro'))}"),
+                ],
+                ["any-region touch onsets", a.get("n_onsets")],
                 ["predicted (at or after onset, within the touch)", a.get("n_predicted")],
                 ["never predicted", a.get("n_never_predicted")],
                 ["predicted early / late", f"{a.get('n_early')} / {a.get('n_late')}"],
@@ -202,13 +235,8 @@ def write_report(
                     "lead 25th / 75th percentile (ms)",
                     _Raw(f"{_fmt(a.get('q25_ms'))} / {_fmt(a.get('q75_ms'))}"),
                 ],
-                [
-                    f"lead median at the train-chosen threshold {thr} (ms)",
-                    ab.get("median_ms"),
-                ],
-                ["never predicted at that threshold", ab.get("n_never_predicted")],
                 ["zero action: touching test postures", z.get("n_postures")],
-                ["zero action: region accuracy (p > 0.5 vs actual)", z.get("region_accuracy")],
+                ["zero action: region accuracy (at the stored thresholds)", z.get("region_accuracy")],
                 ["zero action: exact match of all 42", z.get("exact_match")],
                 ["zero action: any-touch hit rate", z.get("any_touch_hit_rate")],
                 ["zero action: recall of touched regions", z.get("touched_region_recall")],
@@ -216,14 +244,21 @@ def write_report(
         ),
     ]
     # joints
-    rm, ma = m.get("joint_rmse_deg") or {}, m.get("joint_mae_deg") or {}
-    rl, ml = m.get("joint_rmse_deg_lsq") or {}, m.get("joint_mae_deg_lsq") or {}
-    names = [k for k in rm if k != "mean"]
+    dec = m.get("joint_errors_by_decoder") or {}
+    th, lq = dec.get("thesis") or {}, dec.get("lsq") or {}
+    names = list((th.get("rmse_deg") or {}).keys())
+
+    def _je(e: Mapping[str, Any], kind: str, n: str) -> Any:
+        return e.get(f"{kind}_mean") if n == "mean" else (e.get(f"{kind}_deg") or {}).get(n)
+
     parts += [
         "<h2>Decoded next joint state: error per joint (deg, test pairs)</h2>",
         _table(
             ["joint", "MAE thesis", "RMSE thesis", "MAE lsq", "RMSE lsq"],
-            [[n, ma.get(n), rm.get(n), ml.get(n), rl.get(n)] for n in [*names, "mean"]],
+            [
+                [n, _je(th, "mae", n), _je(th, "rmse", n), _je(lq, "mae", n), _je(lq, "rmse", n)]
+                for n in [*names, "mean"]
+            ],
         ),
     ]
     # figures
@@ -231,6 +266,8 @@ def write_report(
     figs = m.get("figures") or {}
     unavailable = m.get("unavailable") or {}
     for key, (_fname, caption) in figures.items():
+        if key not in figs:
+            continue  # not asked for (the experience curve without a curve)
         f = figs.get(key)
         if f and (out / f).is_file():
             parts.append(
@@ -304,7 +341,18 @@ def write_report(
 
 def _region_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return "<h3>Per-region touch on the test pairs</h3>" + _table(
-        ["#", "region", "positives", "actual rate", "predicted rate", "AUROC", "AP", "F1 @0.5"],
+        [
+            "#",
+            "region",
+            "positives",
+            "actual rate",
+            "predicted rate",
+            "AUROC",
+            "AP",
+            "F1 @0.5",
+            "threshold",
+            "F1 @thr.",
+        ],
         [
             [
                 str(r.get("region")),
@@ -315,6 +363,8 @@ def _region_table(rows: Sequence[Mapping[str, Any]]) -> str:
                 r.get("auroc"),
                 r.get("ap"),
                 r.get("f1"),
+                r.get("threshold"),
+                r.get("f1_at_threshold"),
             ]
             for r in rows
         ],

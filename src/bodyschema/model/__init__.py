@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,15 @@ from bodyschema.model.data import Encoded, encode_dataset, learning_arrays
 from bodyschema.model.forward import ForwardModel, Prediction
 from bodyschema.model.io import FORMAT, VERSION, load, save
 from bodyschema.model.network import BIAS_MODES, ModelError, Network
-from bodyschema.model.recipes import FITTERS, RECIPE_SETTINGS, RECIPES, TOUCH_LOSSES, mse
+from bodyschema.model.recipes import (
+    FITTERS,
+    RECIPE_SETTINGS,
+    RECIPES,
+    SCHEMA_DEFAULTS,
+    TOUCH_LOSSES,
+    mse,
+)
+from bodyschema.model.thresholds import choose_thresholds
 
 __all__ = [
     "BIAS_MODES",
@@ -77,9 +86,15 @@ def untrained(fm: ForwardModel) -> Network:
     already fits the output layer to the data). Layer sizes and bias units as in ``fm``.
     """
     rc = recipe_config(fm)
-    if rc["name"] == "fast":
+    net = fm.network
+    if rc["name"] in ("fast", "schema"):
         return Network.glorot(
-            fm.network.sizes, rc["bias"], np.random.default_rng(rc["seed"]), dtype=np.float32
+            net.sizes,
+            rc["bias"],
+            np.random.default_rng(rc["seed"]),
+            dtype=np.float32,
+            skip=net.skip,
+            hidden_activation=net.hidden_activation,
         )
     return Network.uniform(fm.network.sizes, rc["bias"], np.random.RandomState(rc["seed"]))
 
@@ -89,37 +104,61 @@ def train(
     out: str | os.PathLike[str],
     *,
     recipe: str = "thesis",
-    hidden: int = 50,
+    hidden: int | Sequence[int] | None = None,
     seed: int = 1,
     epochs: int | None = None,
-    bias: str = "input",
+    bias: str | None = None,
     joint_target: str = "sigmoid",
-    touch_loss: str = "mse",
+    touch_loss: str | None = None,
+    hours: float | None = None,
     progress: bool = True,
     **kw: Any,
 ) -> dict[str, Any]:
     """Train the forward model on ``dataset`` (Parquet path or DataFrame) and write it to directory ``out``.
 
-    ``recipe``: ``"thesis"``, ``"thesis-online"`` or ``"fast"`` (see :mod:`bodyschema.model.recipes`);
-    ``epochs=None`` takes the recipe's default (301, 20, and at most 200 with early stopping).
-    ``bias``: ``"input"`` (thesis), ``"both"`` or ``"none"``. ``joint_target``: ``"sigmoid"`` (thesis) or
-    ``"gaussian"`` (Fig. 4.3a). ``touch_loss``: ``"mse"`` (eq. 4.2) or ``"bce"`` (``fast`` only).
+    ``recipe``: ``"thesis"``, ``"thesis-online"``, ``"fast"`` or ``"schema"`` (see
+    :mod:`bodyschema.model.recipes`); ``epochs=None`` takes the recipe's default (301, 20, and at most 200
+    with early stopping). ``hidden`` (units; default 50, ``schema`` 256), ``bias`` (``"input"``, the
+    thesis's and the default; ``"both"``, ``schema``'s; or ``"none"``), ``touch_loss`` (``"mse"``, eq. 4.2,
+    the default; ``"bce"``, ``schema``'s, for ``fast``/``schema`` only): None takes the recipe's default.
+    ``joint_target``: ``"sigmoid"`` (thesis) or ``"gaussian"`` (Fig. 4.3a). ``hours``: train on the first
+    ``hours`` h of the dataset's training experience only (:func:`bodyschema.model.data.experience_subset`;
+    the test pairs stay all of the dataset's); None: all of it.
     Further settings: codec (``joint_neurons``, ``action_neurons``, ``action_range``, ``slope``),
     ``touch_target`` (passed to :func:`bodyschema.dataset.learning_pairs`), and the recipe's own
-    (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast: ``lr``, ``batch_size``,
-    ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``; any:
-    ``callback(epoch, network, row)``, called after every epoch).
+    (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast and schema: ``lr``,
+    ``batch_size``, ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``, ``skip``,
+    ``activation``, ``stop_on``; any: ``callback(epoch, network, row)``, called after every epoch).
+
+    After training, per-region touch thresholds are chosen (:mod:`bodyschema.model.thresholds`) on the
+    recipe's validation trajectories, or on the training pairs where it has none, and stored in the model.
 
     Returns a summary: recipe, epochs run, final ``train_mse`` and ``test_mse`` (MSE per output neuron,
-    eq. 4.2), the test joint error in deg (thesis decoder), wall time in s, sizes and the model path.
+    eq. 4.2), the test joint error in deg (the model's decoder), wall time in s, sizes and the model path.
     """
     if recipe not in RECIPES:
         raise ModelError(f"unknown recipe {recipe!r}; expected one of {RECIPES}")
+    given = {
+        "recipe": recipe,
+        "hidden": hidden,
+        "seed": seed,
+        "epochs": epochs,
+        "bias": bias,
+        "joint_target": joint_target,
+        "touch_loss": touch_loss,
+        "hours": hours,
+        **{k: v for k, v in kw.items() if k != "callback"},
+    }
+    own = SCHEMA_DEFAULTS if recipe == "schema" else {}
+    hidden = own.get("hidden", 50) if hidden is None else hidden
+    bias = own.get("bias", "input") if bias is None else bias
+    touch_loss = own.get("touch_loss", "mse") if touch_loss is None else touch_loss
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
-    if touch_loss != "mse" and recipe != "fast":
+    if touch_loss != "mse" and recipe not in ("fast", "schema"):
         raise ModelError(
-            f"recipe {recipe!r} uses the thesis's MSE (eq. 4.2); touch_loss='bce' needs recipe 'fast'"
+            f"recipe {recipe!r} uses the thesis's MSE (eq. 4.2); touch_loss='bce' needs recipe 'fast' or "
+            "'schema'"
         )
     if bias not in BIAS_MODES:
         raise ModelError(f"unknown bias mode {bias!r}; expected one of {BIAS_MODES}")
@@ -139,7 +178,7 @@ def train(
         raise ModelError(f"bad codec settings: {exc}") from exc
     dtype = np.float32 if recipe == "fast" else np.float64
     t0 = time.perf_counter()
-    enc = encode_dataset(dataset, codec, dtype=dtype, touch_target=touch_target)
+    enc = encode_dataset(dataset, codec, dtype=dtype, touch_target=touch_target, hours=hours)
     encode_s = time.perf_counter() - t0
     fit_kw: dict[str, Any] = {
         "hidden": hidden,
@@ -148,15 +187,21 @@ def train(
         "bias": bias,
         "progress": progress,
     }
-    if recipe == "fast":
+    if recipe in ("fast", "schema"):
         fit_kw["touch_loss"] = touch_loss
     fit = FITTERS[recipe](enc, **fit_kw, **kw)
     train_s = time.perf_counter() - t0 - encode_s
-    fm = ForwardModel(fit.network, codec, history=fit.history)
+    decoder = "lsq" if recipe == "schema" else "thesis"
+    rows = np.arange(len(enc.X_train)) if fit.held_out is None else np.flatnonzero(fit.held_out)
+    fm = ForwardModel(fit.network, codec, history=fit.history, decoder=decoder)
+    thresholds, th_info = choose_thresholds(
+        codec.touch(fm.forward(enc.X_train[rows])), codec.touch(enc.Y_train[rows])
+    )
+    fm.thresholds = thresholds
     raw_test = fm.forward(enc.X_test)
     test_mse = mse(raw_test, enc.Y_test.astype(fm.dtype, copy=False))
     q_true = np.clip(enc.q_next_test, codec.joint_out.lo, codec.joint_out.hi)
-    q_pred = codec.decode_joints(raw_test, "thesis")
+    q_pred = codec.decode_joints(raw_test, decoder)
     last = fit.history.iloc[-1]
     summary = {
         "recipe": recipe,
@@ -165,8 +210,10 @@ def train(
         "train_mse": float(last["train_mse"]),
         "test_mse": float(test_mse),
         "test_joint_mae_deg": float(np.mean(np.abs(q_pred - q_true))),
+        "decoder": decoder,
         "n_train": len(enc.X_train),
         "n_test": len(enc.X_test),
+        "train_hours": enc.train_hours,
         "encode_s": encode_s,
         "train_s": train_s,
         **{k: json_safe(v) for k, v in fit.info.items()},
@@ -180,6 +227,16 @@ def train(
             "joint_target": joint_target,
             "touch_loss": touch_loss,
             "hyperparameters": json_safe(fit.hyperparameters),
+            # the call that made this model: model.train(dataset, out, **train_kwargs) makes it again
+            "train_kwargs": json_safe(given),
+        },
+        "decoder": decoder,
+        "touch_thresholds": {
+            "values": [float(t) for t in thresholds],
+            "chosen_on": "validation trajectories" if fit.held_out is not None else "training pairs",
+            "pairs": len(rows),
+            "rule": "per region, the threshold of 0.01..0.99 that maximises F1 of p > t (ties: nearest 0.5)",
+            **json_safe(th_info),
         },
         "dataset": {
             "fingerprint": enc.fingerprint,
@@ -187,6 +244,7 @@ def train(
             "touch_target": touch_target,
             "n_train": len(enc.X_train),
             "n_test": len(enc.X_test),
+            "train_hours": enc.train_hours,
             "clipped": enc.clipped,
             "attrs": json_safe(enc.attrs),
         },

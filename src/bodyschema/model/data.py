@@ -39,6 +39,8 @@ class Encoded:
     source: str
     attrs: dict[str, Any]
     clipped: dict[str, int]
+    #: Robot time (h) of the training trajectories.
+    train_hours: float = 0.0
 
 
 def read_dataset(dataset: str | os.PathLike[str] | pd.DataFrame) -> tuple[pd.DataFrame, str]:
@@ -50,6 +52,41 @@ def read_dataset(dataset: str | os.PathLike[str] | pd.DataFrame) -> tuple[pd.Dat
     if not path.exists():
         raise ModelError(f"dataset {path} does not exist; expected a Parquet dataset or a DataFrame")
     return ds.load(path), str(path)
+
+
+def trajectory_hours(df: pd.DataFrame) -> pd.Series:
+    """Robot time (h) of each trajectory of a dataset, by trajectory id in order of first appearance.
+
+    A trajectory's time is the span of its records' times plus one median record interval (the records
+    sample it; the span alone misses the time after its last record), in s / 3600.
+    """
+    t = df["time"].to_numpy(dtype=np.float64)
+    traj = df["trajectory"].to_numpy()
+    g = pd.DataFrame({"t": t, "traj": traj}).groupby("traj", sort=False)["t"]
+    span = g.max() - g.min()
+    step = g.apply(lambda x: float(np.median(np.diff(np.sort(x.to_numpy())))) if len(x) > 1 else 0.0)
+    return (span + step) / 3600.0
+
+
+def experience_subset(df: pd.DataFrame, hours: float) -> tuple[pd.DataFrame, float]:
+    """The dataset with only the first ``hours`` h of training experience, and that experience (h).
+
+    Training trajectories are taken in the order they were recorded (their first record's time) until
+    their robot time (:func:`trajectory_hours`) reaches ``hours``; every test trajectory is kept, so that
+    models trained on different amounts of experience are scored on the same test pairs.
+    """
+    if not hours > 0:
+        raise ModelError(f"expected hours of training experience > 0; got {hours!r}")
+    per = trajectory_hours(df)
+    first = df.groupby("trajectory", sort=False)["time"].min()
+    split = df.groupby("trajectory", sort=False)["split"].first().astype(str)
+    train_ids = first[split == "train"].sort_values(kind="stable").index
+    cum = per[train_ids].cumsum()
+    n = min(len(cum), int(np.searchsorted(cum.to_numpy(), hours - 1e-9)) + 1)
+    keep = set(train_ids[:n].tolist()) | set(split.index[split == "test"].tolist())
+    sub = df[df["trajectory"].isin(keep)].reset_index(drop=True)
+    sub.attrs = dict(df.attrs)
+    return sub, float(cum.iloc[n - 1]) if n else 0.0
 
 
 def _fingerprint(pairs: Any) -> str:
@@ -67,9 +104,15 @@ def encode_dataset(
     *,
     dtype: Any = np.float64,
     touch_target: str | None = None,
+    hours: float | None = None,
 ) -> Encoded:
-    """Learning pairs of ``dataset`` encoded by ``codec``; train and test rows by the ``split`` column."""
+    """Learning pairs of ``dataset`` encoded by ``codec``; train and test rows by the ``split`` column.
+    ``hours``: keep only the first ``hours`` h of training experience (:func:`experience_subset`)."""
     df, source = read_dataset(dataset)
+    experience = float(trajectory_hours(df[df["split"].astype(str) == "train"]).sum()) if len(df) else 0.0
+    if hours is not None:
+        df, experience = experience_subset(df, hours)
+        source = f"{source}, first {experience:.3g} h of training experience"
     pairs = ds.learning_pairs(df, touch_target=touch_target)
     split = np.asarray(pairs.split).astype(str)
     train, test = split == "train", split == "test"
@@ -107,6 +150,7 @@ def encode_dataset(
         source=source,
         attrs=attrs if isinstance(attrs, dict) else {},
         clipped=clipped,
+        train_hours=experience,
     )
 
 

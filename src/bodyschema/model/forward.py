@@ -3,7 +3,8 @@
 ``ForwardModel.predict`` runs the whole chain of thesis Fig. 4.4 on batches: Gaussian population coding
 of the current angles and the action (deg), the network, and decoding of the joint outputs back to
 angles (deg; §4.2.3 or least squares, see :mod:`bodyschema.coding`). The 42 touch outputs are the
-network's activations in [0, 1], read as touch probabilities.
+network's activations in [0, 1], read as touch probabilities; ``touched`` is the decision
+``p_r > t_r`` at the model's per-region thresholds (:mod:`bodyschema.model.thresholds`).
 """
 
 from __future__ import annotations
@@ -31,13 +32,14 @@ class Prediction:
     """Predictions for N records.
 
     ``q_next`` (N, 14) deg, decoded; ``touch`` (N, 42) activations in [0, 1] (a view of ``raw``);
-    ``raw`` (N, 322) the network's output code; ``clipped`` how many input values lay outside their
-    coding range (clipped before encoding).
+    ``touched`` (N, 42) bool, ``touch > thresholds`` per region; ``raw`` (N, 322) the network's output
+    code; ``clipped`` how many input values lay outside their coding range (clipped before encoding).
     """
 
     q_next: np.ndarray
     touch: np.ndarray
     raw: np.ndarray
+    touched: np.ndarray
     clipped: dict[str, int] = field(default_factory=dict)
 
 
@@ -50,6 +52,9 @@ class ForwardModel:
         codec: NetworkCodec,
         config: dict[str, Any] | None = None,
         history: pd.DataFrame | None = None,
+        *,
+        decoder: str = "thesis",
+        thresholds: Any = None,
     ) -> None:
         if network.sizes[0] != codec.n_inputs or network.sizes[-1] != codec.n_outputs:
             raise ModelError(
@@ -62,6 +67,12 @@ class ForwardModel:
         self.config: dict[str, Any] = config or {}
         #: Per-epoch history: epoch, train_mse, test_mse, wall_s (and val_mse for ``fast``).
         self.history: pd.DataFrame = history if history is not None else pd.DataFrame()
+        if decoder not in DECODERS:
+            raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")
+        #: The joint decoder :meth:`predict` uses unless told otherwise (``thesis`` or ``lsq``).
+        self.decoder = decoder
+        #: Per-region touch thresholds (42,) in [0, 1]; 0.5 for a model stored without them.
+        self.thresholds = np.full(body.N_REGIONS, 0.5) if thresholds is None else np.asarray(thresholds)
 
     @property
     def dtype(self) -> np.dtype:
@@ -70,7 +81,14 @@ class ForwardModel:
 
     def astype(self, dtype: Any) -> ForwardModel:
         """A copy computing in ``dtype`` (e.g. float32 for faster prediction of a thesis model)."""
-        return ForwardModel(self.network.astype(dtype), self.codec, self.config, self.history)
+        return ForwardModel(
+            self.network.astype(dtype),
+            self.codec,
+            self.config,
+            self.history,
+            decoder=self.decoder,
+            thresholds=self.thresholds,
+        )
 
     def encode(self, q: Any, action: Any) -> np.ndarray:
         """Network inputs (N, 490) of joint angles ``q`` (N, 14) and actions (N, 14), deg."""
@@ -102,17 +120,18 @@ class ForwardModel:
         left_action: Any,
         right_action: Any,
         *,
-        decoder: str = "thesis",
+        decoder: str | None = None,
         workers: int | None = None,
     ) -> Prediction:
         """Predict the next joint angles and touch for batches of (N, 7) arrays in deg, one per arm.
 
         ``left_q``/``right_q``: current angles in :data:`bodyschema.body.JOINT_NAMES` order within each arm;
         ``left_action``/``right_action``: joint-angle changes (next - current, eq. 4.1). ``decoder`` is
-        ``"thesis"`` (§4.2.3) or ``"lsq"``. Records go through encode, network and decode in blocks of
-        :data:`CHUNK`, spread over ``workers`` threads (default: :data:`PREDICT_WORKERS`, at most one per
-        block); the result does not depend on ``workers``.
+        ``"thesis"`` (§4.2.3) or ``"lsq"``; None: the model's own (:attr:`decoder`). Records go through
+        encode, network and decode in blocks of :data:`CHUNK`, spread over ``workers`` threads (default:
+        :data:`PREDICT_WORKERS`, at most one per block); the result does not depend on ``workers``.
         """
+        decoder = self.decoder if decoder is None else decoder
         if decoder not in DECODERS:
             raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")
         q = self._pair(left_q, right_q, "q")
@@ -160,4 +179,7 @@ class ForwardModel:
                             f.result()
             except CodingError as exc:
                 raise ModelError(str(exc)) from exc
-        return Prediction(q_next=q_next, touch=raw[:, codec.n_joint_out :], raw=raw, clipped=clipped)
+        touch = raw[:, codec.n_joint_out :]
+        return Prediction(
+            q_next=q_next, touch=touch, raw=raw, touched=touch > self.thresholds, clipped=clipped
+        )

@@ -29,6 +29,7 @@ from bodyschema._io import atomic_open, atomic_path, write_json
 from bodyschema.coding import CodingError, NetworkCodec
 from bodyschema.model.forward import ForwardModel
 from bodyschema.model.network import ModelError, Network
+from bodyschema.model.thresholds import check_thresholds
 
 FORMAT = "bodyschema-forward-model"
 VERSION = 1
@@ -66,6 +67,8 @@ def save(model: ForwardModel, out: str | os.PathLike[str], config: dict[str, Any
             "sizes": net.sizes,
             "layer_bias": list(net.biases),
             "activation": "logistic",
+            "hidden_activation": net.hidden_activation,
+            "skip": net.skip,
             "dtype": str(net.dtype),
         },
         "files": {"weights": WEIGHTS, "weights_sha256": _sha256(out / WEIGHTS), "history": HISTORY},
@@ -127,16 +130,21 @@ def load(path: str | os.PathLike[str]) -> ForwardModel:
         raise ModelError(
             f"{wpath}: cannot read the weights ({exc}); expected arrays W0..W{len(biases) - 1}"
         ) from exc
+    skip = bool(netcfg.get("skip", False))
     for li, (w, b) in enumerate(zip(weights, biases, strict=True)):
-        want = (sizes[li] + b, sizes[li + 1])
+        want = (sizes[li] + b + (sizes[0] if skip and li == len(biases) - 1 else 0), sizes[li + 1])
         if w.shape != want:
             raise ModelError(f"{wpath}: W{li} has shape {w.shape}; expected {want} from {cfg_path}")
         if not np.all(np.isfinite(w)):
             raise ModelError(f"{wpath}: W{li} holds NaN or infinite weights")
-    network = Network(weights, biases)
+    network = Network(weights, biases, skip, str(netcfg.get("hidden_activation", "logistic")))
+    th = doc.get("touch_thresholds")
+    thresholds = None if th is None else check_thresholds((th or {}).get("values"), str(cfg_path))
     hpath = path / str(files.get("history", HISTORY))
     try:
         history = pd.read_csv(hpath) if hpath.is_file() else pd.DataFrame()
     except (OSError, ValueError, pd.errors.ParserError) as exc:
         raise ModelError(f"{hpath}: cannot read the training history ({exc}); expected a CSV") from exc
-    return ForwardModel(network, codec, doc, history)
+    return ForwardModel(
+        network, codec, doc, history, decoder=str(doc.get("decoder", "thesis")), thresholds=thresholds
+    )

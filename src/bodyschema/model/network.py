@@ -8,6 +8,11 @@ constant 1 (eqs. 3.1-3.2 with ``x_{n+1} = 1``).
 Bias modes: ``"input"`` (thesis default, §4.2.2): a bias unit on the input layer only; ``"both"``: on the
 input and on every hidden layer; ``"none"``: no bias unit.
 
+Skip (``skip=True``, not in the thesis): the output layer reads the network's input beside the last hidden
+layer, ``y = f([x, h_L] W_L[b:] + W_L[0])`` (a direct path as in "wide and deep" networks), so that the
+near-linear part of the map (the next joint state is the current one plus the action, eq. 4.1) needs no
+hidden unit. ``W_L`` then has shape ``(bias_L + n_0 + n_L, n_out)``, rows: bias, input, hidden.
+
 The backward pass implements the delta rule in batch form (eqs. 3.4-3.7):
 ``delta_out = (d - y) f'(net)``, ``delta_hidden = (delta_out W[1:]^T) f'(net_hidden)`` with
 ``f' = y (1 - y)``, and the weight gradients ``a_l^T delta_{l+1}`` (summed over the rows).
@@ -26,6 +31,8 @@ from threadpoolctl import threadpool_limits
 from bodyschema.errors import BodyschemaError
 
 BIAS_MODES = ("input", "both", "none")
+#: Activations of the hidden units: the thesis's logistic (eq. 3.3), or rectified linear, ``max(0, z)``.
+HIDDEN_ACTIVATIONS = ("logistic", "relu")
 #: Rows per block when a large batch is evaluated (fresh memory is slow to touch; blocks reuse it).
 CHUNK = 4096
 
@@ -74,18 +81,34 @@ def sigmoid_(z: np.ndarray) -> np.ndarray:
 class Network:
     """A feedforward network of logistic layers; ``weights[l]`` has the bias row (if any) first."""
 
-    def __init__(self, weights: Sequence[np.ndarray], biases: Sequence[bool]) -> None:
+    def __init__(
+        self,
+        weights: Sequence[np.ndarray],
+        biases: Sequence[bool],
+        skip: bool = False,
+        hidden_activation: str = "logistic",
+    ) -> None:
+        if hidden_activation not in HIDDEN_ACTIVATIONS:
+            raise ModelError(
+                f"unknown hidden activation {hidden_activation!r}; expected one of {HIDDEN_ACTIVATIONS}"
+            )
+        self.hidden_activation = hidden_activation
         if len(weights) != len(biases) or not weights:
             raise ModelError(f"expected one bias flag per weight layer; got {len(weights)} and {len(biases)}")
         self.weights = [np.ascontiguousarray(w) for w in weights]
         self.biases = tuple(bool(b) for b in biases)
+        self.skip = bool(skip) and len(self.weights) > 1
+        if skip and len(self.weights) == 1:
+            raise ModelError("a skip path needs at least one hidden layer")
+        n_in = self.weights[0].shape[0] - self.biases[0]
         for li, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if w.ndim != 2:
                 raise ModelError(f"weight layer {li} is not a matrix (shape {w.shape})")
-            if li and w.shape[0] - b != self.weights[li - 1].shape[1]:
+            fed = self.weights[li - 1].shape[1] + (n_in if self.skip and li == len(self.weights) - 1 else 0)
+            if li and w.shape[0] - b != fed:
                 raise ModelError(
-                    f"weight layer {li} has {w.shape[0] - b} inputs but layer {li - 1} has "
-                    f"{self.weights[li - 1].shape[1]} outputs"
+                    f"weight layer {li} has {w.shape[0] - b} inputs but layer {li - 1} (and the skip path) "
+                    f"give {fed}"
                 )
         self.dtype = self.weights[0].dtype
 
@@ -93,6 +116,11 @@ class Network:
     def sizes(self) -> list[int]:
         """Units per layer, input to output (bias units not counted), e.g. ``[490, 50, 322]``."""
         return [self.weights[0].shape[0] - self.biases[0]] + [w.shape[1] for w in self.weights]
+
+    @property
+    def n_skip(self) -> int:
+        """Rows of the output layer's weights fed by the skip path (0 without one)."""
+        return self.sizes[0] if self.skip else 0
 
     @classmethod
     def uniform(
@@ -112,38 +140,60 @@ class Network:
 
     @classmethod
     def glorot(
-        cls, sizes: Sequence[int], bias: str, rng: np.random.Generator, dtype: Any = np.float32
+        cls,
+        sizes: Sequence[int],
+        bias: str,
+        rng: np.random.Generator,
+        dtype: Any = np.float32,
+        skip: bool = False,
+        hidden_activation: str = "logistic",
     ) -> Network:
-        """Weights from U(-r, r), r = sqrt(6 / (n_in + n_out)) (Glorot and Bengio, 2010); bias rows 0."""
+        """Weights from U(-r, r), r = sqrt(6 / (n_in + n_out)) (Glorot and Bengio, 2010), or, for the
+        layers feeding ReLU units, r = sqrt(6 / n_in) (He et al., 2015); bias rows 0. With ``skip``, the
+        output layer's skip rows start at 0 (the hidden path alone, at first)."""
         biases = layer_biases(bias, len(sizes) - 1)
         weights = []
-        for n_in, n_out, b in zip(sizes[:-1], sizes[1:], biases, strict=True):
-            r = np.sqrt(6.0 / (n_in + n_out))
-            w = np.zeros((n_in + b, n_out), dtype=dtype)
-            w[b:] = rng.uniform(-r, r, size=(n_in, n_out))
+        last = len(sizes) - 2
+        for li, (n_in, n_out, b) in enumerate(zip(sizes[:-1], sizes[1:], biases, strict=True)):
+            n_skip = sizes[0] if skip and li == last else 0
+            relu = hidden_activation == "relu" and li < last
+            r = np.sqrt(6.0 / n_in) if relu else np.sqrt(6.0 / (n_in + n_out))
+            w = np.zeros((b + n_skip + n_in, n_out), dtype=dtype)
+            w[b + n_skip :] = rng.uniform(-r, r, size=(n_in, n_out))
             weights.append(w)
-        return cls(weights, biases)
+        return cls(weights, biases, skip, hidden_activation)
 
     def astype(self, dtype: Any) -> Network:
-        return Network([w.astype(dtype) for w in self.weights], self.biases)
+        return Network(
+            [w.astype(dtype) for w in self.weights], self.biases, self.skip, self.hidden_activation
+        )
 
     def copy(self) -> Network:
-        return Network([w.copy() for w in self.weights], self.biases)
+        return Network([w.copy() for w in self.weights], self.biases, self.skip, self.hidden_activation)
 
-    def _layer(self, li: int, a: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    def _layer(
+        self, li: int, a: np.ndarray, out: np.ndarray | None = None, x: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Layer ``li`` on activations ``a``; ``x``: the network input, read by a skip path (last layer)."""
         w = self.weights[li]
-        if self.biases[li]:
-            z = np.matmul(a, w[1:], out=out)
-            z += w[0]
+        b = int(self.biases[li])
+        if x is not None and self.skip and li == len(self.weights) - 1:
+            k = self.n_skip
+            z = np.matmul(a, w[b + k :], out=out)
+            z += x @ w[b : b + k]
         else:
-            z = np.matmul(a, w, out=out)
+            z = np.matmul(a, w[b:], out=out)
+        if b:
+            z += w[0]
+        if li < len(self.weights) - 1 and self.hidden_activation == "relu":
+            return np.maximum(z, 0.0, out=z)
         return sigmoid_(z)
 
     def forward_all(self, x: np.ndarray, buffers: list[np.ndarray] | None = None) -> list[np.ndarray]:
         """Activations of every layer ``[x, h_1, ..., y]``; ``buffers[l]`` (optional) receives layer l+1."""
         acts = [x]
         for li in range(len(self.weights)):
-            acts.append(self._layer(li, acts[-1], None if buffers is None else buffers[li][: len(x)]))
+            acts.append(self._layer(li, acts[-1], None if buffers is None else buffers[li][: len(x)], x))
         return acts
 
     def forward(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -161,7 +211,7 @@ class Network:
             e = min(s + CHUNK, len(x))
             a = x[s:e]
             for li in range(len(self.weights)):
-                a = self._layer(li, a, hidden[li][: e - s] if li < len(hidden) else out[s:e])
+                a = self._layer(li, a, hidden[li][: e - s] if li < len(hidden) else out[s:e], x[s:e])
         return out
 
     def backward(
@@ -170,21 +220,28 @@ class Network:
         """Gradients of the delta rule (eqs. 3.4-3.7, batch form) into ``grads`` (shapes of ``weights``).
 
         ``delta`` (N, n_out) is the output error term, e.g. ``(d - y) y (1 - y)`` (eq. 3.4);
-        ``grads[l] = [sum_n delta_{l+1}; a_l^T delta_{l+1}]`` (bias row first, when the layer has one);
+        ``grads[l] = [sum_n delta_{l+1}; a_l^T delta_{l+1}]`` (bias row first, when the layer has one;
+        a skip path's rows, ``x^T delta_out``, before the hidden ones);
         hidden deltas ``delta_l = (delta_{l+1} W_l[b:]^T) a_l (1 - a_l)`` (eq. 3.6) go through
         ``scratch[l-1]`` (shape at least (N, n_l)). ``delta`` is overwritten.
         """
         n = len(delta)
-        for li in range(len(self.weights) - 1, -1, -1):
-            w, b, a = self.weights[li], self.biases[li], acts[li]
+        last = len(self.weights) - 1
+        for li in range(last, -1, -1):
+            w, b, a = self.weights[li], int(self.biases[li]), acts[li]
             if b:
                 np.sum(delta, axis=0, out=grads[li][0])
-                np.matmul(a.T, delta, out=grads[li][1:])
-            else:
-                np.matmul(a.T, delta, out=grads[li])
+            if li == last and self.skip:
+                k = self.n_skip
+                np.matmul(acts[0].T, delta, out=grads[li][b : b + k])
+                b += k
+            np.matmul(a.T, delta, out=grads[li][b:])
             if li == 0:
                 break
             nxt = np.matmul(delta, w[b:].T, out=scratch[li - 1][:n])
-            nxt *= a
-            nxt *= 1.0 - a
+            if self.hidden_activation == "relu":
+                nxt *= a > 0.0
+            else:
+                nxt *= a
+                nxt *= 1.0 - a
             delta = nxt

@@ -46,8 +46,10 @@ from bodyschema import body
 from bodyschema.model.data import Encoded
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
 
-RECIPES = ("thesis", "thesis-online", "fast")
+RECIPES = ("thesis", "thesis-online", "fast", "schema")
 TOUCH_LOSSES = ("mse", "bce")
+#: What ``fast`` early-stops on: the validation MSE of all outputs, or its own loss (:func:`objective`).
+STOP_ON = ("mse", "loss")
 #: Thesis recipe: epochs and learning rate (§4.2.2).
 THESIS_EPOCHS = 301
 THESIS_ALPHA = 0.001
@@ -64,6 +66,14 @@ FAST_DEFAULTS: dict[str, Any] = {
     "warm_start": "ridge",
     "ridge": 1e-3,
 }
+#: ``schema`` defaults: what the measurements on simulated experience support (README, "The model").
+SCHEMA_DEFAULTS: dict[str, Any] = {
+    "hidden": 256,
+    "bias": "both",
+    "touch_loss": "bce",
+    "skip": True,
+    "stop_on": "loss",
+}
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
 RIDGE_CLIP = 0.02
 
@@ -76,6 +86,9 @@ class Fit:
     history: pd.DataFrame
     hyperparameters: dict[str, Any]
     info: dict[str, Any] = field(default_factory=dict)
+    #: Training rows held out from the fit (validation), where the recipe has them: the touch thresholds
+    #: are chosen on them (:mod:`bodyschema.model.thresholds`); None: on all training rows.
+    held_out: np.ndarray | None = None
 
 
 def squared_error_sum(out: np.ndarray, target: np.ndarray) -> float:
@@ -85,6 +98,23 @@ def squared_error_sum(out: np.ndarray, target: np.ndarray) -> float:
         d = out[s : s + CHUNK] - target[s : s + CHUNK]
         total += float(np.vdot(d, d))
     return total
+
+
+def objective(out: np.ndarray, target: np.ndarray, n_joint: int, touch_loss: str) -> float:
+    """The ``fast`` trainer's loss per output neuron, averaged over rows: the squared error on every
+    output (``touch_loss="mse"``, eq. 4.2 up to the factor 1/2 of the gradient), or on the first
+    ``n_joint`` (joint codes) beside the binary cross-entropy ``-[d ln y + (1 - d) ln(1 - y)]`` on the
+    touch outputs (``"bce"``); y is clipped to [1e-7, 1 - 1e-7] inside the logarithms."""
+    if touch_loss == "mse":
+        return mse(out, target)
+    total = 0.0
+    for s in range(0, len(out), CHUNK):
+        y, d = out[s : s + CHUNK].astype(np.float64), target[s : s + CHUNK].astype(np.float64)
+        e = y[:, :n_joint] - d[:, :n_joint]
+        yt = np.clip(y[:, n_joint:], 1e-7, 1.0 - 1e-7)
+        dt = d[:, n_joint:]
+        total += 0.5 * float(np.vdot(e, e)) - float(np.sum(dt * np.log(yt) + (1.0 - dt) * np.log1p(-yt)))
+    return total / max(out.size, 1)
 
 
 def mse(out: np.ndarray, target: np.ndarray) -> float:
@@ -273,6 +303,8 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     if len(X) == 0:
         return
     h = net.forward_all(X)[-2].astype(np.float64)
+    if net.skip:
+        h = np.concatenate([np.asarray(X, dtype=np.float64), h], axis=1)
     if net.biases[-1]:
         h = np.concatenate([np.ones((len(h), 1)), h], axis=1)
     y = np.clip(np.asarray(Y, dtype=np.float64), RIDGE_CLIP, 1.0 - RIDGE_CLIP)
@@ -297,11 +329,16 @@ def fit_fast(
     layers: Sequence[int] | None = None,
     warm_start: str | None = FAST_DEFAULTS["warm_start"],
     ridge: float = FAST_DEFAULTS["ridge"],
+    skip: bool = False,
+    activation: str = "logistic",
+    stop_on: str = "mse",
     callback: Callback | None = None,
 ) -> Fit:
     """Minibatch Adam with early stopping, float32 numpy; see the module docstring."""
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
+    if stop_on not in STOP_ON:
+        raise ModelError(f"fast recipe: unknown stop_on {stop_on!r}; expected one of {STOP_ON}")
     max_epochs = FAST_MAX_EPOCHS if epochs is None else int(epochs)
     patience = int(patience)
     if patience < 1 or max_epochs < 1 or not lr > 0:
@@ -313,7 +350,7 @@ def fit_fast(
     val = validation_mask(enc.trajectory_train, enc.time_train, val_fraction, seed)
     Xf = np.ascontiguousarray(enc.X_train[~val], dtype=f32)
     Yf = np.ascontiguousarray(enc.Y_train[~val], dtype=f32)
-    init = Network.glorot(sizes, bias, rng, dtype=f32)
+    init = Network.glorot(sizes, bias, rng, dtype=f32, skip=skip, hidden_activation=activation)
     if warm_start == "ridge":
         ridge_output_layer(init, Xf, Yf, ridge)
     elif warm_start is not None:
@@ -329,7 +366,7 @@ def fit_fast(
             at += w.size
         return out
 
-    net = Network(views(theta), init.biases)
+    net = Network(views(theta), init.biases, init.skip, init.hidden_activation)
     grads = views(gflat)
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
     test = _Evaluator(enc.X_test, enc.Y_test, f32)
@@ -351,6 +388,11 @@ def fit_fast(
     # epoch 0: the network as initialised (after the warm start), before any update
     fit_eval = _Evaluator(Xf, Yf, f32)
     val0 = validate(net) if len(validate.X) else fit_eval(net)
+    crit0 = (
+        objective(validate.out, validate.Y, n_joint, touch_loss)
+        if stop_on == "loss" and len(validate.X)
+        else val0
+    )
     rows: list[dict[str, float]] = [
         {
             "epoch": 0,
@@ -361,7 +403,7 @@ def fit_fast(
         }
     ]
     del fit_eval
-    best = (val0, 0, net.copy())
+    best = (crit0, 0, net.copy())
     with _bar(max_epochs, "fast", progress) as bar:
         for epoch in range(1, max_epochs + 1):
             perm = rng.permutation(n)
@@ -400,6 +442,10 @@ def fit_fast(
                 uflat *= -a_t
                 theta += uflat
             val_mse = validate(net) if len(validate.X) else sq / Yf.size
+            extra = {}
+            crit = val_mse
+            if stop_on == "loss" and len(validate.X):
+                crit = extra["val_loss"] = objective(validate.out, validate.Y, n_joint, touch_loss)
             _log_epoch(
                 rows,
                 bar,
@@ -410,9 +456,10 @@ def fit_fast(
                 train_mse=sq / Yf.size,
                 val_mse=val_mse,
                 test_mse=test(net),
+                **extra,
             )
-            if val_mse < best[0]:
-                best = (val_mse, epoch, net.copy())
+            if crit < best[0]:
+                best = (crit, epoch, net.copy())
             elif epoch - best[1] >= patience:
                 break
     net = best[2]
@@ -431,16 +478,26 @@ def fit_fast(
             "init": "glorot-uniform, default_rng(seed)",
             "warm_start": warm_start,
             "ridge": ridge,
+            "skip": bool(skip),
+            "activation": activation,
+            "stop_on": stop_on,
             "dtype": "float32",
         },
         {
             "best_epoch": best[1],
-            "best_val_mse": float(best[0]),
+            "best_val_mse" if stop_on == "mse" else "best_val_loss": float(best[0]),
             "stopped_early": len(rows) - 1 < max_epochs,
             "n_fit": int(n),
             "n_val": int(val.sum()),
         },
+        held_out=val if val.any() else None,
     )
+
+
+def fit_schema(enc: Encoded, **kw: Any) -> Fit:
+    """The ``schema`` recipe: :func:`fit_fast` with :data:`SCHEMA_DEFAULTS` (module docstring); any
+    setting given overrides its default."""
+    return fit_fast(enc, **{**SCHEMA_DEFAULTS, **kw})
 
 
 def _limited(fit: Callable[..., Fit]) -> Callable[..., Fit]:
@@ -457,10 +514,24 @@ FITTERS: dict[str, Callable[..., Fit]] = {
     "thesis": _limited(fit_thesis),
     "thesis-online": _limited(fit_thesis_online),
     "fast": _limited(fit_fast),
+    "schema": _limited(fit_schema),
 }
 #: Extra settings each recipe accepts through ``train(**kw)``.
 RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
     "thesis": ("alpha", "momentum", "callback"),
     "thesis-online": ("alpha", "shuffle", "callback"),
-    "fast": ("lr", "batch_size", "patience", "val_fraction", "layers", "warm_start", "ridge", "callback"),
+    "fast": (
+        "lr",
+        "batch_size",
+        "patience",
+        "val_fraction",
+        "layers",
+        "warm_start",
+        "ridge",
+        "skip",
+        "activation",
+        "stop_on",
+        "callback",
+    ),
 }
+RECIPE_SETTINGS["schema"] = RECIPE_SETTINGS["fast"]

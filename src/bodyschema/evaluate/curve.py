@@ -1,0 +1,99 @@
+"""The experience curve: what a recipe learns from more hours of self-touch, on the same test pairs.
+
+The thesis had one hour of iCub_SIM experience; the simulator gives as many as asked. For each model
+named in ``curve``, its recipe is retrained, with the very settings that made it (``model.json``'s
+``train_kwargs``), on the first H hours of the evaluated dataset's training experience
+(:func:`bodyschema.model.data.experience_subset`: training trajectories in recorded order; every test
+trajectory kept), for each H below the model's own experience; the model itself is the point at its own
+experience. Every point is scored by :func:`bodyschema.evaluate.core.score` on the same test pairs.
+Retrained models go to ``out/curve/NAME_Hh/``; the points to ``out/curve.csv``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from bodyschema._io import atomic_open
+from bodyschema.evaluate.metrics import EvaluateError
+
+#: Columns of a curve point (``curve.csv``): hours in h, RMSE in deg, wall time in s.
+COLUMNS = (
+    "model",
+    "recipe",
+    "hours",
+    "requested_hours",
+    "train_pairs",
+    "joint_rmse_deg_mean",
+    "touch_auroc_macro",
+    "touch_ap_macro",
+    "touch_f1_macro",
+    "onset_rate",
+    "train_s",
+    "path",
+)
+
+
+def _point(
+    name: str, fm: Any, metrics: Mapping[str, Any], requested: float | None, path: Any
+) -> dict[str, Any]:
+    ds = (fm.config or {}).get("dataset") or {}
+    summary = (fm.config or {}).get("summary") or {}
+    return {
+        "model": name,
+        "recipe": ((fm.config or {}).get("recipe") or {}).get("name"),
+        "hours": ds.get("train_hours"),
+        "requested_hours": requested,
+        "train_pairs": ds.get("n_train"),
+        **{k: metrics.get(k) for k in COLUMNS[5:10]},
+        "train_s": summary.get("train_s"),
+        "path": str(path),
+    }
+
+
+def experience_curve(
+    models: Mapping[str, Any],
+    curve: Mapping[str, Sequence[float]],
+    data: Any,
+    dataset_path: str | os.PathLike[str],
+    out: Path,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Curve points (:data:`COLUMNS`) of each model named in ``curve`` (name -> hours, h), as the module
+    docstring says; ``models``: name -> :class:`bodyschema.evaluate.core.Scored` of the trained models."""
+    from bodyschema import model
+    from bodyschema.evaluate.core import load_model, score
+    from bodyschema.evaluate.predictors import ModelPredictor
+
+    rows: list[dict[str, Any]] = []
+    for name, hours in curve.items():
+        if name not in models:
+            raise EvaluateError(f"curve: no model named {name!r} among {sorted(models)}")
+        base = models[name]
+        fm = base.predictor.fm
+        cfg = (fm.config or {}).get("recipe") or {}
+        kwargs = cfg.get("train_kwargs")
+        if not isinstance(kwargs, dict):
+            raise EvaluateError(
+                f"curve: model {name!r} ({base.predictor.path}) does not record the settings that trained it "
+                "(model.json recipe.train_kwargs); retrain it with this bodyschema"
+            )
+        own = ((fm.config or {}).get("dataset") or {}).get("train_hours") or float("inf")
+        rows.append(_point(name, fm, base.metrics, None, base.predictor.path))
+        for h in sorted({float(h) for h in hours}):
+            if not h > 0:
+                raise EvaluateError(f"curve: hours must be > 0; got {h!r} for {name!r}")
+            if h >= own * 0.999:
+                continue  # the model itself is that point
+            path = Path(out) / "curve" / f"{name}_{h:g}h"
+            model.train(dataset_path, path, **{**kwargs, "hours": h, "progress": progress})
+            p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path)
+            rows.append(_point(name, p.fm, score(p, data, p.codec).metrics, h, path))
+    rows.sort(key=lambda r: (r["model"], r["hours"] or 0.0))
+    with atomic_open(Path(out) / "curve.csv") as fh:
+        pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(fh, index=False, lineterminator="\n")
+    return rows

@@ -1,0 +1,242 @@
+"""Everything that is scored: trained models, baselines and the simulator's oracle, as one kind of object.
+
+A :class:`Predictor` has a ``name``, a ``kind`` (``"model"``, ``"baseline"`` or ``"oracle"``) and one
+method, ``predict(q, action) -> Outputs``: from (N, 14) joint angles and actions (deg, thesis order) to the
+next joint angles (deg), touch scores in [0, 1] and touch decisions at the predictor's own per-region
+thresholds. :func:`bodyschema.evaluate.core.score` scores every predictor the same way. Baselines that learn
+are fitted on the training pairs when they are made; so are their thresholds
+(:func:`bodyschema.model.thresholds.choose_thresholds`, on training pairs only, as a model's are).
+
+* :class:`ModelPredictor`: a trained :class:`bodyschema.model.ForwardModel` (its own decoder and stored
+  thresholds; the ``thesis`` and ``lsq`` decodings beside).
+* :class:`NoChange`: ``q_next = q`` ("no change"; ``q + action`` would be exact, the action being
+  ``q_next - q``, eq. 4.1) and no touch.
+* :class:`KNearest`: k-nearest neighbours on standardised (q, action), deg.
+* :class:`SklearnMLP`: scikit-learn's ``MLPRegressor`` of the thesis shape on the encoded arrays.
+* :class:`Oracle`: the simulator's geometry on the true next posture (touch only; an upper bound).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bodyschema import body
+from bodyschema.evaluate.metrics import EvaluateError
+
+KINDS = ("model", "baseline", "oracle")
+#: Neighbours of the k-NN baseline.
+KNN_K = 10
+#: Epoch cap of the scikit-learn MLP baseline (Adam, minibatch 200), and the most training pairs it
+#: fits (a seeded draw): bounded for time.
+MLP_MAX_ITER = 40
+MLP_MAX_PAIRS = 60_000
+
+
+@dataclass
+class Outputs:
+    """What a predictor says about N pairs.
+
+    ``q_next`` (N, 14) deg or None (no joint prediction); ``touch`` (N, 42) scores in [0, 1];
+    ``touched`` (N, 42) bool decisions; ``raw`` (N, n_out) the output code where the predictor works in
+    code space, else None; ``decodings``: other decodings of the joints (decoder name -> (N, 14) deg).
+    """
+
+    q_next: np.ndarray | None
+    touch: np.ndarray
+    touched: np.ndarray
+    raw: np.ndarray | None = None
+    decodings: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class Predictor:
+    """Base class: ``name``, ``kind``, ``notes``, ``thresholds`` (42,), ``fit_s`` (s spent fitting), and
+    :meth:`predict`. ``codec``: the output codec when the predictor's ``raw`` is a network code."""
+
+    kind = "baseline"
+
+    def __init__(self, name: str, notes: str = "") -> None:
+        self.name = name
+        self.notes = notes
+        self.thresholds = np.full(body.N_REGIONS, 0.5)
+        self.fit_s = 0.0
+        self.codec: Any = None
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _decide(self, touch: np.ndarray) -> np.ndarray:
+        return np.asarray(touch) > self.thresholds
+
+    def describe(self) -> dict[str, Any]:
+        """What the table shows beside the scores."""
+        return {"kind": self.kind, "notes": self.notes, "fit_s": round(self.fit_s, 3)}
+
+
+def _split(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = len(body.ARM_JOINT_KINDS)
+    return x[:, :n], x[:, n:]
+
+
+class ModelPredictor(Predictor):
+    """A trained forward model: :meth:`bodyschema.model.ForwardModel.predict` on both arms."""
+
+    kind = "model"
+
+    def __init__(self, name: str, fm: Any, path: Any = None) -> None:
+        from bodyschema.model import recipe_config
+
+        rc = recipe_config(fm)
+        super().__init__(name, f"recipe {rc['name']}, decoder {fm.decoder}")
+        self.fm = fm
+        self.path = path
+        self.recipe = rc["name"]
+        self.codec = fm.codec
+        self.thresholds = np.asarray(fm.thresholds, dtype=np.float64)
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+        (lq, rq), (la, ra) = _split(q), _split(action)
+        p = self.fm.predict(lq, rq, la, ra)
+        raw = np.asarray(p.raw, dtype=np.float64)
+        decodings = {d: self.fm.codec.decode_joints(raw, d) for d in ("thesis", "lsq")}
+        return Outputs(
+            q_next=np.asarray(p.q_next, dtype=np.float64),
+            touch=np.asarray(p.touch, dtype=np.float64),
+            touched=np.asarray(p.touched, dtype=bool),
+            raw=raw,
+            decodings=decodings,
+        )
+
+    def describe(self) -> dict[str, Any]:
+        th = (self.fm.config or {}).get("touch_thresholds") or {}
+        return {
+            **super().describe(),
+            "recipe": self.recipe,
+            "path": None if self.path is None else str(self.path),
+            "decoder": self.fm.decoder,
+            "thresholds_chosen_on": th.get("chosen_on", "none stored (0.5)"),
+        }
+
+
+class NoChange(Predictor):
+    """``q_next = q``, no touch."""
+
+    def __init__(self) -> None:
+        super().__init__("no_change", "joints: no change (q_next = q); touch: none")
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+        n = len(q)
+        touch = np.zeros((n, body.N_REGIONS))
+        return Outputs(q_next=np.asarray(q, dtype=np.float64).copy(), touch=touch, touched=touch > 0.5)
+
+
+class KNearest(Predictor):
+    """k-NN regression of (q_next, touch) on standardised (q, action); thresholds on the training pairs'
+    leave-one-out touch."""
+
+    def __init__(
+        self, q: np.ndarray, action: np.ndarray, q_next: np.ndarray, touch: np.ndarray, k: int = KNN_K
+    ) -> None:
+        from sklearn.neighbors import KNeighborsRegressor
+        from sklearn.preprocessing import StandardScaler
+
+        from bodyschema.model.thresholds import choose_thresholds
+
+        super().__init__(
+            "knn", f"k = {k} on standardised q and action (deg); thresholds on train, leave-one-out"
+        )
+        t0 = time.perf_counter()
+        feats = np.hstack([q, action])
+        self._scaler = StandardScaler().fit(feats)
+        ftr = self._scaler.transform(feats)
+        touch = np.asarray(touch, dtype=np.float64)
+        self._nq = np.shape(q_next)[1]
+        k = max(1, min(k, len(ftr) - 1))
+        self._reg = KNeighborsRegressor(n_neighbors=k).fit(ftr, np.hstack([q_next, touch]))
+        # leave-one-out touch on train: the k + 1 nearest include the pair itself (distance 0)
+        idx = self._reg.kneighbors(ftr, n_neighbors=min(k + 1, len(ftr)), return_distance=False)
+        weights = (idx != np.arange(len(ftr))[:, None]).astype(np.float64)
+        weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1.0)
+        self.train_touch = np.einsum("nk,nkr->nr", weights, touch[idx])
+        self.thresholds, _ = choose_thresholds(self.train_touch, touch)
+        self.fit_s = time.perf_counter() - t0
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+        out = self._reg.predict(self._scaler.transform(np.hstack([q, action])))
+        touch = np.clip(out[:, self._nq :], 0.0, 1.0)
+        return Outputs(q_next=out[:, : self._nq], touch=touch, touched=self._decide(touch))
+
+
+class SklearnMLP(Predictor):
+    """scikit-learn ``MLPRegressor`` on the encoded training pairs (at most ``max_pairs`` of them, drawn
+    with ``default_rng(seed)``); thresholds on its training outputs."""
+
+    def __init__(self, codec: Any, q: np.ndarray, action: np.ndarray, q_next: np.ndarray, touch: np.ndarray,
+                 *, hidden: int = 50, max_iter: int = MLP_MAX_ITER, max_pairs: int = MLP_MAX_PAIRS,
+                 seed: int = 1) -> None:  # fmt: skip
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.neural_network import MLPRegressor
+
+        from bodyschema.model.thresholds import choose_thresholds
+
+        t0 = time.perf_counter()
+        n = len(q)
+        rows = np.arange(n)
+        if n > max_pairs:
+            rows = np.sort(np.random.default_rng(seed).choice(n, size=max_pairs, replace=False))
+        x = codec.encode_inputs(q[rows], action[rows], np.float32)
+        y = codec.encode_targets(q_next[rows], touch[rows], np.float32)
+        self._reg = MLPRegressor(
+            hidden_layer_sizes=(hidden,),
+            activation="logistic",
+            solver="adam",
+            max_iter=max_iter,
+            random_state=seed,
+            shuffle=True,
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            self._reg.fit(x, y)
+        super().__init__(
+            "sklearn_mlp",
+            f"MLPRegressor({hidden}, logistic, adam), {self._reg.n_iter_} epochs (cap {max_iter}) on "
+            f"{len(rows)} training pairs; outputs clipped to [0, 1]",
+        )
+        self.codec = codec
+        self.thresholds, _ = choose_thresholds(codec.touch(self._raw(x)), touch[rows])
+        self.fit_s = time.perf_counter() - t0
+
+    def _raw(self, x: np.ndarray) -> np.ndarray:
+        return np.clip(self._reg.predict(x), 0.0, 1.0).astype(np.float64)
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+        raw = self._raw(self.codec.encode_inputs(q, action, np.float32))
+        touch = self.codec.touch(raw)
+        decodings = {d: self.codec.decode_joints(raw, d) for d in ("thesis", "lsq")}
+        return Outputs(
+            q_next=decodings["thesis"], touch=touch, touched=self._decide(touch), raw=raw, decodings=decodings
+        )
+
+
+class Oracle(Predictor):
+    """The simulator's touch on the true next posture: ``sim.touch_matrix(q + action)``."""
+
+    kind = "oracle"
+
+    def __init__(self) -> None:
+        super().__init__("oracle", "sim.touch_matrix on the true next posture (q + action): touch only")
+
+    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+        from bodyschema import sim
+
+        q_next = np.asarray(q, dtype=np.float64) + np.asarray(action, dtype=np.float64)
+        touch = np.asarray(sim.touch_matrix(q_next), dtype=np.float64)
+        if touch.shape != (len(q), body.N_REGIONS):
+            raise EvaluateError(
+                f"the oracle returned shape {touch.shape}; expected {(len(q), body.N_REGIONS)}"
+            )
+        return Outputs(q_next=None, touch=touch, touched=touch > 0.5)
