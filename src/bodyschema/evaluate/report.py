@@ -198,8 +198,8 @@ def write_report(
         '<p class="note">MSE: eq. 4.2 per output neuron (joint codes of the model\'s codec + 42 touch). '
         "Joint RMSE: decoded next-state angles (each predictor's own decoder), mean over the 14 joints. "
         "Macro means are over the regions with positives in test "
-        f"({_fmt(m.get('touch_auroc_defined_regions'))} of 42). Touch decisions use each predictor's own per-region thresholds, chosen on training data "
-        "only. Onsets: share of per-region touch onsets with a predicted touch within one record. Best: "
+        f"({_fmt(m.get('touch_auroc_defined_regions'))} of 42). Touch decisions use each predictor's own "
+        "per-region thresholds, chosen on training data only. Onsets: share of per-region touch onsets with a predicted touch within one record. Best: "
         f"{html.escape(str(m.get('best_rule', '')))}.</p>",
     ]
     if m.get("curve"):
