@@ -549,3 +549,85 @@ def test_skipping_a_backwards_skin_line_drops_its_contacts(tmp_path: Path) -> No
     assert d.skipped_lines == [2] and d.seq.tolist() == [1, 3]
     assert d.events == [(c1,), (c2,)]
     assert d.contact_line.tolist() == [0, 1] and d.taxels.tolist() == [*range(12, 24), 10000]
+
+
+# ------------------------------------------------------------------------------------------ blocks
+
+
+def _same_vector(a: yarp.VectorDump, b: yarp.VectorDump) -> None:
+    assert a.seq.tolist() == b.seq.tolist() and a.line_numbers.tolist() == b.line_numbers.tolist()
+    assert np.array_equal(a.values, b.values) and a.values.shape == b.values.shape
+    for s in ("tx", "rx"):
+        x, y = getattr(a, s), getattr(b, s)
+        assert (x is None and y is None) or np.array_equal(x, y)
+    assert a.skipped_lines == b.skipped_lines and a.stamps == b.stamps and a.stamp == b.stamp
+
+
+def _same_skin(a: yarp.SkinDump, b: yarp.SkinDump) -> None:
+    assert a.seq.tolist() == b.seq.tolist() and a.line_numbers.tolist() == b.line_numbers.tolist()
+    assert np.array_equal(a.time(), b.time()) and a.skipped_lines == b.skipped_lines
+    assert a.events == b.events and a.n_contacts.tolist() == b.n_contacts.tolist()
+    assert a.taxel_line.tolist() == b.taxel_line.tolist()
+
+
+@pytest.mark.parametrize("block_bytes", [1, 257, 4096])
+def test_block_reads_equal_whole_reads(real_recording: Path, block_bytes: int) -> None:
+    for port in PORTS[:3]:
+        whole = yarp.read_vector_dump(real_recording / port)
+        blocks = list(yarp.iter_vector_dump(real_recording / port, block_bytes=block_bytes))
+        assert len(blocks) > 1
+        _same_vector(yarp._concat_vectors(blocks), whole)
+    whole = yarp.read_skin_dump(real_recording / "skin_events")
+    blocks = list(yarp.iter_skin_dump(real_recording / "skin_events", block_bytes=block_bytes))
+    assert len(blocks) > 1
+    _same_skin(yarp._concat_skin(blocks), whole)
+
+
+def test_block_reads_of_irregular_and_truncated_files(tmp_path: Path) -> None:
+    lines = _arm_lines(40)
+    lines[7] = lines[7].replace(" ", "  ", 2)  # this block takes the line path
+    lines.insert(20, "")
+    data = ("\n".join(lines) + "\n").encode() + lines[3].encode()[:30]  # a cut last line
+    _dump(tmp_path / "v", data)
+    whole = yarp.read_vector_dump(tmp_path / "v", expected_size=16)
+    assert whole.skipped_lines == [42] and len(whole) == 40
+    for bb in (1, 100, 1000):
+        _same_vector(
+            yarp._concat_vectors(
+                list(yarp.iter_vector_dump(tmp_path / "v", expected_size=16, block_bytes=bb))
+            ),
+            whole,
+        )
+    skin = [f"{i} {1.0 + i:.6f} {1.001 + i:.6f} {CONTACT_TEXT if i % 3 else ''}" for i in range(30)]
+    _dump(tmp_path / "s", [*skin, skin[0][:60]], newline=False)
+    whole_s = yarp.read_skin_dump(tmp_path / "s")
+    assert whole_s.skipped_lines == [31] and len(whole_s) == 30
+    for bb in (1, 333):
+        _same_skin(yarp._concat_skin(list(yarp.iter_skin_dump(tmp_path / "s", block_bytes=bb))), whole_s)
+
+
+def test_blocks_check_order_and_duplicates_across_block_edges(tmp_path: Path) -> None:
+    lines = _arm_lines(30)
+    lines[15] = lines[15].replace(lines[15].split()[2], "9.000000")  # rx jumps back
+    _dump(tmp_path / "a", lines)
+    for bb in (1, 64, 1 << 20):
+        with pytest.raises(YarpError, match="backwards") as err:
+            list(yarp.iter_vector_dump(tmp_path / "a", block_bytes=bb))
+        assert err.value.line == 16
+    lines = _arm_lines(30)
+    lines.insert(11, lines[10])
+    _dump(tmp_path / "b", lines)
+    for bb in (1, 64, 1 << 20):
+        with pytest.raises(YarpError, match="duplicated line") as err:
+            list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb))
+        assert err.value.line == 12 and str(tmp_path / "b" / "data.log") in str(err.value)
+        d = yarp._concat_vectors(list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb, skip_bad=True)))
+        assert d.skipped_lines == [12] and d.seq.tolist() == list(range(30))
+    skin = [f"{i} {1.0 + i:.6f} {1.001 + i:.6f} {CONTACT_TEXT}" for i in range(10)]
+    skin.insert(5, skin[4])
+    _dump(tmp_path / "s", skin)
+    with pytest.raises(YarpError, match="duplicated line") as err:
+        yarp.read_skin_dump(tmp_path / "s")
+    assert err.value.line == 6
+    d = yarp.read_skin_dump(tmp_path / "s", skip_bad=True)
+    assert d.skipped_lines == [6] and len(d) == 10 and len(d.pressure) == 10

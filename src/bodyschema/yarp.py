@@ -27,7 +27,12 @@ Rewriting a parsed YARP 2 dump with ``float_style="yarp2"`` reproduces it byte f
 
 Bad lines raise :class:`YarpError` naming the file, the 1-based line and what was expected;
 ``skip_bad=True`` skips and counts them instead. A truncated last line (no trailing newline, or a payload
-cut short) is always a counted skip: it is what a dumper killed mid-write leaves behind.
+cut short) is always a counted skip: it is what a dumper killed mid-write leaves behind. A line with
+the same seq and time stamps as the line before is a duplicated line (a dumper writes each message once).
+
+Memory. :func:`iter_vector_dump` and :func:`iter_skin_dump` read a dump in blocks of whole lines
+(:data:`BLOCK_BYTES` of text each), so a long recording is read in constant memory; the checks hold
+across blocks. :func:`read_vector_dump` and :func:`read_skin_dump` join the blocks into one dump.
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import os
 import re
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,6 +52,7 @@ from bodyschema._io import atomic_open
 from bodyschema.errors import BodyschemaError
 
 __all__ = [
+    "BLOCK_BYTES",
     "DEFAULT_PORTS",
     "FLOAT_STYLES",
     "YARP3_DIGITS",
@@ -56,6 +62,8 @@ __all__ = [
     "VectorDump",
     "YarpError",
     "format_float",
+    "iter_skin_dump",
+    "iter_vector_dump",
     "parse_skin_payload",
     "read_info",
     "read_skin_dump",
@@ -78,6 +86,8 @@ STAMP_NAMES = ("tx", "rx")
 #: Largest rx - tx (s) accepted when guessing from the line structure that a line carries two stamps.
 _MAX_LATENCY_S = 5.0
 _PROGRESS_MIN_BYTES = 4 << 20
+#: Bytes of text the streaming readers parse at a time (whole lines).
+BLOCK_BYTES = 8 << 20
 
 
 class YarpError(BodyschemaError):
@@ -320,16 +330,6 @@ def _data_path(folder_or_path: str | os.PathLike[str]) -> Path:
     return p
 
 
-def _read_bytes(path: Path) -> bytes:
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise YarpError(f"cannot read: {exc.strerror}", path=path, expected="a readable file") from exc
-    if not data or (data[:4096].isspace() and data.isspace()):
-        raise YarpError("empty file", path=path, expected="at least one line 'seq stamp [stamp] payload'")
-    return data
-
-
 def _info_for(data_path: Path) -> DumpInfo | None:
     info = data_path.parent / "info.log"
     return read_info(info) if info.is_file() else None
@@ -404,12 +404,18 @@ def _progress(path: Path, total: int, enabled: bool):
 
 
 def _check_order(
-    cols: dict[str, np.ndarray], stamp: str | None, lines: np.ndarray, path: Path, skip_bad: bool
-) -> tuple[str, np.ndarray, list[int]]:
-    """(The stamp checked, indices of rows to keep, line numbers of the others).
+    cols: dict[str, np.ndarray],
+    stamp: str | None,
+    lines: np.ndarray,
+    path: Path,
+    skip_bad: bool,
+    before: float = -np.inf,
+) -> tuple[str, np.ndarray, list[int], float]:
+    """(The stamp checked, indices of rows to keep, line numbers of the others, the latest stamp so far).
 
     ``cols``: stamp name -> stamps (s) per row; ``stamp`` None picks rx when present, else the only one.
-    The checked stamps must be finite and never decrease (a backwards one is bad).
+    The checked stamps must be finite and never decrease (a backwards one is bad), also against
+    ``before``, the latest stamp of the lines read before these.
     """
     stamp = stamp if stamp is not None else ("rx" if "rx" in cols else next(iter(cols)))
     t = _time(cols.get("tx"), cols.get("rx"), stamp, path)
@@ -421,19 +427,18 @@ def _check_order(
                 f"{stamp} stamp is {t[i]}", path=path, line=int(lines[i]), expected="a finite time"
             )
     tt = np.where(bad_finite, -np.inf, t)
-    runmax = np.maximum.accumulate(tt) if len(tt) else tt
-    back = np.zeros(len(t), dtype=bool)
-    back[1:] = tt[1:] < runmax[:-1]
+    runmax = np.maximum.accumulate(np.concatenate([[before], tt]))
+    back = tt < runmax[:-1]
     bad = back | bad_finite
     if back.any() and not skip_bad:
         i = int(np.flatnonzero(back)[0])
         raise YarpError(
-            f"time stamps go backwards: {stamp} {t[i]:.6f} after {runmax[i - 1]:.6f}",
+            f"time stamps go backwards: {stamp} {t[i]:.6f} after {runmax[i]:.6f}",
             path=path,
             line=int(lines[i]),
             expected="non-decreasing time stamps",
         )
-    return stamp, np.flatnonzero(~bad), [int(x) for x in lines[bad]]
+    return stamp, np.flatnonzero(~bad), [int(x) for x in lines[bad]], float(runmax[-1])
 
 
 def _resolve_stamps(info: DumpInfo | None, ns: int, path: Path, line: int | None) -> tuple[str, ...]:
@@ -510,6 +515,183 @@ def _guess_two_stamps(mat: np.ndarray) -> bool:
     return bool(close.mean() >= 0.9 and np.all(np.diff(a) >= 0))
 
 
+def _blocks(path: Path, block_bytes: int) -> Iterator[tuple[bytes, bool]]:
+    """The file as blocks of whole lines, about ``block_bytes`` each: ``(bytes, is_last)``. Only the last
+    block may end without a newline (the truncated line of a stopped dumper)."""
+    held: bytes | None = None
+    pending = b""
+    try:
+        with open(path, "rb") as fh:
+            while chunk := fh.read(block_bytes):
+                data = pending + chunk if pending else chunk
+                cut = data.rfind(b"\n") + 1
+                if cut == 0:
+                    pending = data
+                    continue
+                if held is not None:
+                    yield held, False
+                held, pending = data[:cut], data[cut:]
+    except OSError as exc:
+        raise YarpError(f"cannot read: {exc.strerror}", path=path, expected="a readable file") from exc
+    yield (held or b"") + pending, True
+
+
+def _not_empty(raw: bytes) -> bool:
+    return bool(raw) and not raw.isspace()
+
+
+def _empty_error(path: Path) -> YarpError:
+    return YarpError("empty file", path=path, expected="at least one line 'seq stamp [stamp] payload'")
+
+
+def _duplicates(seq: np.ndarray, cols: dict[str, np.ndarray], prev: tuple[float, ...] | None) -> np.ndarray:
+    """(n,) bool: rows whose seq and every stamp equal the row before (``prev``: the last row of the
+    previous block, as ``(seq, *stamps)``). A dumper writes each envelope once: such a row is a
+    duplicated line."""
+    n = len(seq)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    keys = [seq.astype(np.float64), *cols.values()]
+    dup = np.ones(n, dtype=bool)
+    for i, k in enumerate(keys):
+        before = np.concatenate([[np.nan if prev is None else prev[i]], k[:-1]])
+        dup &= k == before
+    return dup
+
+
+def _drop_duplicates(
+    seq: np.ndarray,
+    cols: dict[str, np.ndarray],
+    lines: np.ndarray,
+    prev: tuple[float, ...] | None,
+    path: Path,
+    skip_bad: bool,
+) -> tuple[np.ndarray, list[int]]:
+    """(Indices of rows to keep, line numbers of duplicated lines); raises on one unless ``skip_bad``."""
+    dup = _duplicates(seq, cols, prev)
+    if dup.any() and not skip_bad:
+        i = int(np.flatnonzero(dup)[0])
+        raise YarpError(
+            "duplicated line: the same seq and time stamps as the line before",
+            path=path,
+            line=int(lines[i]),
+            expected="each message once (a new seq or stamp on every line)",
+        )
+    return np.flatnonzero(~dup), [int(x) for x in lines[dup]]
+
+
+def _last_key(seq: np.ndarray, cols: dict[str, np.ndarray]) -> tuple[float, ...] | None:
+    if len(seq) == 0:
+        return None
+    return (float(seq[-1]), *(float(c[-1]) for c in cols.values()))
+
+
+def iter_vector_dump(
+    folder_or_data_path: str | os.PathLike[str],
+    *,
+    stamp: str | None = None,
+    expected_size: int | None = None,
+    skip_bad: bool = False,
+    progress: bool = False,
+    block_bytes: int = BLOCK_BYTES,
+) -> Iterator[VectorDump]:
+    """Read a Vector dump in blocks of about ``block_bytes`` of text, in constant memory.
+
+    Each yielded :class:`VectorDump` holds the next lines (``line_numbers`` of the whole file) and the
+    lines skipped among them. The checks are those of :func:`read_vector_dump`, across blocks: the
+    field and stamp counts are settled on the first block with a parsed line, time stamps must not go
+    backwards from one block to the next, and a line repeating the previous one's seq and stamps is a
+    duplicated line (an error, or a counted skip with ``skip_bad``).
+    """
+    path = _data_path(folder_or_data_path)
+    info = _info_for(path)
+    bar = _progress(path, path.stat().st_size, progress)
+    base = 0  # lines before the current block
+    nf: int | None = None  # fields per line, once settled
+    ns = 0
+    stamps: tuple[str, ...] = ()
+    all_bad = False
+    runmax = -np.inf
+    prev: tuple[float, ...] | None = None
+    seen_text = False
+    try:
+        for raw, last in _blocks(path, block_bytes):
+            bar.update(len(raw))
+            seen_text = seen_text or _not_empty(raw)
+            if last and not seen_text:
+                raise _empty_error(path)
+            end, truncated = _complete_lines(raw) if last else (len(raw), False)
+            n_lines = raw.count(b"\n", 0, end)
+            skipped: list[int] = [base + n_lines + 1] if truncated else []
+            mat = _fast_matrix(raw[:end])
+            if mat is not None and (nf is None or mat.shape[1] == nf):
+                line_numbers = base + np.arange(1, len(mat) + 1, dtype=np.int64)
+            else:
+                text = raw[:end].decode("utf-8", errors="replace")
+                mat, line_numbers, bad = _slow_matrix(
+                    text, path, info, expected_size, skip_bad, nf=nf, base=base, last_block=last
+                )
+                skipped.extend(bad)
+            base += n_lines
+            if nf is None:
+                bnf = mat.shape[1] if mat.ndim == 2 else 0
+                ns = _count_stamps(mat, bnf, info, expected_size)
+                stamps = _resolve_stamps(info, ns, path, int(line_numbers[0]) if len(line_numbers) else None)
+                m = bnf - 1 - ns
+                if len(mat):  # the first block with parsed lines settles the layout
+                    nf = bnf
+                    all_bad = m < 0 or (expected_size is not None and m != expected_size)
+                    if all_bad and not skip_bad:
+                        first = int(line_numbers[0])
+                        if m < 0:
+                            raise YarpError(
+                                "line has no time stamp",
+                                path=path,
+                                line=first,
+                                expected="'seq stamp [stamp] values'",
+                            )
+                        raise YarpError(
+                            f"wrong joint count: {m} values",
+                            path=path,
+                            line=first,
+                            expected=f"{expected_size} values",
+                        )
+                else:
+                    width = expected_size if expected_size is not None else max(m, 0)
+                    mat = np.zeros((0, 1 + ns + width))
+            if all_bad:  # every line has the wrong layout: each is a counted skip
+                skipped.extend(int(x) for x in line_numbers)
+                mat = np.zeros((0, 1 + ns + (expected_size if expected_size is not None else 0)))
+                line_numbers = line_numbers[:0]
+            cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
+            chosen, keep, back, runmax = _check_order(cols, stamp, line_numbers, path, skip_bad, runmax)
+            skipped.extend(back)
+            if len(keep) != len(mat):
+                mat, line_numbers = mat[keep], line_numbers[keep]
+                cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
+            keep, dups = _drop_duplicates(mat[:, 0], cols, line_numbers, prev, path, skip_bad)
+            if dups:
+                skipped.extend(dups)
+                mat, line_numbers = mat[keep], line_numbers[keep]
+                cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
+            prev = _last_key(mat[:, 0], cols) or prev
+            yield VectorDump(
+                path=str(path),
+                seq=mat[:, 0].astype(np.int64),
+                tx=np.ascontiguousarray(cols["tx"]) if "tx" in cols else None,
+                rx=np.ascontiguousarray(cols["rx"]) if "rx" in cols else None,
+                values=np.ascontiguousarray(mat[:, 1 + ns :]),
+                skipped=len(skipped),
+                skipped_lines=sorted(skipped),
+                stamps=stamps,
+                stamp=chosen,
+                line_numbers=line_numbers,
+                info=info,
+            )
+    finally:
+        bar.close()
+
+
 def read_vector_dump(
     folder_or_data_path: str | os.PathLike[str],
     *,
@@ -522,62 +704,44 @@ def read_vector_dump(
 
     ``stamp``: which stamp must not go backwards and :meth:`VectorDump.time` returns (None: rx when
     present, else the only one). ``expected_size``: the number of values per line (None: whatever the
-    lines agree on). Raises :class:`YarpError` on a bad line unless ``skip_bad``.
+    lines agree on). Raises :class:`YarpError` on a bad line unless ``skip_bad``. The whole dump is held
+    in memory; :func:`iter_vector_dump` reads it block by block.
     """
-    path = _data_path(folder_or_data_path)
-    info = _info_for(path)
-    data = _read_bytes(path)
-    bar = _progress(path, len(data), progress)
-    end, truncated = _complete_lines(data)
-    n_lines_total = data.count(b"\n", 0, end) + (1 if truncated else 0)
-    skipped: list[int] = [n_lines_total] if truncated else []
+    blocks = list(
+        iter_vector_dump(
+            folder_or_data_path,
+            stamp=stamp,
+            expected_size=expected_size,
+            skip_bad=skip_bad,
+            progress=progress,
+        )
+    )
+    return _concat_vectors(blocks)
 
-    mat = _fast_matrix(data[:end])
-    if mat is not None:
-        line_numbers = np.arange(1, len(mat) + 1, dtype=np.int64)
-    else:
-        body = data[:end].decode("utf-8", errors="replace")
-        mat, line_numbers, bad = _slow_matrix(body, path, info, expected_size, skip_bad)
-        skipped.extend(bad)
-    bar.update(len(data))
-    bar.close()
 
-    nf = mat.shape[1] if mat.ndim == 2 else 0
-    ns = _count_stamps(mat, nf, info, expected_size)
-    stamps = _resolve_stamps(info, ns, path, int(line_numbers[0]) if len(line_numbers) else None)
-    m = nf - 1 - ns
-    if m < 0 or (expected_size is not None and m != expected_size):
-        first = int(line_numbers[0]) if len(line_numbers) else None
-        if not skip_bad:
-            if m < 0:
-                raise YarpError(
-                    "line has no time stamp", path=path, line=first, expected="'seq stamp [stamp] values'"
-                )
-            raise YarpError(
-                f"wrong joint count: {m} values", path=path, line=first, expected=f"{expected_size} values"
-            )
-        skipped.extend(int(x) for x in line_numbers)
-        m = expected_size if expected_size is not None else 0
-        mat = np.zeros((0, 1 + ns + m))
-        line_numbers = line_numbers[:0]
-    cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
-    chosen, keep, back = _check_order(cols, stamp, line_numbers, path, skip_bad)
-    skipped.extend(back)
-    if len(keep) != len(mat):
-        mat, line_numbers = mat[keep], line_numbers[keep]
-        cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
+def _cat(arrays: list[np.ndarray | None]) -> np.ndarray | None:
+    if any(a is None for a in arrays):
+        return None
+    return np.concatenate(arrays) if len(arrays) > 1 else arrays[0]
+
+
+def _concat_vectors(blocks: list[VectorDump]) -> VectorDump:
+    """One :class:`VectorDump` of consecutive blocks of a dump."""
+    last = blocks[-1]
+    full = [b for b in blocks if len(b)] or [last]
+    skipped = [x for b in blocks for x in b.skipped_lines]
     return VectorDump(
-        path=str(path),
-        seq=mat[:, 0].astype(np.int64),
-        tx=np.ascontiguousarray(cols["tx"]) if "tx" in cols else None,
-        rx=np.ascontiguousarray(cols["rx"]) if "rx" in cols else None,
-        values=np.ascontiguousarray(mat[:, 1 + ns :]),
+        path=last.path,
+        seq=_cat([b.seq for b in full]),
+        tx=_cat([b.tx for b in full]),
+        rx=_cat([b.rx for b in full]),
+        values=_cat([b.values for b in full]),
         skipped=len(skipped),
-        skipped_lines=sorted(skipped),
-        stamps=stamps,
-        stamp=chosen,
-        line_numbers=line_numbers,
-        info=info,
+        skipped_lines=skipped,
+        stamps=last.stamps,
+        stamp=last.stamp,
+        line_numbers=_cat([b.line_numbers for b in full]),
+        info=last.info,
     )
 
 
@@ -600,9 +764,20 @@ def _count_stamps(mat: np.ndarray, nf: int, info: DumpInfo | None, expected_size
 
 
 def _slow_matrix(
-    body: str, path: Path, info: DumpInfo | None, expected_size: int | None, skip_bad: bool
+    body: str,
+    path: Path,
+    info: DumpInfo | None,
+    expected_size: int | None,
+    skip_bad: bool,
+    *,
+    nf: int | None = None,
+    base: int = 0,
+    last_block: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    """Line-by-line parse: the matrix of good lines, their numbers and the numbers of skipped ones."""
+    """Line-by-line parse: the matrix of good lines, their numbers and the numbers of skipped ones.
+
+    ``nf``: fields per line when earlier blocks settled it (else the lines' majority); ``base``: lines
+    before this block; ``last_block``: the block holds the file's last line (which may be cut short)."""
     lines = body.split("\n")[:-1]
     tokens: list[tuple[int, list[str]]] = []
     bad: list[int] = []
@@ -612,7 +787,7 @@ def _slow_matrix(
             raise YarpError(message, path=path, line=no, expected=expected)
         bad.append(no)
 
-    for no, line in enumerate(lines, start=1):
+    for no, line in enumerate(lines, start=base + 1):
         if not line.strip():
             continue
         garbage = _bad_text(line)
@@ -631,12 +806,12 @@ def _slow_matrix(
     if not tokens:
         return np.zeros((0, 1 + (expected_size or 0) + 2)), np.zeros(0, dtype=np.int64), bad
     counts = np.array([len(t) for _, t in tokens])
-    if info is not None and info.stamps is not None and expected_size is not None:
+    if nf is None and info is not None and info.stamps is not None and expected_size is not None:
         nf = 1 + len(info.stamps) + expected_size
-    elif expected_size is not None:
+    elif nf is None and expected_size is not None:
         cands = [1 + s + expected_size for s in (2, 1)]
         nf = max(cands, key=lambda c: int((counts == c).sum()))
-    else:
+    elif nf is None:
         values, freq = np.unique(counts, return_counts=True)
         nf = int(values[np.argmax(freq)])
     good: list[tuple[int, list[str]]] = []
@@ -644,7 +819,7 @@ def _slow_matrix(
     ns = _known_stamps(info, nf, expected_size)
     for no, toks in tokens:
         if len(toks) != nf:
-            if no == last_no and len(toks) < nf:
+            if last_block and no == last_no and len(toks) < nf:
                 bad.append(no)  # the dumper was stopped in the middle of this line
                 continue
             if ns is not None:
@@ -896,34 +1071,20 @@ def _skin_header(line: str, path: Path, no: int) -> tuple[int, tuple[float, ...]
     return int(toks[0]), tuple(float(t) for t in toks[1:]), payload
 
 
-def read_skin_dump(
-    folder_or_data_path: str | os.PathLike[str],
-    *,
-    stamp: str | None = None,
-    skip_bad: bool = False,
-    progress: bool = False,
-) -> SkinDump:
-    """Read a ``skin_events`` dump (``skinContactList`` per line) into flat arrays (see :class:`SkinDump`).
-
-    ``stamp`` as in :func:`read_vector_dump`. Fake-taxel contacts (id 10000) and contacts on skin parts
-    without regions are kept as they are: counting or ignoring them is the caller's choice.
-    """
-    path = _data_path(folder_or_data_path)
-    info = _info_for(path)
-    data = _read_bytes(path)
-    end, truncated = _complete_lines(data)
-    lines = data[:end].decode("utf-8", errors="replace").split("\n")[:-1]
-    skipped: list[int] = [len(lines) + 1] if truncated else []
+def _skin_lines(
+    lines: list[str],
+    base: int,
+    last: int | None,
+    path: Path,
+    ns_expected: int | None,
+    skip_bad: bool,
+    skipped: list[int],
+) -> tuple[_SkinParts, int | None]:
+    """Parse a block of skin lines (numbered from ``base + 1``; ``last``: the file's last line number when
+    the block holds it) into :class:`_SkinParts`, appending the numbers of skipped lines to ``skipped``.
+    Returns the parts and the stamps per line, once known."""
     parts = _SkinParts()
-    ns_expected = len(info.stamps) if info is not None and info.stamps is not None else None
-    last = len(lines)
-    bar = _progress(path, len(data), progress)
-    done = 0
-    for no, line in enumerate(lines, start=1):
-        done += len(line) + 1
-        if no % 8192 == 0:
-            bar.update(done)
-            done = 0
+    for no, line in enumerate(lines, start=base + 1):
         m = _SKIN_LINE_RE.fullmatch(line)
         if m is not None:
             stamps = (float(m.group(2)),) if m.group(3) is None else (float(m.group(2)), float(m.group(3)))
@@ -960,9 +1121,98 @@ def read_skin_dump(
             continue
         parts.slow.append((len(parts.rows), contacts))
         parts.rows.append((no, seq, stamps))
-    bar.update(done)
-    bar.close()
-    return _skin_arrays(path, info, parts, skipped, stamp, skip_bad)
+    return parts, ns_expected
+
+
+def iter_skin_dump(
+    folder_or_data_path: str | os.PathLike[str],
+    *,
+    stamp: str | None = None,
+    skip_bad: bool = False,
+    progress: bool = False,
+    block_bytes: int = BLOCK_BYTES,
+) -> Iterator[SkinDump]:
+    """Read a ``skin_events`` dump in blocks of about ``block_bytes`` of text, in constant memory.
+
+    Each yielded :class:`SkinDump` holds the next lines (``line_numbers`` of the whole file) and the lines
+    skipped among them; the checks are those of :func:`read_skin_dump`, across blocks (stamps never go
+    backwards; a line repeating the previous one's seq and stamps is a duplicated line).
+    """
+    path = _data_path(folder_or_data_path)
+    info = _info_for(path)
+    bar = _progress(path, path.stat().st_size, progress)
+    ns_expected = len(info.stamps) if info is not None and info.stamps is not None else None
+    base = 0
+    runmax = -np.inf
+    prev: tuple[float, ...] | None = None
+    seen_text = False
+    try:
+        for raw, last in _blocks(path, block_bytes):
+            bar.update(len(raw))
+            seen_text = seen_text or _not_empty(raw)
+            if last and not seen_text:
+                raise _empty_error(path)
+            end, truncated = _complete_lines(raw) if last else (len(raw), False)
+            lines = raw[:end].decode("utf-8", errors="replace").split("\n")[:-1]
+            skipped: list[int] = [base + len(lines) + 1] if truncated else []
+            last_no = base + len(lines) if last else None
+            parts, ns_expected = _skin_lines(lines, base, last_no, path, ns_expected, skip_bad, skipped)
+            del lines
+            base += raw.count(b"\n", 0, end)
+            d, runmax, prev = _skin_arrays(
+                path, info, parts, skipped, stamp, skip_bad, ns_expected, runmax, prev
+            )
+            yield d
+    finally:
+        bar.close()
+
+
+def read_skin_dump(
+    folder_or_data_path: str | os.PathLike[str],
+    *,
+    stamp: str | None = None,
+    skip_bad: bool = False,
+    progress: bool = False,
+) -> SkinDump:
+    """Read a ``skin_events`` dump (``skinContactList`` per line) into flat arrays (see :class:`SkinDump`).
+
+    ``stamp`` as in :func:`read_vector_dump`. Fake-taxel contacts (id 10000) and contacts on skin parts
+    without regions are kept as they are: counting or ignoring them is the caller's choice. The whole
+    dump is held in memory; :func:`iter_skin_dump` reads it block by block.
+    """
+    return _concat_skin(
+        list(iter_skin_dump(folder_or_data_path, stamp=stamp, skip_bad=skip_bad, progress=progress))
+    )
+
+
+def _concat_skin(blocks: list[SkinDump]) -> SkinDump:
+    """One :class:`SkinDump` of consecutive blocks of a dump."""
+    last = blocks[-1]
+    full = [b for b in blocks if len(b)] or [last]
+    skipped = [x for b in blocks for x in b.skipped_lines]
+    rows = np.cumsum([0] + [len(b) for b in full])[:-1]
+    taxels = np.cumsum([0] + [len(b.taxels) for b in full])[:-1]
+    return SkinDump(
+        path=last.path,
+        seq=_cat([b.seq for b in full]),
+        tx=_cat([b.tx for b in full]),
+        rx=_cat([b.rx for b in full]),
+        skipped=len(skipped),
+        skipped_lines=skipped,
+        stamps=last.stamps,
+        stamp=last.stamp,
+        line_numbers=_cat([b.line_numbers for b in full]),
+        n_contacts=_cat([b.n_contacts for b in full]),
+        contact_line=_cat([b.contact_line + r for b, r in zip(full, rows, strict=True)]),
+        contact_ids=_cat([b.contact_ids for b in full]),
+        contact_vectors=_cat([b.contact_vectors for b in full]),
+        pressure=_cat([b.pressure for b in full]),
+        taxel_offsets=np.concatenate(
+            [[0], *(b.taxel_offsets[1:] + t for b, t in zip(full, taxels, strict=True))]
+        ).astype(np.int64),
+        taxels=_cat([b.taxels for b in full]),
+        info=last.info,
+    )
 
 
 def _skin_arrays(
@@ -972,9 +1222,15 @@ def _skin_arrays(
     skipped: list[int],
     stamp: str | None,
     skip_bad: bool,
-) -> SkinDump:
+    ns_expected: int | None = None,
+    before: float = -np.inf,
+    prev: tuple[float, ...] | None = None,
+) -> tuple[SkinDump, float, tuple[float, ...] | None]:
+    """The flat arrays of one block of parsed lines, with the order and duplicate checks (``before``,
+    ``prev``: the latest stamp and the last ``(seq, *stamps)`` of the blocks before). Returns the dump,
+    the latest stamp and the last key so far."""
     n = len(parts.rows)
-    ns = len(parts.rows[0][2]) if n else (len(info.stamps) if info and info.stamps else 2)
+    ns = len(parts.rows[0][2]) if n else (ns_expected or (len(info.stamps) if info and info.stamps else 2))
     stamps = _resolve_stamps(info, ns, path, parts.rows[0][0] if n else None)
     line_numbers = np.array([r[0] for r in parts.rows], dtype=np.int64)
     seq = np.array([r[1] for r in parts.rows], dtype=np.int64)
@@ -1029,8 +1285,14 @@ def _skin_arrays(
     tax_all, offsets = _reorder_runs(tax_all, tax_counts, order)
 
     cols = {s: st[:, i] for i, s in enumerate(stamps)}
-    chosen, keep, back = _check_order(cols, stamp, line_numbers, path, skip_bad)
+    chosen, keep, back, before = _check_order(cols, stamp, line_numbers, path, skip_bad, before)
     skipped.extend(back)
+    kept, dups = _drop_duplicates(
+        seq[keep], {k: v[keep] for k, v in cols.items()}, line_numbers[keep], prev, path, skip_bad
+    )
+    skipped.extend(dups)
+    keep = keep[kept]
+    prev = _last_key(seq[keep], {k: v[keep] for k, v in cols.items()}) or prev
     d = SkinDump(
         path=str(path),
         seq=seq,
@@ -1054,7 +1316,7 @@ def _skin_arrays(
         d = _select_lines(d, keep)
     d.skipped_lines = sorted(skipped)
     d.skipped = len(skipped)
-    return d
+    return d, before, prev
 
 
 def _reorder_runs(values: np.ndarray, counts: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
