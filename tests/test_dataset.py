@@ -28,10 +28,18 @@ FAKE = _contact(1, (body.FAKE_TAXEL,), body_part=3)  # no region, counted
 TORSO = _contact(7, (3, 4))  # skin part without regions, counted
 
 
+def _arm_rows(arm: str, i: np.ndarray | int) -> np.ndarray:
+    """Arm state rows ``i`` (16 values, deg), inside every joint's range: the home posture plus 0.25 deg
+    per row (cycling every 20 rows) plus 0.01 deg per value index; the right arm 0.125 deg further."""
+    i = np.atleast_1d(np.asarray(i))
+    home = np.concatenate([body.ARM_HOME_DEG, np.zeros(9)])
+    return home + 0.25 * (i % 20)[:, None] + 0.01 * np.arange(16) + (0.125 if arm == "right" else 0.0)
+
+
 def _arms(folder: Path, t_left: np.ndarray, t_right: np.ndarray) -> None:
-    """Left arm row i = 10 i + j (j = 0..15), right arm row i = 100 + 10 i + j, deg."""
-    for name, t, base in (("joints_leftArm", t_left, 0.0), ("joints_rightArm", t_right, 100.0)):
-        values = base + 10.0 * np.arange(len(t))[:, None] + np.arange(16)[None, :]
+    """Both arm dumps, row i of each as :func:`_arm_rows`."""
+    for name, t, arm in (("joints_leftArm", t_left, "left"), ("joints_rightArm", t_right, "right")):
+        values = _arm_rows(arm, np.arange(len(t)))
         yarp.write_vector_dump(folder / name, np.arange(len(t)), t - 1e-3, t, values, port=f"/{name}:o")
 
 
@@ -57,8 +65,8 @@ def test_merge_takes_latest_arm_states_at_or_before_each_event(tmp_path: Path) -
     left_rows = [0, 1, 2, 2, 4]  # latest left state at or before each event (1.20 is at 1.20 itself)
     right_rows = [0, 0, 1, 2, 3]
     for k, (il, ir) in enumerate(zip(left_rows, right_rows, strict=True)):
-        assert df.loc[k, list(body.JOINT_NAMES[:7])].tolist() == [10.0 * il + j for j in range(7)]
-        assert df.loc[k, list(body.JOINT_NAMES[7:])].tolist() == [100.0 + 10.0 * ir + j for j in range(7)]
+        assert df.loc[k, list(body.JOINT_NAMES[:7])].tolist() == _arm_rows("left", il)[0, :7].tolist()
+        assert df.loc[k, list(body.JOINT_NAMES[7:])].tolist() == _arm_rows("right", ir)[0, :7].tolist()
     touch = df[list(body.REGION_COLUMNS)].to_numpy()
     assert touch.dtype == np.uint8
     hits = [sorted(np.flatnonzero(row) + 1) for row in touch]

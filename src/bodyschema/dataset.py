@@ -7,7 +7,21 @@ and counted. The 14 joints are the first 7 values (deg) of each arm's 16-value s
 right (``body.JOINT_NAMES``). Touch: region ``r`` (1..42, thesis Table B.1) is 1 when any taxel id of the
 event lies in it (``body.region_numbers``); fake taxels (id 10000) and skin parts other than 1, 2, 4, 5
 carry no region and are only counted (over the whole skin dump, dropped events included; a contact may
-be counted in both). An event during a gap of an arm stream takes that arm's last state before the gap.
+be counted in both).
+
+Staleness: an event pairs only with arm states at most a bound older than it, ``t_e - t_arm <= b``;
+by default ``b`` = 5 x the arm stream's median period (100 ms at 50 Hz), settable. Events beyond it
+(after a stream stops early, or in a gap inside a trajectory) are dropped and counted per arm; when
+more than 1 % of the events (those with both arms' states, inside a trajectory) are, ``prepare`` fails
+naming the stream and its time span, unless ``skip_bad``.
+
+Checks (errors naming file and line; with ``skip_bad`` counted skips): an arm state with one of its 7
+joints outside thesis Table A.1's range by more than 10 deg (radians, or another robot), a contact
+naming a body part or skin part id that does not exist, a missing ``info.log``, arm and skin streams
+with no time in common (always an error), and what :mod:`bodyschema.yarp` checks.
+
+Memory: the dumps are read in blocks (:func:`bodyschema.yarp.iter_vector_dump`); what is kept grows
+with the skin events (their times and touch bits, each arm's state at each event) and the arm stamps.
 
 Trajectories: from ``manifest.json`` when present (a record belongs to the trajectory whose
 ``[start, end]`` holds its time, s; records in none are dropped and counted), otherwise a new trajectory
@@ -27,6 +41,7 @@ variant of the thesis code).
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections import Counter
 from dataclasses import dataclass
@@ -51,6 +66,7 @@ __all__ = [
     "learning_pairs",
     "load",
     "prepare",
+    "summary",
 ]
 
 #: Folder of each stream in a recording; "torso" is optional and only reported.
@@ -70,6 +86,15 @@ N_SPLIT_BLOCKS = 4
 ARM_JOINTS = len(body.ARM_JOINT_KINDS)
 #: Columns of a dataset: record time (s), trajectory id, split, 14 joint angles (deg), 42 touch flags.
 COLUMNS = ("time", "trajectory", "split", *body.JOINT_NAMES, *body.REGION_COLUMNS)
+#: Default staleness bound, in median periods of the arm stream (5 x 20 ms = 100 ms at 50 Hz).
+STALENESS_PERIODS = 5
+#: Largest fraction of events that may be dropped as stale without ``skip_bad``.
+STALE_LIMIT = 0.01
+#: Stale stretches listed in the metadata (those with the most events).
+MAX_SPANS = 20
+#: Margin (deg) around thesis Table A.1's joint range beyond which an arm state is a units mistake.
+RANGE_MARGIN_DEG = 10.0
+ARMS = body.ARMS
 
 
 class DatasetError(BodyschemaError):
@@ -205,6 +230,262 @@ def _split(traj: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray, str]:
     return traj, split, method
 
 
+@dataclass
+class _SkinScan:
+    """What :func:`prepare` keeps of a skin dump, per kept line: time (s), packed touch bits, line number."""
+
+    path: str
+    time: np.ndarray
+    touch_bits: np.ndarray  # (n, 6) uint8, np.packbits of the (n, 42) touch matrix
+    lines: np.ndarray
+    stamps: tuple[str, ...]
+    stamp: str
+    skipped: int
+    skipped_lines: list[int]
+    contacts: int
+    fake_taxel_contacts: int
+    ignored_skin_part_contacts: int
+    unknown_id_lines: int
+
+
+@dataclass
+class _ArmScan:
+    """What :func:`prepare` keeps of an arm dump: every kept line's time (s) and, per skin event, the
+    arm's latest state at or before it (7 joints, deg; NaN before the arm's first state) and that
+    state's time (s; -inf before the first state)."""
+
+    path: str
+    times: np.ndarray
+    q: np.ndarray
+    state_time: np.ndarray
+    stamps: tuple[str, ...]
+    stamp: str
+    lines: int
+    skipped: int
+    skipped_lines: list[int]
+    out_of_range_lines: int
+
+
+_SKIN_PART_IDS = np.array(sorted(int(p) for p in body.SkinPart))
+_BODY_PART_IDS = np.array(sorted(int(p) for p in body.BodyPart))
+
+
+def _check_info(folder: Path, skip_bad: bool) -> bool:
+    """Whether ``folder`` has its ``info.log``; without one, an error unless ``skip_bad``."""
+    if (folder / "info.log").is_file() or not (folder / "data.log").is_file():
+        return True
+    if not skip_bad:
+        raise DatasetError(
+            f"{folder / 'info.log'}: file not found; expected the dumper's info.log beside data.log "
+            "(--skip-bad reads data.log alone, its stamps guessed from the lines)"
+        )
+    return False
+
+
+def _skin_ids_ok(d: yarp.SkinDump, skip_bad: bool) -> np.ndarray:
+    """(lines,) bool: lines whose contacts name only existing body part and skin part ids
+    (:class:`body.BodyPart`, :class:`body.SkinPart`); a bad one raises unless ``skip_bad``."""
+    ok_contact = np.isin(d.contact_ids[:, 1], _BODY_PART_IDS) & np.isin(d.contact_ids[:, 3], _SKIN_PART_IDS)
+    ok = np.ones(len(d), dtype=bool)
+    if ok_contact.all():
+        return ok
+    c = int(np.flatnonzero(~ok_contact)[0])
+    if not skip_bad:
+        bp, sp = int(d.contact_ids[c, 1]), int(d.contact_ids[c, 3])
+        what = f"body part {bp}" if bp not in _BODY_PART_IDS else f"skin part {sp}"
+        raise DatasetError(
+            f"{d.path}, line {int(d.line_numbers[d.contact_line[c]])}: contact with {what}, which does not "
+            f"exist; expected body parts {_BODY_PART_IDS.tolist()} and skin parts {_SKIN_PART_IDS.tolist()}"
+        )
+    ok[d.contact_line[~ok_contact]] = False
+    return ok
+
+
+def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> _SkinScan:
+    """Stream a skin dump: per kept line its time, touch bits and line number, and the counts."""
+    times, bits, lines = [], [], []
+    skipped: list[int] = []
+    contacts = fake = ignored = unknown = 0
+    d: yarp.SkinDump | None = None
+    for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
+        skipped.extend(d.skipped_lines)
+        contacts += len(d.pressure)
+        fake += int(_fake_contacts(d).sum())
+        ignored += _ignored_part_contacts(d)
+        ok = _skin_ids_ok(d, skip_bad)
+        touch = _touch_matrix(d)
+        if not ok.all():
+            unknown += int((~ok).sum())
+            skipped.extend(int(x) for x in d.line_numbers[~ok])
+        times.append(d.time()[ok])
+        bits.append(np.packbits(touch[ok], axis=1))
+        lines.append(d.line_numbers[ok])
+    assert d is not None  # the reader yields at least one block or raises
+    return _SkinScan(
+        path=d.path,
+        time=np.concatenate(times),
+        touch_bits=np.concatenate(bits),
+        lines=np.concatenate(lines),
+        stamps=d.stamps,
+        stamp=d.stamp,
+        skipped=len(skipped),
+        skipped_lines=sorted(skipped),
+        contacts=contacts,
+        fake_taxel_contacts=fake,
+        ignored_skin_part_contacts=ignored,
+        unknown_id_lines=unknown,
+    )
+
+
+def _in_range(d: yarp.VectorDump, skip_bad: bool) -> np.ndarray:
+    """(lines,) bool: arm states whose 7 joints (deg) are finite and within thesis Table A.1's range
+    widened by :data:`RANGE_MARGIN_DEG` on each side; a bad one raises unless ``skip_bad``."""
+    q = d.values[:, :ARM_JOINTS]
+    lo = np.array([lo for lo, _ in body.ARM_LIMITS_DEG]) - RANGE_MARGIN_DEG
+    hi = np.array([hi for _, hi in body.ARM_LIMITS_DEG]) + RANGE_MARGIN_DEG
+    bad = ~((q >= lo) & (q <= hi))  # NaN is bad too
+    rows = bad.any(axis=1)
+    if rows.any() and not skip_bad:
+        i = int(np.flatnonzero(rows)[0])
+        j = int(np.flatnonzero(bad[i])[0])
+        lo_j, hi_j = body.ARM_LIMITS_DEG[j]
+        raise DatasetError(
+            f"{d.path}, line {int(d.line_numbers[i])}: {body.ARM_JOINT_KINDS[j]} is {q[i, j]:.6g}, outside "
+            f"its range [{lo_j:g}, {hi_j:g}] deg (thesis Table A.1) by more than {RANGE_MARGIN_DEG:g} deg; "
+            "expected iCub arm joint angles in deg (radians, or another robot?)"
+        )
+    return ~rows
+
+
+def _scan_arm(
+    folder: Path, t_skin: np.ndarray, stamp: str | None, skip_bad: bool, progress: bool
+) -> _ArmScan:
+    """Stream an arm dump; pair each skin event time in ``t_skin`` (sorted, s) with the arm's latest
+    state at or before it (``searchsorted(t_arm, t_e, side="right") - 1``), one block at a time: a
+    block resolves the events before its last state, the rest wait for the next block."""
+    n = len(t_skin)
+    q = np.full((n, ARM_JOINTS), np.nan)
+    state_time = np.full(n, -np.inf)
+    times: list[np.ndarray] = []
+    skipped: list[int] = []
+    out_of_range = lines = 0
+    pos = 0  # first skin event not yet paired
+    carry: tuple[np.ndarray, np.ndarray] | None = None  # the last state so far: (time (1,), q (1, 7))
+    d: yarp.VectorDump | None = None
+    for d in yarp.iter_vector_dump(
+        folder, stamp=stamp, expected_size=body.ARM_STATE_SIZE, skip_bad=skip_bad, progress=progress
+    ):
+        lines += len(d) + d.skipped
+        skipped.extend(d.skipped_lines)
+        ok = _in_range(d, skip_bad)
+        if not ok.all():
+            out_of_range += int((~ok).sum())
+            skipped.extend(int(x) for x in d.line_numbers[~ok])
+        t, v = d.time()[ok], d.values[ok, :ARM_JOINTS]
+        if not len(t):
+            continue
+        times.append(t)
+        if carry is not None:
+            t, v = np.concatenate([carry[0], t]), np.concatenate([carry[1], v])
+        hi = int(np.searchsorted(t_skin, t[-1], side="left"))
+        if hi > pos:
+            j = np.searchsorted(t, t_skin[pos:hi], side="right") - 1
+            have = j >= 0
+            q[pos:hi][have] = v[j[have]]
+            state_time[pos:hi][have] = t[j[have]]
+            pos = hi
+        carry = (t[-1:], v[-1:])
+    if carry is not None and pos < n:
+        q[pos:] = carry[1]
+        state_time[pos:] = carry[0]
+    assert d is not None  # the reader yields at least one block or raises
+    return _ArmScan(
+        path=d.path,
+        times=np.concatenate(times) if times else np.zeros(0),
+        q=q,
+        state_time=state_time,
+        stamps=d.stamps,
+        stamp=d.stamp,
+        lines=lines,
+        skipped=len(skipped),
+        skipped_lines=sorted(skipped),
+        out_of_range_lines=out_of_range,
+    )
+
+
+def _scan_torso(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
+    """Lines and joints per line of the (optional) torso dump, streamed."""
+    lines = skipped = width = 0
+    for d in yarp.iter_vector_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
+        lines += len(d)
+        skipped += d.skipped
+        width = int(d.values.shape[1])
+    return {"lines": lines, "joints_per_line": width, "skipped": skipped}
+
+
+def _median_period(t: np.ndarray) -> float | None:
+    """Median interval (s) between consecutive states; None with fewer than two."""
+    return float(np.median(np.diff(t))) if len(t) >= 2 else None
+
+
+def _stale_spans(
+    name: str, arm: _ArmScan, stale: np.ndarray, t_skin: np.ndarray, traj: np.ndarray | None
+) -> list[dict[str, Any]]:
+    """The arm's stretches without a fresh state that ``stale`` events fell into, most events first:
+    each ``{"stream", "kind": "gap"|"ends early", "from", "to" (s; None: the stream ended), "events",
+    "trajectory"}``; one stretch per last state before it."""
+    st = arm.state_time[stale]
+    if not len(st):
+        return []
+    starts, first, counts = np.unique(st, return_index=True, return_counts=True)
+    nxt = np.searchsorted(arm.times, starts, side="right")
+    spans = []
+    for s, f, c, k in zip(starts.tolist(), first.tolist(), counts.tolist(), nxt.tolist(), strict=True):
+        ends = k >= len(arm.times)
+        spans.append(
+            {
+                "stream": name,
+                "kind": "ends early" if ends else "gap",
+                "from": s,
+                "to": None if ends else float(arm.times[k]),
+                "events": c,
+                "last_event": float(t_skin[stale][f:][:c][-1]),
+                "trajectory": None if traj is None else int(traj[stale][f]),
+            }
+        )
+    spans.sort(key=lambda d: -d["events"])
+    return spans
+
+
+def _describe_span(span: dict[str, Any], t0: float) -> str:
+    """One phrase naming a stale stretch and its time span (stamps in s, and s into the recording)."""
+
+    def at(t: float) -> str:
+        return f"{t:.3f} ({t - t0:.2f} s into the recording)"
+
+    where = "" if span["trajectory"] is None else f" inside trajectory {span['trajectory']}"
+    if span["kind"] == "ends early":
+        return (
+            f"{span['stream']} ends early: its last state is at {at(span['from'])} while skin events go on "
+            f"to {at(span['last_event'])} ({span['events']} events)"
+        )
+    return (
+        f"{span['stream']} has a gap of {span['to'] - span['from']:.3f} s from {at(span['from'])} to "
+        f"{span['to']:.3f}{where} ({span['events']} events)"
+    )
+
+
+def _check_overlap(name: str, t_arm: np.ndarray, t_skin: np.ndarray) -> None:
+    """An arm stream and the skin stream must share time: disjoint spans are streams of two recordings."""
+    if not len(t_arm) or not len(t_skin):
+        return
+    if t_arm[-1] < t_skin[0] or t_arm[0] > t_skin[-1]:
+        raise DatasetError(
+            f"{name} spans stamps {t_arm[0]:.3f}-{t_arm[-1]:.3f} s and skin_events {t_skin[0]:.3f}-"
+            f"{t_skin[-1]:.3f} s: no time in common; expected the streams of one recording"
+        )
+
+
 def prepare(
     recording: str | os.PathLike[str],
     out: str | os.PathLike[str],
@@ -216,94 +497,154 @@ def prepare(
     touch_target: str = "next",
     folders: dict[str, str] | None = None,
     progress: bool = True,
+    max_staleness_s: float | None = None,
 ) -> dict[str, Any]:
     """Merge a recording's arm and skin dumps into records and write them as one Parquet file ``out``.
 
-    See the module docstring for the merge, trajectories, subsampling (``every`` = k) and the split
-    (``seed``). ``stamp`` picks the dumps' time stamp (None: rx when present). ``touch_target`` is stored
-    for :func:`learning_pairs`. Returns the metadata written into the file (key ``bodyschema``).
+    See the module docstring for the merge, the staleness bound (``max_staleness_s``, s; None: 5x each
+    arm's median period), trajectories, subsampling (``every`` = k) and the split (``seed``). ``stamp``
+    picks the dumps' time stamp (None: rx when present). ``touch_target`` is stored for
+    :func:`learning_pairs`. ``skip_bad`` skips and counts bad lines and lets more than 1 % of the events
+    be dropped as stale. The dumps are read in blocks (memory grows with the number of skin events, not
+    with the size of the files). Returns the metadata written into the file (key ``bodyschema``).
     """
     if not isinstance(every, int | np.integer) or every < 1:
         raise DatasetError(f"every={every!r}; expected an integer k >= 1")
     if touch_target not in TOUCH_TARGETS:
         raise DatasetError(f"touch_target={touch_target!r}; expected one of {TOUCH_TARGETS}")
+    if max_staleness_s is not None and not (
+        isinstance(max_staleness_s, int | float) and math.isfinite(max_staleness_s) and max_staleness_s > 0
+    ):
+        raise DatasetError(f"max_staleness_s={max_staleness_s!r}; expected a bound > 0 s")
     rec = Path(recording)
     if not rec.is_dir():
         raise DatasetError(f"{rec}: recording folder not found; expected a folder of dumper port folders")
     names = _folders(folders)
+    torso_dir = rec / names["torso"]
+    no_info = [k for k in ("left", "right", "skin") if not _check_info(rec / names[k], skip_bad)]
     try:
-        left, right = (
-            yarp.read_vector_dump(
-                rec / names[arm],
-                stamp=stamp,
-                expected_size=body.ARM_STATE_SIZE,
-                skip_bad=skip_bad,
-                progress=progress,
-            )
-            for arm in ("left", "right")
-        )
-        skin = yarp.read_skin_dump(rec / names["skin"], stamp=stamp, skip_bad=skip_bad, progress=progress)
-        torso_dir = rec / names["torso"]
+        skin = _scan_skin(rec / names["skin"], stamp, skip_bad, progress)
+        t_skin = skin.time
+        left, right = (_scan_arm(rec / names[arm], t_skin, stamp, skip_bad, progress) for arm in ARMS)
         torso = (
-            yarp.read_vector_dump(torso_dir, stamp=stamp, skip_bad=skip_bad, progress=progress)
-            if (torso_dir / "data.log").is_file()
-            else None
+            _scan_torso(torso_dir, stamp, skip_bad, progress) if (torso_dir / "data.log").is_file() else None
         )
     except yarp.YarpError as exc:
         raise DatasetError(f"cannot read the recording {rec}: {exc}") from exc
     manifest = read_manifest(rec)
+    arms = {"left": left, "right": right}
+    for arm in ARMS:
+        _check_overlap(names[arm], arms[arm].times, t_skin)
 
-    t_left, t_right, t_skin = left.time(), right.time(), skin.time()
-    il = np.searchsorted(t_left, t_skin, side="right") - 1
-    ir = np.searchsorted(t_right, t_skin, side="right") - 1
-    ok = (il >= 0) & (ir >= 0)
-    dropped_before = int((~ok).sum())
-    rows = np.flatnonzero(ok)
+    have = np.isfinite(left.state_time) & np.isfinite(right.state_time)
+    dropped_before = int((~have).sum())
+    traj_all = np.full(len(t_skin), -1, dtype=np.int64)
+    traj_all[have], traj_method = _trajectories(t_skin[have], [left.times, right.times], manifest)
+    inside = traj_all >= 0
+    dropped_outside = int((have & ~inside).sum())
+    candidate = have & inside
 
-    touch_all = _touch_matrix(skin)
-    traj, traj_method = _trajectories(t_skin[rows], [t_left, t_right], manifest)
-    inside = traj >= 0
-    dropped_outside = int((~inside).sum())
-    rows, traj = rows[inside], traj[inside]
+    # staleness (module docstring): an event pairs only with states at most the bound older than it
+    bounds: dict[str, float | None] = {}
+    stale_by: dict[str, np.ndarray] = {}
+    for arm in ARMS:
+        period = _median_period(arms[arm].times)
+        bound = max_staleness_s if max_staleness_s is not None else None
+        if bound is None and period is not None:
+            bound = STALENESS_PERIODS * period
+        bounds[arm] = bound
+        age = t_skin - arms[arm].state_time
+        stale_by[arm] = candidate & (age > bound) if bound is not None else np.zeros(len(t_skin), bool)
+    stale = stale_by["left"] | stale_by["right"]
+    n_candidates, n_stale = int(candidate.sum()), int(stale.sum())
+    t0 = min(float(a[0]) for a in (t_skin, left.times, right.times) if len(a)) if len(t_skin) else 0.0
+    spans = [
+        s
+        for arm in ARMS
+        for s in _stale_spans(
+            names[arm], arms[arm], stale_by[arm], t_skin, traj_all if manifest is not None else None
+        )
+    ]
+    spans.sort(key=lambda d: -d["events"])
+    if n_candidates and n_stale > STALE_LIMIT * n_candidates and not skip_bad:
+        per = ", ".join(
+            f"{names[a]} {int(stale_by[a].sum())} (bound {1e3 * bounds[a]:.0f} ms)"
+            for a in ARMS
+            if bounds[a] is not None
+        )
+        raise DatasetError(
+            f"{rec}: {n_stale} of {n_candidates} skin events ({100 * n_stale / n_candidates:.1f} %) have no "
+            f"arm state within the staleness bound ({per}): "
+            + "; ".join(_describe_span(s, t0) for s in spans[:2])
+            + f"; expected at most {100 * STALE_LIMIT:g} % (--skip-bad drops them, --max-staleness MS "
+            "sets the bound)"
+        )
+    keep_rows = candidate & ~stale
+    rows = np.flatnonzero(keep_rows)
+    traj = traj_all[rows]
     merged = len(rows)
     keep = _subsample(traj, every)
     rows, traj = rows[keep], traj[keep]
     if len(rows) == 0:
         raise DatasetError(
             f"{rec}: no records ({len(t_skin)} skin events, {dropped_before} before both arms had a state, "
-            f"{dropped_outside} outside the manifest's trajectories); expected skin events during arm data"
+            f"{dropped_outside} outside the manifest's trajectories, {n_stale} without a fresh arm state); "
+            "expected skin events during arm data"
         )
     traj, split, split_method = _split(traj, seed)
 
-    q = np.concatenate([left.values[il[rows], :ARM_JOINTS], right.values[ir[rows], :ARM_JOINTS]], axis=1)
+    q = np.concatenate([left.q[rows], right.q[rows]], axis=1)
+    touch = np.unpackbits(skin.touch_bits[rows], axis=1, count=body.N_REGIONS)
     df = pd.DataFrame({"time": t_skin[rows], "trajectory": traj.astype(np.int64), "split": split})
     joints = pd.DataFrame(q, columns=list(body.JOINT_NAMES))
-    touch = pd.DataFrame(touch_all[rows], columns=list(body.REGION_COLUMNS))
-    df = pd.concat([df, joints, touch], axis=1)
+    touch_df = pd.DataFrame(touch, columns=list(body.REGION_COLUMNS))
+    df = pd.concat([df, joints, touch_df], axis=1)
+    del q, touch, joints, touch_df
 
+    streams = {"left": left, "right": right, "skin": skin}
     meta: dict[str, Any] = {
         "format": "bodyschema dataset 1",
         "bodyschema_version": bodyschema.__version__,
         "recording": str(rec),
         "sources": {k: _source(rec / names[k]) for k in ("left", "right", "skin")}
         | ({"torso": _source(torso_dir)} if torso is not None else {}),
-        "stamps": {"left": left.stamp, "right": right.stamp, "skin": skin.stamp},
-        "stamps_present": {"left": list(left.stamps), "right": list(right.stamps), "skin": list(skin.stamps)},
+        "stamps": {k: s.stamp for k, s in streams.items()},
+        "stamps_present": {k: list(s.stamps) for k, s in streams.items()},
         "every": int(every),
         "touch_target": touch_target,
         "seed": int(seed),
         "skipped_lines": {
-            "left": left.skipped,
-            "right": right.skipped,
-            "skin": skin.skipped,
-            **({"torso": torso.skipped} if torso is not None else {}),
+            **{k: s.skipped for k, s in streams.items()},
+            **({"torso": torso["skipped"]} if torso is not None else {}),
         },
-        "skin_lines": len(skin),
-        "contacts": len(skin.pressure),
-        "fake_taxel_contacts": int(_fake_contacts(skin).sum()),
-        "ignored_skin_part_contacts": _ignored_part_contacts(skin),
+        "bad_lines": {
+            "left_out_of_range": left.out_of_range_lines,
+            "right_out_of_range": right.out_of_range_lines,
+            "skin_unknown_ids": skin.unknown_id_lines,
+        },
+        "missing_info_log": no_info,
+        "skin_lines": len(t_skin),
+        "contacts": skin.contacts,
+        "fake_taxel_contacts": skin.fake_taxel_contacts,
+        "ignored_skin_part_contacts": skin.ignored_skin_part_contacts,
         "events_dropped_before_arms": dropped_before,
         "events_dropped_outside_trajectories": dropped_outside,
+        "events_dropped_stale": {"left": int(stale_by["left"].sum()), "right": int(stale_by["right"].sum())},
+        "staleness": {
+            "bound_s": bounds,
+            "bound_from": "--max-staleness"
+            if max_staleness_s is not None
+            else f"{STALENESS_PERIODS}x median",
+            "median_period_s": {a: _median_period(arms[a].times) for a in ARMS},
+            "events": n_candidates,
+            "dropped": n_stale,
+            "limit_fraction": STALE_LIMIT,
+            "spans": spans[:MAX_SPANS],
+        },
+        "stream_spans_s": {
+            k: [float(t[0]), float(t[-1])] if len(t) else None
+            for k, t in (("left", left.times), ("right", right.times), ("skin", t_skin))
+        },
         "records_merged": merged,
         "records": len(df),
         "trajectory_method": traj_method,
@@ -316,13 +657,50 @@ def prepare(
         "time_span_s": [float(df["time"].iloc[0]), float(df["time"].iloc[-1])],
         "torso": None
         if torso is None
-        else {"lines": len(torso), "joints_per_line": int(torso.values.shape[1])},
+        else {"lines": torso["lines"], "joints_per_line": torso["joints_per_line"]},
         "manifest": None
         if manifest is None
         else {k: manifest.get(k) for k in ("seed", "model") if k in manifest},
     }
     _write_parquet(df, out, meta)
     return meta
+
+
+def summary(meta: dict[str, Any], out: str | os.PathLike[str] | None = None) -> list[str]:
+    """A few lines for a reader of :func:`prepare`'s metadata ``meta``: what was kept, what was dropped
+    and skipped and why, the staleness bound, and ``out`` (the full metadata is in the file and in
+    ``inspect``)."""
+    sr, st = meta["split_records"], meta["staleness"]
+    stale = meta["events_dropped_stale"]
+    bound = ", ".join(
+        f"{a} {1e3 * b:.0f} ms" if b is not None else f"{a} none" for a, b in st["bound_s"].items()
+    )
+    lines = [
+        f"{meta['records']} records ({sr['train']} train, {sr['test']} test) in {meta['trajectories']} "
+        f"trajectories ({meta['trajectory_method']}; split: {meta['split_method']}), every "
+        f"{meta['every']}th of {meta['records_merged']} merged from {meta['skin_lines']} skin events",
+        f"dropped events: {meta['events_dropped_before_arms']} before both arms had a state, "
+        f"{meta['events_dropped_outside_trajectories']} outside the trajectories, "
+        f"{st['dropped']} stale (left {stale['left']}, right {stale['right']}; bound {bound})",
+    ]
+    for span in st["spans"][:2]:
+        t0 = min(s[0] for s in meta["stream_spans_s"].values() if s)
+        lines.append(f"stale: {_describe_span(span, t0)}")
+    skipped = {k: v for k, v in meta["skipped_lines"].items() if v}
+    bad = {k: v for k, v in meta.get("bad_lines", {}).items() if v}
+    if skipped or bad:
+        lines.append(
+            "skipped lines: "
+            + (", ".join(f"{k} {v}" for k, v in skipped.items()) or "none")
+            + (f" (of which {', '.join(f'{k} {v}' for k, v in bad.items())})" if bad else "")
+        )
+    if meta.get("missing_info_log"):
+        lines.append(
+            f"no info.log for: {', '.join(meta['missing_info_log'])} (stamps guessed from the lines)"
+        )
+    if out is not None:
+        lines.append(f"wrote {out} (full metadata: bodyschema inspect {out})")
+    return lines
 
 
 def _touch_matrix(skin: yarp.SkinDump) -> np.ndarray:
@@ -449,45 +827,71 @@ def _is_skin(folder: Path) -> bool:
 
 
 def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
-    d = yarp.read_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress)
-    touch = _touch_matrix(d)
-    parts, counts = np.unique(d.skin_part, return_counts=True)
-    t = d.time()
+    parsed = with_contacts = contacts = fake = ignored = 0
+    skipped: list[int] = []
+    parts: Counter[int] = Counter()
+    regions = np.zeros(body.N_REGIONS, dtype=np.int64)
+    span: list[float] = []
+    d: yarp.SkinDump | None = None
+    for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
+        parsed += len(d)
+        skipped.extend(d.skipped_lines)
+        with_contacts += int((d.n_contacts > 0).sum())
+        contacts += len(d.pressure)
+        p, c = np.unique(d.skin_part, return_counts=True)
+        parts.update(dict(zip(p.tolist(), c.tolist(), strict=True)))
+        regions += _touch_matrix(d).sum(axis=0, dtype=np.int64)
+        fake += int(_fake_contacts(d).sum())
+        ignored += _ignored_part_contacts(d)
+        t = d.time()
+        if len(t):
+            span = [float(t[0]) if not span else span[0], float(t[-1])]
+    assert d is not None  # the reader yields at least one block or raises
     return {
         "kind": "skin_events",
         "path": d.path,
-        "lines": len(d) + d.skipped,  # non-empty lines: each is parsed or skipped
-        "parsed_lines": len(d),
+        "lines": parsed + len(skipped),  # non-empty lines: each is parsed or skipped
+        "parsed_lines": parsed,
         "stamps": list(d.stamps),
         "stamp": d.stamp,
-        "lines_with_contacts": int((d.n_contacts > 0).sum()),
-        "contacts": len(d.pressure),
-        "contacts_per_skin_part": {int(p): int(c) for p, c in zip(parts, counts, strict=True)},
-        "region_counts": {r + 1: int(touch[:, r].sum()) for r in range(body.N_REGIONS)},
-        "fake_taxel_contacts": int(_fake_contacts(d).sum()),
-        "ignored_skin_part_contacts": _ignored_part_contacts(d),
-        "skipped": d.skipped,
-        "skipped_lines": d.skipped_lines,
-        "time_span_s": [float(t[0]), float(t[-1])] if len(t) else None,
+        "lines_with_contacts": with_contacts,
+        "contacts": contacts,
+        "contacts_per_skin_part": {int(p): int(parts[p]) for p in sorted(parts)},
+        "region_counts": {r + 1: int(regions[r]) for r in range(body.N_REGIONS)},
+        "fake_taxel_contacts": fake,
+        "ignored_skin_part_contacts": ignored,
+        "skipped": len(skipped),
+        "skipped_lines": skipped,
+        "time_span_s": span or None,
     }
 
 
 def _inspect_vector(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
-    d = yarp.read_vector_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress)
-    t = d.time()
+    parsed = width = 0
+    skipped: list[int] = []
+    span: list[float] = []
+    d: yarp.VectorDump | None = None
+    for d in yarp.iter_vector_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
+        parsed += len(d)
+        skipped.extend(d.skipped_lines)
+        width = int(d.values.shape[1])
+        t = d.time()
+        if len(t):
+            span = [float(t[0]) if not span else span[0], float(t[-1])]
+    assert d is not None  # the reader yields at least one block or raises
     return {
         "kind": "vector",
         "path": d.path,
-        "lines": len(d) + d.skipped,  # non-empty lines: each is parsed or skipped
-        "parsed_lines": len(d),
-        "joints_per_line": int(d.values.shape[1]),
+        "lines": parsed + len(skipped),  # non-empty lines: each is parsed or skipped
+        "parsed_lines": parsed,
+        "joints_per_line": width,
         "stamps_per_line": len(d.stamps),
         "stamps": list(d.stamps),
         "stamp": d.stamp,
-        "time_span_s": [float(t[0]), float(t[-1])] if len(t) else None,
-        "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
-        "skipped": d.skipped,
-        "skipped_lines": d.skipped_lines,
+        "time_span_s": span or None,
+        "duration_s": span[1] - span[0] if span else 0.0,
+        "skipped": len(skipped),
+        "skipped_lines": skipped,
     }
 
 
