@@ -85,8 +85,9 @@ def cmd_prepare(args: argparse.Namespace) -> int:
         touch_target=args.touch_target,
         folders=folders or None,
         progress=not args.quiet,
+        max_staleness_s=None if args.max_staleness is None else args.max_staleness / 1000.0,
     )
-    _print_json(meta)
+    print("\n".join(dataset.summary(meta, args.output)))
     return 0
 
 
@@ -261,7 +262,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("-o", "--output", type=Path, required=True, help="Parquet file to write")
     sp.add_argument("--every", type=int, default=5, help="keep every k-th merged record (thesis: 5)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the train/test split by trajectory")
-    sp.add_argument("--skip-bad", action="store_true", help="skip and count malformed lines")
+    sp.add_argument(
+        "--skip-bad",
+        action="store_true",
+        help="skip and count bad lines, and drop stale events even when they are more than 1%%",
+    )
+    sp.add_argument(
+        "--max-staleness",
+        type=float,
+        metavar="MS",
+        help="pair a skin event only with arm states at most MS ms older (default: 5x the median period)",
+    )
     sp.add_argument("--stamp", choices=("tx", "rx"), help="which stamp is the time (default: rx if present)")
     sp.add_argument(
         "--touch-target",
