@@ -60,7 +60,7 @@ def rec(clean: Path, tmp_path: Path) -> Path:
 
 
 def _prepare(rec: Path, *extra: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    code = cli.main(["prepare", str(rec), "-o", str(rec.parent / "d.parquet"), "-q", *extra])
+    code = cli.main(["prepare", str(rec), "-o", str(rec.parent / "d.parquet"), "-q", "--overwrite", *extra])
     cap = capsys.readouterr()
     return code, cap.out, cap.err
 

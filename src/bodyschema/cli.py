@@ -38,6 +38,15 @@ DEMO_VARIANTS: dict[str, dict[str, str]] = {
 }
 
 
+#: The commands that write an output, and what they write; each refuses to replace it without --overwrite.
+OUTPUT_COMMANDS = {
+    "simulate": "recording",
+    "prepare": "dataset",
+    "train": "model",
+    "evaluate": "report",
+}
+
+
 def _print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=2, default=str)
     sys.stdout.write("\n")
@@ -62,6 +71,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         model=args.model,
         float_style=args.float_style,
         progress=not args.quiet,
+        overwrite=args.overwrite,
     )
     trajs = manifest.get("trajectories", [])
     robot_s = sum(t["end"] - t["start"] for t in trajs)
@@ -86,6 +96,7 @@ def cmd_prepare(args: argparse.Namespace) -> int:
         folders=folders or None,
         progress=not args.quiet,
         max_staleness_s=None if args.max_staleness is None else args.max_staleness / 1000.0,
+        overwrite=args.overwrite,
     )
     print("\n".join(dataset.summary(meta, args.output)))
     return 0
@@ -114,6 +125,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         joint_target=args.joint_target,
         touch_loss=args.touch_loss,
         progress=not args.quiet,
+        overwrite=args.overwrite,
     )
     _print_json(summary)
     return 0
@@ -131,6 +143,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         baselines=not args.no_baselines,
         render=not args.no_render,
         progress=not args.quiet,
+        overwrite=args.overwrite,
     )
     _say(f"report: {Path(args.output) / 'report.html'}")
     _print_json({k: metrics[k] for k in ("test_mse", "touch_auroc_macro", "touch_f1_macro") if k in metrics})
@@ -245,6 +258,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, help=help_, description=help_)
         sp.set_defaults(func=func)
         sp.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+        if name in OUTPUT_COMMANDS:
+            sp.add_argument(
+                "--overwrite",
+                action="store_true",
+                help=f"replace an existing {OUTPUT_COMMANDS[name]} at the output path (atomically)",
+            )
         return sp
 
     sp = add("simulate", cmd_simulate, "simulate double-touch trajectories into a recording folder")

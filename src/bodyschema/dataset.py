@@ -53,7 +53,7 @@ import pandas as pd
 
 import bodyschema
 from bodyschema import body, yarp
-from bodyschema._io import atomic_path
+from bodyschema._io import atomic_path, check_output
 from bodyschema.errors import BodyschemaError
 
 __all__ = [
@@ -498,6 +498,7 @@ def prepare(
     folders: dict[str, str] | None = None,
     progress: bool = True,
     max_staleness_s: float | None = None,
+    overwrite: bool = True,
 ) -> dict[str, Any]:
     """Merge a recording's arm and skin dumps into records and write them as one Parquet file ``out``.
 
@@ -505,8 +506,10 @@ def prepare(
     arm's median period), trajectories, subsampling (``every`` = k) and the split (``seed``). ``stamp``
     picks the dumps' time stamp (None: rx when present). ``touch_target`` is stored for
     :func:`learning_pairs`. ``skip_bad`` skips and counts bad lines and lets more than 1 % of the events
-    be dropped as stale. The dumps are read in blocks (memory grows with the number of skin events, not
-    with the size of the files). Returns the metadata written into the file (key ``bodyschema``).
+    be dropped as stale. ``out`` may be missing or a dataset (replaced, atomically, only with
+    ``overwrite``); anything else is refused (:func:`bodyschema._io.check_output`). The dumps are read
+    in blocks (memory grows with the number of skin events, not with the size of the files).
+    Returns the metadata written into the file (key ``bodyschema``).
     """
     if not isinstance(every, int | np.integer) or every < 1:
         raise DatasetError(f"every={every!r}; expected an integer k >= 1")
@@ -519,6 +522,7 @@ def prepare(
     rec = Path(recording)
     if not rec.is_dir():
         raise DatasetError(f"{rec}: recording folder not found; expected a folder of dumper port folders")
+    check_output(out, "dataset", overwrite=overwrite)
     names = _folders(folders)
     torso_dir = rec / names["torso"]
     no_info = [k for k in ("left", "right", "skin") if not _check_info(rec / names[k], skip_bad)]

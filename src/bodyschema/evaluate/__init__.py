@@ -2,13 +2,22 @@
 
 ``evaluate(model_path, dataset_path, out_dir)`` writes ``metrics.json``, the PNG figures (thesis Figs.
 4.3, 4.5, 4.6, 5.1-5.5 on this data, a skin map, simulator renders of touch postures) and a
-self-contained ``report.html``. The metric functions (:mod:`bodyschema.evaluate.metrics`) work on plain
-arrays; the baselines (:mod:`bodyschema.evaluate.baselines`) are compared in the same table.
+self-contained ``report.html``, all in a fresh folder beside ``out_dir`` that is swapped in once
+complete, with the report marker (:data:`bodyschema._io.REPORT_MARKER`) listing its files. The metric
+functions (:mod:`bodyschema.evaluate.metrics`) work on plain arrays; the baselines
+(:mod:`bodyschema.evaluate.baselines`) are compared in the same table.
 """
 
 from __future__ import annotations
 
-from bodyschema.evaluate.core import FIGURES, METRICS_FORMAT, VARIANT_EPOCHS, evaluate, load_metrics, score
+import functools
+import os
+from pathlib import Path
+from typing import Any
+
+from bodyschema import _io
+from bodyschema.evaluate import core
+from bodyschema.evaluate.core import FIGURES, METRICS_FORMAT, VARIANT_EPOCHS, load_metrics, score
 from bodyschema.evaluate.metrics import (
     EvaluateError,
     auroc,
@@ -42,3 +51,25 @@ __all__ = [
     "touch_onset_leads",
     "zero_action_metrics",
 ]
+
+
+@functools.wraps(core.evaluate)
+def evaluate(
+    model_path: str | os.PathLike[str],
+    dataset_path: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    overwrite: bool = True,
+    **kw: Any,
+) -> dict[str, Any]:
+    """:func:`.core.evaluate` into a fresh folder beside ``out_dir``, swapped in for ``out_dir`` once every
+    file and the report marker are written (:func:`bodyschema._io.output_dir`). ``out_dir`` may be
+    missing, an empty folder or a report (replaced only with ``overwrite``); anything else is refused
+    with :class:`bodyschema._io.OutputError`. Paths recorded under the temporary name are rewritten to
+    ``out_dir``'s."""
+    name = Path(out_dir).name
+    with _io.output_dir(out_dir, "report", overwrite=overwrite) as tmp:
+        metrics = core.evaluate(model_path, dataset_path, tmp, **kw)
+        _io.retarget(tmp, tmp.name, name)
+        _io.write_report_marker(tmp)
+    return _io.replace_in(metrics, tmp.name, name)

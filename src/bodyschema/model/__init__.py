@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bodyschema._io import json_safe
+from bodyschema._io import check_output, json_safe
 from bodyschema.coding import CodingError, NetworkCodec
 from bodyschema.model.data import Encoded, encode_dataset, learning_arrays
 from bodyschema.model.forward import ForwardModel, Prediction
@@ -96,9 +96,13 @@ def train(
     joint_target: str = "sigmoid",
     touch_loss: str = "mse",
     progress: bool = True,
+    overwrite: bool = True,
     **kw: Any,
 ) -> dict[str, Any]:
     """Train the forward model on ``dataset`` (Parquet path or DataFrame) and write it to directory ``out``.
+
+    ``out`` may be missing, an empty folder or a model (replaced, atomically, only with ``overwrite``);
+    anything else is refused before training (:func:`bodyschema._io.check_output`).
 
     ``recipe``: ``"thesis"``, ``"thesis-online"`` or ``"fast"`` (see :mod:`bodyschema.model.recipes`);
     ``epochs=None`` takes the recipe's default (301, 20, and at most 200 with early stopping).
@@ -113,6 +117,7 @@ def train(
     Returns a summary: recipe, epochs run, final ``train_mse`` and ``test_mse`` (MSE per output neuron,
     eq. 4.2), the test joint error in deg (thesis decoder), wall time in s, sizes and the model path.
     """
+    check_output(out, "model", overwrite=overwrite)
     if recipe not in RECIPES:
         raise ModelError(f"unknown recipe {recipe!r}; expected one of {RECIPES}")
     if touch_loss not in TOUCH_LOSSES:
@@ -192,5 +197,5 @@ def train(
         },
         "summary": json_safe(summary),
     }
-    save(fm, out, config)
+    save(fm, out, config, overwrite=overwrite)
     return summary

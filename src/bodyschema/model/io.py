@@ -25,12 +25,12 @@ import numpy as np
 import pandas as pd
 
 from bodyschema import __version__
-from bodyschema._io import atomic_open, atomic_path, write_json
+from bodyschema._io import MODEL_FORMAT, atomic_open, atomic_path, output_dir, write_json
 from bodyschema.coding import CodingError, NetworkCodec
 from bodyschema.model.forward import ForwardModel
 from bodyschema.model.network import ModelError, Network
 
-FORMAT = "bodyschema-forward-model"
+FORMAT = MODEL_FORMAT
 VERSION = 1
 MODEL_JSON = "model.json"
 WEIGHTS = "weights.npz"
@@ -45,12 +45,19 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def save(model: ForwardModel, out: str | os.PathLike[str], config: dict[str, Any]) -> Path:
-    """Write ``model`` to directory ``out`` (created if needed); ``config`` fills ``model.json``."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ModelError(f"model path {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+def save(
+    model: ForwardModel, out: str | os.PathLike[str], config: dict[str, Any], *, overwrite: bool = True
+) -> Path:
+    """Write ``model`` to directory ``out``; ``config`` fills ``model.json``. The files are written into
+    a fresh folder beside ``out``, swapped in once complete (:func:`bodyschema._io.output_dir`); ``out``
+    may be missing, empty or a model (replaced only with ``overwrite``)."""
+    with output_dir(out, "model", overwrite=overwrite) as tmp:
+        doc = _write(model, tmp, config)
+    model.config = doc
+    return Path(out)
+
+
+def _write(model: ForwardModel, out: Path, config: dict[str, Any]) -> dict[str, Any]:
     net = model.network
     with atomic_path(out / WEIGHTS) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **{f"W{li}": w for li, w in enumerate(net.weights)})
@@ -71,8 +78,7 @@ def save(model: ForwardModel, out: str | os.PathLike[str], config: dict[str, Any
         "files": {"weights": WEIGHTS, "weights_sha256": _sha256(out / WEIGHTS), "history": HISTORY},
     }
     write_json(out / MODEL_JSON, doc)
-    model.config = doc
-    return out
+    return doc
 
 
 def _read_config(path: Path) -> dict[str, Any]:

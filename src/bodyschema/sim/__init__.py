@@ -11,20 +11,32 @@ Public API: :func:`simulate`, :func:`touch_regions`, :func:`touch_matrix`, :func
 
 from __future__ import annotations
 
+import functools
 import os
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported: headless rendering
 
 import numpy as np
 
-from bodyschema import body
+from bodyschema import _io, body
+from bodyschema.sim import record
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.model import DEFAULT_MODEL
-from bodyschema.sim.record import simulate
 from bodyschema.sim.render import check_touching, pose, render, touching_arm
 from bodyschema.sim.skin import neighbours, skin_contacts, touched
 
 __all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions", "touching_arm"]
+
+
+@functools.wraps(record.simulate)
+def simulate(out: str | os.PathLike[str], *, overwrite: bool = True, **kw: Any) -> dict:
+    """:func:`.record.simulate` into a fresh folder beside ``out``, swapped in for ``out`` once the dumps
+    and the manifest are all written (:func:`bodyschema._io.output_dir`): ``out`` never holds half a
+    recording. ``out`` may be missing, an empty folder or a recording (replaced only with
+    ``overwrite``); anything else is refused with :class:`bodyschema._io.OutputError`."""
+    with _io.output_dir(out, "recording", overwrite=overwrite) as tmp:
+        return record.simulate(tmp, **kw)
 
 
 def touch_regions(
