@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from bodyschema import yarp
@@ -181,3 +181,96 @@ def test_readers_raise_only_yarp_errors_on_any_file(content: bytes | str) -> Non
                 except YarpError:
                     continue
                 assert len(d) + d.skipped <= data.count(b"\n") + 1
+
+
+def _outcome(read, *args, **kw):
+    """What a read gives: ("error", line, message) or ("ok", line numbers, skipped lines, times, stamps)."""
+    try:
+        d = read(*args, **kw)
+    except YarpError as exc:
+        return ("error", exc.line, exc.message)
+    return ("ok", d.line_numbers.tolist(), d.skipped_lines, d.time().tolist(), d.stamps)
+
+
+def _same_outcome(blocks: tuple, whole: tuple) -> None:
+    """Block reads give what the whole read gives; of several bad lines, the whole read reports its
+    first parse error before any order error, a block read the first bad line of the first block that
+    has one, so never a later line."""
+    assert blocks[0] == whole[0], (blocks, whole)
+    if whole[0] == "ok":
+        assert blocks == whole
+    else:
+        assert (blocks[1] is None and whole[1] is None) or blocks[1] <= whole[1], (blocks, whole)
+
+
+GOOD = "{i} {t:.6f} {r:.6f} 1.5 -2.0 3.25"
+VECTOR_LINES = st.lists(
+    st.sampled_from(
+        [
+            GOOD,
+            "{i} {t:.6f} {r:.6f}  1.5 -2.0 3.25",  # irregular spacing: the line path
+            "{i} {t:.6f} {r:.6f} 1.5 -2.0",  # a wrong count
+            "{i} {t:.6f} {r:.6f} 1.5 x 3.25",  # non-numeric
+            "",
+            "{i} 1.000000 1.000100 1.5 -2.0 3.25",  # backwards after the first lines
+        ]
+    ),
+    min_size=1,
+    max_size=30,
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(VECTOR_LINES, st.integers(1, 300), st.booleans(), st.booleans(), st.booleans())
+def test_vector_blocks_read_as_the_whole_file(
+    shapes: list[str], block: int, skip_bad: bool, dup: bool, cut: bool
+) -> None:
+    # the first line, and most lines, have the right layout: the whole read settles the field count by
+    # the majority of the lines, a block read by its first block
+    shapes = [GOOD, *shapes]
+    assume(2 * sum(s == GOOD for s in shapes) > len(shapes))
+    lines = [s.format(i=i, t=2.0 + 0.02 * i, r=2.0005 + 0.02 * i) for i, s in enumerate(shapes)]
+    if dup and lines:
+        lines.insert(len(lines) // 2, lines[len(lines) // 2])
+    data = "\n".join(lines).encode() + (b"" if cut else b"\n")
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "data.log").write_bytes(data)
+        # expected_size settles the stamp count (a block read guesses it from its first block)
+        whole = _outcome(yarp.read_vector_dump, tmp, skip_bad=skip_bad, expected_size=3)
+        blocks = _outcome(
+            lambda: yarp._concat_vectors(
+                list(yarp.iter_vector_dump(tmp, skip_bad=skip_bad, expected_size=3, block_bytes=block))
+            )
+        )
+    _same_outcome(blocks, whole)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.sampled_from(["ok", "empty", "bad", "back", "dup", "blank"]), min_size=1, max_size=25),
+    st.integers(1, 900),
+    st.booleans(),
+)
+def test_skin_blocks_read_as_the_whole_file(kinds: list[str], block: int, skip_bad: bool) -> None:
+    lines = []
+    for i, k in enumerate(kinds):
+        t = 3.0 + 0.05 * i
+        head = f"{i} {t:.6f} {t + 0.001:.6f} "
+        lines.append(
+            {
+                "ok": head + VALID_LINE,
+                "empty": head,
+                "bad": head + VALID_LINE[:-9],
+                "back": f"{i} 1.000000 1.001000 " + VALID_LINE,
+                "dup": lines[-1] if lines else head,
+                "blank": "",
+            }[k]
+        )
+    data = ("\n".join(lines) + "\n").encode()
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "data.log").write_bytes(data)
+        whole = _outcome(yarp.read_skin_dump, tmp, skip_bad=skip_bad)
+        blocks = _outcome(
+            lambda: yarp._concat_skin(list(yarp.iter_skin_dump(tmp, skip_bad=skip_bad, block_bytes=block)))
+        )
+    _same_outcome(blocks, whole)
