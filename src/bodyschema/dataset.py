@@ -681,8 +681,8 @@ def summary(meta: dict[str, Any], out: str | os.PathLike[str] | None = None) -> 
     )
     lines = [
         f"{meta['records']} records ({sr['train']} train, {sr['test']} test) in {meta['trajectories']} "
-        f"trajectories ({meta['trajectory_method']}; split: {meta['split_method']}), every "
-        f"{meta['every']}th of {meta['records_merged']} merged from {meta['skin_lines']} skin events",
+        f"trajectories ({meta['trajectory_method']}; split: {meta['split_method']}): 1 in {meta['every']} "
+        f"of {meta['records_merged']} merged from {meta['skin_lines']} skin events",
         f"dropped events: {meta['events_dropped_before_arms']} before both arms had a state, "
         f"{meta['events_dropped_outside_trajectories']} outside the trajectories, "
         f"{st['dropped']} stale (left {stale['left']}, right {stale['right']}; bound {bound})",

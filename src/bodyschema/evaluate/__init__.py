@@ -10,7 +10,6 @@ functions (:mod:`bodyschema.evaluate.metrics`) work on plain arrays; the baselin
 
 from __future__ import annotations
 
-import functools
 import os
 from pathlib import Path
 from typing import Any
@@ -53,7 +52,6 @@ __all__ = [
 ]
 
 
-@functools.wraps(core.evaluate)
 def evaluate(
     model_path: str | os.PathLike[str],
     dataset_path: str | os.PathLike[str],
@@ -62,10 +60,12 @@ def evaluate(
     overwrite: bool = True,
     **kw: Any,
 ) -> dict[str, Any]:
-    """:func:`.core.evaluate` into a fresh folder beside ``out_dir``, swapped in for ``out_dir`` once every
-    file and the report marker are written (:func:`bodyschema._io.output_dir`). ``out_dir`` may be
-    missing, an empty folder or a report (replaced only with ``overwrite``); anything else is refused
-    with :class:`bodyschema._io.OutputError`. Paths recorded under the temporary name are rewritten to
+    """:func:`.core.evaluate` (its keyword arguments: variants, baselines, render, progress, others,
+    train_variants, variant_epochs, mlp_max_iter) into a fresh folder beside ``out_dir``, swapped in
+    for ``out_dir`` once every file and the report marker are written
+    (:func:`bodyschema._io.output_dir`). ``out_dir`` may be missing, an empty folder or a report
+    (replaced only with ``overwrite``); anything else is refused with
+    :class:`bodyschema._io.OutputError`. Paths recorded under the temporary name are rewritten to
     ``out_dir``'s."""
     name = Path(out_dir).name
     with _io.output_dir(out_dir, "report", overwrite=overwrite) as tmp:

@@ -11,7 +11,6 @@ Public API: :func:`simulate`, :func:`touch_regions`, :func:`touch_matrix`, :func
 
 from __future__ import annotations
 
-import functools
 import os
 from typing import Any
 
@@ -29,10 +28,10 @@ from bodyschema.sim.skin import neighbours, skin_contacts, touched
 __all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions", "touching_arm"]
 
 
-@functools.wraps(record.simulate)
 def simulate(out: str | os.PathLike[str], *, overwrite: bool = True, **kw: Any) -> dict:
-    """:func:`.record.simulate` into a fresh folder beside ``out``, swapped in for ``out`` once the dumps
-    and the manifest are all written (:func:`bodyschema._io.output_dir`): ``out`` never holds half a
+    """:func:`.record.simulate` (its keyword arguments: trajectories, seed, workers, model, progress,
+    float_style) into a fresh folder beside ``out``, swapped in for ``out`` once the dumps and the
+    manifest are all written (:func:`bodyschema._io.output_dir`): ``out`` never holds half a
     recording. ``out`` may be missing, an empty folder or a recording (replaced only with
     ``overwrite``); anything else is refused with :class:`bodyschema._io.OutputError`."""
     with _io.output_dir(out, "recording", overwrite=overwrite) as tmp:
