@@ -5,8 +5,13 @@ iCub_SIM, which made the thesis data, is gone; this stage makes the same kind of
 behaviour (:mod:`.behaviour`), the 42 skin regions of Table B.1 on the model's surfaces (:mod:`.skin`,
 :mod:`.hand`), recorded as YARP dumps in iCub_SIM's layout (:mod:`.record`).
 
+Two hand geometries (``hands=``): ``"urdf"`` (default, the real robot's hand) and ``"icub_sim"``
+(iCub_SIM's own palm box and finger cylinders, placed by iCub_SIM's arm kinematics, with iCub_SIM's
+skin emulation of the hands; see :mod:`.hand`, :mod:`.model`, :mod:`.skin`).
+
 Public API: :func:`simulate`, :func:`touch_regions`, :func:`touch_matrix`, :func:`neighbours`,
-:func:`render`, :func:`touching_arm`, :class:`SimError`.
+:func:`render`, :func:`touching_arm`, :func:`hand_contact_agreement` (:mod:`.validate`), :data:`HANDS`,
+:class:`SimError`.
 """
 
 from __future__ import annotations
@@ -19,12 +24,24 @@ import numpy as np
 
 from bodyschema import body
 from bodyschema.sim.errors import SimError
+from bodyschema.sim.hand import DEFAULT_HANDS, HANDS
 from bodyschema.sim.model import DEFAULT_MODEL
 from bodyschema.sim.record import simulate
 from bodyschema.sim.render import check_touching, pose, render, touching_arm
 from bodyschema.sim.skin import neighbours, skin_contacts, touched
+from bodyschema.sim.validate import hand_contact_agreement
 
-__all__ = ["SimError", "neighbours", "render", "simulate", "touch_matrix", "touch_regions", "touching_arm"]
+__all__ = [
+    "HANDS",
+    "SimError",
+    "hand_contact_agreement",
+    "neighbours",
+    "render",
+    "simulate",
+    "touch_matrix",
+    "touch_regions",
+    "touching_arm",
+]
 
 
 def touch_regions(
@@ -33,31 +50,38 @@ def touch_regions(
     *,
     model: str = DEFAULT_MODEL,
     touching: str | None = "auto",
+    hands: str = DEFAULT_HANDS,
 ) -> set[int]:
-    """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg).
+    """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg), with the ``hands``
+    geometry (:data:`.hand.HANDS`: ``"urdf"``, the default, or ``"icub_sim"``).
 
-    Hands: ``touching`` ``"left"``/``"right"``: that hand points (:data:`.hand.POINTING_HAND_DEG`, as the
-    simulated trajectories' touching hand does), the other is open; ``"auto"`` (default, the hands of
+    Hands: ``touching`` ``"left"``/``"right"``: that hand takes the touching posture
+    (:func:`.hand.touching_hand_deg`: it points with the URDF hands, as the simulated trajectories'
+    touching hand does), the other is open; ``"auto"`` (default, the hands of
     :func:`simulate`'s data): the arm that :func:`touching_arm` picks points; None: both hands open
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands).
     """
-    sm, _ = pose(left_q_deg, right_q_deg, touching, model, "")
+    sm, _ = pose(left_q_deg, right_q_deg, touching, model, "", hands)
     sm.collide()
     return touched(skin_contacts(sm)) if sm.data.ncon else set()
 
 
 def touch_matrix(
-    q_deg: np.ndarray, *, model: str = DEFAULT_MODEL, touching: str | None = "auto"
+    q_deg: np.ndarray,
+    *,
+    model: str = DEFAULT_MODEL,
+    touching: str | None = "auto",
+    hands: str = DEFAULT_HANDS,
 ) -> np.ndarray:
     """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors
-    (column r - 1 for region r); ``touching``: the hand postures, as in :func:`touch_regions` (per row
-    for ``"auto"``)."""
+    (column r - 1 for region r); ``touching``: the hand postures, ``hands``: their geometry, as in
+    :func:`touch_regions` (per row for ``"auto"``)."""
     q = np.asarray(q_deg, dtype=float)
     if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
         raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
     check_touching(touching)
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
-        for r in touch_regions(row[:7], row[7:], model=model, touching=touching):
+        for r in touch_regions(row[:7], row[7:], model=model, touching=touching, hands=hands):
             out[i, r - 1] = 1
     return out

@@ -147,18 +147,19 @@ class Plan:
         return q
 
 
-def hand_postures(toucher: str) -> dict[str, np.ndarray]:
+def hand_postures(toucher: str, hands: str = hand.DEFAULT_HANDS) -> dict[str, np.ndarray]:
     """The 9 hand joints (deg) of each arm during a trajectory whose touching arm is ``toucher``:
-    the touching hand points (:data:`.hand.POINTING_HAND_DEG`), the target hand is open
+    the touching hand takes :func:`.hand.touching_hand_deg` (it points, with the URDF hands; open, as
+    in the iCub_SIM recording, with iCub_SIM's hands), the target hand is open
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's posture)."""
     if toucher not in ("left", "right"):
         raise SimError(f"touching arm must be 'left' or 'right', got {toucher!r}")
-    return {toucher: hand.POINTING_HAND_DEG.copy(), other_arm(toucher): hand.DEFAULT_HAND_DEG.copy()}
+    return {toucher: hand.touching_hand_deg(hands), other_arm(toucher): hand.DEFAULT_HAND_DEG.copy()}
 
 
 def set_hands(sm: SimModel, toucher: str) -> dict[str, np.ndarray]:
     """Pose both hands of ``sm`` as :func:`hand_postures` says; returns those postures (deg)."""
-    hands = hand_postures(toucher)
+    hands = hand_postures(toucher, sm.hands)
     sm.set_hands(toucher)
     return hands
 
@@ -188,7 +189,7 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exac
         return target in touched
     if not strict:
         return bool(touched)
-    return bool(touched & ({target} | skin.neighbours(target, model=sm.name)))
+    return bool(touched & ({target} | skin.neighbours(target, model=sm.name, hands=sm.hands)))
 
 
 def _path_free(
@@ -346,7 +347,7 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
         raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
     toucher = other_arm(reg.arm)
     hands = set_hands(sm, toucher)
-    near = sorted(skin.neighbours(target, model=sm.name))
+    near = sorted(skin.neighbours(target, model=sm.name, hands=sm.hands))
     passes = [("target", r) for r in [target, *near]] + [("oblique", r) for r in [target, *near]]
     passes.append(("any", target))
     for mode, aim in passes:
@@ -360,7 +361,7 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
             plan.mode = mode
             plan.hand_deg = hands
             return plan
-    site = skin.region_sites(sm.name)[target]
+    site = skin.region_sites(sm.name, sm.hands)[target]
     home = body.HOME_DEG[:7].copy()
     q = _present(sm, reg.arm, toucher, site, home, rng)
     if q is None:
@@ -385,7 +386,7 @@ def _search(
     (``strict``) or any region of the target arm (neither; see :func:`_final_ok`)."""
     tarm = body.region(target).arm
     toucher = other_arm(tarm)
-    site = skin.region_sites(sm.name)[aim]
+    site = skin.region_sites(sm.name, sm.hands)[aim]
     home = body.HOME_DEG[:7].copy()
     tip_p, tip_u = ik.fingertip_local(sm, toucher)
     hand_link = f"{ARM_PREFIX[toucher]}_hand"

@@ -205,3 +205,190 @@ def phalanges(arm: str, hand_deg: np.ndarray) -> list[Phalanx]:
         for i, (p0, p1) in enumerate(segs):
             result.append(Phalanx(finger, i, p0, p1, i == len(segs) - 1))
     return result
+
+
+# --------------------------------------------------------------------------------------------------
+# iCub_SIM's own hands
+#
+# iCub_SIM (robotology/icub-main, src/simulators/iCubSimulation/odesdl/iCub.cpp) built each hand, with
+# the hand "on", as ODE bodies: the palm a box, each finger four cylinders (the thumb three), all of
+# radius 0.0065 m, in the arm's straight-down rest posture; the fingers move about hinges whose anchors
+# the source gives as offsets (m) from the palm centre. Below, those facts are written in the hand DH
+# frame (x toward the fingers, y toward the little finger, z out of the palm of the right hand; the left
+# hand is its mirror image in z). iCub_SIM's world axes map onto it as: down (-y_ODE) -> +x, the arm's
+# forward axis (+z_ODE, toward the thumb) -> -y, the lateral axis (x_ODE) -> the palm normal.
+#
+# Where the palm is: iCub_SIM centres the palm box on the end-effector's lateral position and halfway
+# between the wrist and the end-effector along the arm (setPosition: the palm body at
+# ``jP[7]`` laterally, ``jP[6] - |jP[7] - jP[6]| / 2`` vertically), so its centre is at
+# x = -ICUB_SIM_WRIST_TO_EE / 2, y = z = 0 in the DH frame. The thumb's bodies sit 0.045 m below the
+# wrist (x = 0.045 - ICUB_SIM_WRIST_TO_EE).
+
+#: The two hand geometries the simulator offers: the icub-models URDF hand (palm tiles, phalanx
+#: capsules, iCub's finger kinematics) and iCub_SIM's boxes and cylinders.
+HANDS = ("urdf", "icub_sim")
+DEFAULT_HANDS = "urdf"
+
+#: Wrist to end-effector distance along the arm (m): the ``a`` of iCub's last arm DH link (iKin).
+ICUB_SIM_WRIST_TO_EE = 0.0625
+#: Palm box full size (m) along the DH x (the arm), y (across the palm) and z (thickness):
+#: iCub.cpp initLeftHandOn/initRightHandOn, ``dCreateBox(iCub, 0.022, 0.069, 0.065)`` (ODE x, y, z).
+ICUB_SIM_PALM_SIZE = (0.069, 0.065, 0.022)
+#: Radius of every finger cylinder (m): ``dCreateCylinder(iCub, 0.0065, length)`` in initLeftHandOn.
+ICUB_SIM_FINGER_RADIUS = 0.0065
+#: Hinge stops of every finger joint (deg): ``dParamLoStop``/``dParamHiStop`` = -/+2.7925 rad.
+ICUB_SIM_JOINT_STOP_DEG = float(np.rad2deg(2.7925))
+
+# Finger segment end points along x, as offsets (m) from the palm centre toward the fingers, from the
+# body centres of setPosition (palm centre - 0.04, -0.059/-0.060, -0.083/-0.086, -0.104/-0.108) and the
+# cylinder lengths of initLeftHandOn (index 0.012, 0.026, 0.022, 0.020; middle 0.012, 0.028, 0.024,
+# 0.020; ring as the index; little 0.012, 0.022, 0.019, 0.020, offset 0.002, 0.0055 and 0.007 toward
+# the wrist within the ring-and-little bodies).
+_ICUB_SIM_ENDS = {
+    "index": (0.034, 0.046, 0.072, 0.094, 0.114),
+    "middle": (0.034, 0.046, 0.074, 0.098, 0.118),
+    "ring": (0.034, 0.046, 0.072, 0.094, 0.114),
+    "little": (0.034, 0.046, 0.068, 0.087, 0.107),
+}
+# Finger lines across the palm (DH y, m): setPosition's forward offsets from the end-effector, index
+# +0.025, middle +0.01, and the ring-and-little bodies at -0.016125 holding the ring at +0.008125 and
+# the little finger at -0.008125 from their centre (ODE z; DH y is its negative).
+_ICUB_SIM_Y = {"index": -0.025, "middle": -0.010, "ring": 0.008, "little": 0.02425}
+#: Abduction hinges (about the palm normal) at this x offset from the palm centre (m): initLeftHandJoints,
+#: ``... - 0.034``; the ring and little fingers share one hinge on their common body's line.
+_ICUB_SIM_ABDUCTION_X = 0.034
+_ICUB_SIM_PAIR_Y = 0.016125
+# Flexion hinges (m from the palm centre, about the axis across the palm): initLeftHandJoints, joints
+# 10-12 at 0.046, 14-16 at 0.072 / 0.074 / 0.070, 18-20 at 0.094 / 0.098 / 0.0905 (ring and little
+# share the ring-and-little bodies' hinges).
+_ICUB_SIM_FLEX_X = {
+    "index": (0.046, 0.072, 0.094),
+    "middle": (0.046, 0.074, 0.098),
+    "ring": (0.046, 0.070, 0.0905),
+    "little": (0.046, 0.070, 0.0905),
+}
+# Thumb: three cylinders of 0.026, 0.022, 0.016 m centred 0.045, 0.069, 0.088 m toward the thumb side
+# (setPosition), so ends at these DH y (m); hinges at -0.032 (universal, joint 22), -0.058 (joint 23)
+# and -0.080 (joint 24).
+_ICUB_SIM_THUMB_Y = (-0.032, -0.058, -0.080, -0.096)
+_ICUB_SIM_THUMB_BELOW_WRIST = 0.045
+# The thumb's universal joint (22): first axis (0, 1, -0.5) on the left hand and (0, 1.5, -0.5) on the
+# right (ODE), i.e. (-1, 0.5, 0) and (-1.5, 0.5, 0) in the DH frame; second axis the palm normal.
+_ICUB_SIM_THUMB_AXIS1 = {"left": (-1.0, 0.5, 0.0), "right": (-1.5, 0.5, 0.0)}
+
+
+def check_hands(hands: str) -> str:
+    """``hands`` if it is one of :data:`HANDS`, else :class:`SimError`."""
+    if hands not in HANDS:
+        raise SimError(f"hands must be one of {HANDS}, got {hands!r}")
+    return hands
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def _about(axis: np.ndarray, angle: float, point: np.ndarray) -> np.ndarray:
+    """4x4 rotation of ``angle`` (rad) about the line through ``point`` (m) along ``axis``."""
+    t = np.eye(4)
+    r = _rot(axis, angle)
+    t[:3, :3] = r
+    t[:3, 3] = np.asarray(point, float) - r @ np.asarray(point, float)
+    return t
+
+
+def icub_sim_joint_angles(hand_deg: np.ndarray) -> dict[str, tuple[float, ...]]:
+    """iCub_SIM's hinge angles (rad) for the 9 hand motors ``hand_deg`` (deg, arm state values 7..15).
+
+    iCubLogicalJoints.cpp: motor 7 (adduction) drives the index's abduction hinge and, mirrored, the
+    ring-and-little one (the middle finger has none); 11, 13 the index and middle proximal flexion;
+    12, 14 both distal hinges of the index and middle, each by the full motor angle (OdeLogicalJoint
+    passes a nested joint the same target); 15 all three ring-and-little flexion hinges; 8, 9 the
+    thumb's universal joint (opposition, proximal); 10 both distal thumb hinges. Each angle is held
+    within the hinge stops (:data:`ICUB_SIM_JOINT_STOP_DEG`). Returns per finger
+    ``(abduction, flex1, flex2, flex3)``; the thumb ``(opposition, proximal, distal1, distal2)``.
+    """
+    q = np.asarray(hand_deg, dtype=float)
+    if q.shape != (9,) or not np.all(np.isfinite(q)):
+        raise SimError(f"hand_deg: expected 9 finite hand joint angles in deg, got shape {q.shape}")
+    q = np.deg2rad(np.clip(q, -ICUB_SIM_JOINT_STOP_DEG, ICUB_SIM_JOINT_STOP_DEG))
+    return {
+        "index": (q[0], q[4], q[5], q[5]),
+        "middle": (0.0, q[6], q[7], q[7]),
+        "ring": (q[0], q[8], q[8], q[8]),
+        "little": (q[0], q[8], q[8], q[8]),
+        "thumb": (q[1], q[2], q[3], q[3]),
+    }
+
+
+def icub_sim_palm_centre(wrist_to_ee: float = ICUB_SIM_WRIST_TO_EE) -> np.ndarray:
+    """Centre of iCub_SIM's palm box in the hand DH frame (m): halfway from the wrist to the
+    end-effector (``wrist_to_ee``, m, along -x from the DH origin)."""
+    return np.array([-wrist_to_ee / 2, 0.0, 0.0])
+
+
+def icub_sim_segments(
+    arm: str, hand_deg: np.ndarray, wrist_to_ee: float = ICUB_SIM_WRIST_TO_EE
+) -> list[Phalanx]:
+    """iCub_SIM's finger and thumb cylinders for ``hand_deg`` (deg), hand DH frame (m), in
+    :data:`FINGER_ORDER` order, base first; each a :class:`Phalanx` from ``p0`` to ``p1`` (the
+    cylinder's axis, radius :data:`ICUB_SIM_FINGER_RADIUS`); ``tip``: the distal one.
+
+    Kinematics (see :func:`icub_sim_joint_angles` for the angles): a finger's body k moves by the
+    product of its hinges' rotations, proximal first, each about its rest-pose axis through its
+    rest-pose anchor, so that a child's hinge turns with its parent. Abduction (about z) spreads the
+    index toward the thumb (-y) and the ring and little fingers away from it; flexion (about -y) and
+    the thumb's distal hinges (about -x) curl toward the palm (+z); the thumb's opposition turns it
+    about the universal joint's first axis toward the palm and its proximal joint about the palm
+    normal toward the fingers (+x). The left hand is the right hand's geometry mirrored in z.
+    """
+    if arm not in ("left", "right"):
+        raise SimError(f"arm must be 'left' or 'right', got {arm!r}")
+    angles = icub_sim_joint_angles(hand_deg)
+    xc = float(icub_sim_palm_centre(wrist_to_ee)[0])
+    z_axis, flex_axis, thumb_distal_axis = (
+        np.array([0.0, 0, 1]),
+        np.array([0.0, -1, 0]),
+        np.array([-1.0, 0, 0]),
+    )
+    out: list[Phalanx] = []
+    for finger in FINGER_ORDER:
+        if finger == "thumb":
+            x = _ICUB_SIM_THUMB_BELOW_WRIST - wrist_to_ee
+            ys = _ICUB_SIM_THUMB_Y
+            rest = [np.array([x, y, 0.0]) for y in ys]
+            opp, prox, d1, d2 = angles["thumb"]
+            t1 = _about(np.array(_ICUB_SIM_THUMB_AXIS1[arm]), opp, rest[0]) @ _about(z_axis, prox, rest[0])
+            t2 = t1 @ _about(thumb_distal_axis, d1, rest[1])
+            t3 = t2 @ _about(thumb_distal_axis, d2, rest[2])
+            transforms = [t1, t2, t3]
+        else:
+            y = _ICUB_SIM_Y[finger]
+            rest = [np.array([xc + e, y, 0.0]) for e in _ICUB_SIM_ENDS[finger]]
+            abd, f1, f2, f3 = angles[finger]
+            pivot_y = y if finger in ("index", "middle") else _ICUB_SIM_PAIR_Y
+            spread = -abd if finger == "index" else abd  # the index toward the thumb, the others away
+            t0 = _about(z_axis, spread, np.array([xc + _ICUB_SIM_ABDUCTION_X, pivot_y, 0.0]))
+            transforms = [t0]
+            for fx, ang in zip(_ICUB_SIM_FLEX_X[finger], (f1, f2, f3), strict=True):
+                transforms.append(transforms[-1] @ _about(flex_axis, ang, np.array([xc + fx, y, 0.0])))
+        n = len(rest) - 1
+        for i in range(n):
+            t = transforms[i]
+            p0 = t[:3, :3] @ rest[i] + t[:3, 3]
+            p1 = t[:3, :3] @ rest[i + 1] + t[:3, 3]
+            if arm == "left":
+                p0, p1 = p0 * [1, 1, -1], p1 * [1, 1, -1]
+            out.append(Phalanx(finger, i, p0, p1, i == n - 1))
+    return out
+
+
+def touching_hand_deg(hands: str = DEFAULT_HANDS) -> np.ndarray:
+    """The 9 hand joints (deg) of the touching hand with the ``hands`` geometry: the pointing posture
+    (:data:`POINTING_HAND_DEG`) with the URDF hands; with iCub_SIM's hands the open posture
+    (:data:`DEFAULT_HAND_DEG`), which both hands of the iCub_SIM double-touch recording hold
+    throughout (its touches are made with the open hand's fingertips)."""
+    return (POINTING_HAND_DEG if check_hands(hands) == "urdf" else DEFAULT_HAND_DEG).copy()

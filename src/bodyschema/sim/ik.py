@@ -20,8 +20,7 @@ import mujoco
 import numpy as np
 
 from bodyschema import body
-from bodyschema.sim import hand as handgeo
-from bodyschema.sim.model import SimModel
+from bodyschema.sim.model import SimModel, tip_cap
 
 #: Weight of the direction error against the position error (m).
 ORIENT_WEIGHT = 0.03
@@ -70,7 +69,7 @@ def fingertip(sm: SimModel, arm: str, finger: str = "index") -> tuple[np.ndarray
     d = sm.data
     axis = d.geom_xmat[gid].reshape(3, 3)[:, 2]
     half = sm.model.geom_size[gid, 1]
-    return d.geom_xpos[gid] + (half + handgeo.FINGER_RADIUS) * axis, axis.copy()
+    return d.geom_xpos[gid] + (half + tip_cap(sm.hands)) * axis, axis.copy()
 
 
 def solve(
@@ -170,4 +169,4 @@ def fingertip_local(sm: SimModel, arm: str, finger: str = "index") -> tuple[np.n
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, m.geom_quat[gid])
     axis = rot.reshape(3, 3)[:, 2]
-    return m.geom_pos[gid] + (m.geom_size[gid, 1] + handgeo.FINGER_RADIUS) * axis, axis
+    return m.geom_pos[gid] + (m.geom_size[gid, 1] + tip_cap(sm.hands)) * axis, axis

@@ -8,9 +8,11 @@ What is built (:func:`get_model`, cached per process and model name):
   (chest, torso, neck, head; bit 2). Arm geoms collide with the other arm and the trunk, never with their
   own arm; the trunk does not collide with itself; the legs collide with nothing. Links that touch
   each other in every posture (the shoulder assembly against the chest) are excluded pairwise.
-* The hand mesh is visual only. Each hand collides as primitives in its DH frame (see :mod:`.hand`):
-  five palm tiles (the palm regions), a back-of-hand box, and one capsule per phalanx, driven by the 9
-  hand joints. The forearm collides as its mesh (MuJoCo uses the convex hull).
+* The hand mesh is visual only. Each hand collides as primitives in its DH frame (see :mod:`.hand`),
+  driven by the 9 hand joints, in one of two geometries (``hands``): ``"urdf"`` (default): five palm
+  tiles (the palm regions), a back-of-hand box, and one capsule per phalanx along iCub's finger
+  kinematics; ``"icub_sim"``: iCub_SIM's own palm box and finger cylinders, moved as iCub_SIM moved
+  them. The forearm collides as its mesh (MuJoCo uses the convex hull).
 * The forearm skin modules: the URDF's ``{l,r}_forearm_skin_N`` frames (fixed links that MuJoCo's URDF
   import fuses, so their poses are read from the URDF XML); each frame's origin is the module centre
   and its z axis the outward normal. Table B.1 names two modules that the model lacks (21 and 26): they
@@ -70,6 +72,10 @@ HAND_BACK_Z = -0.030
 #: Centre (x, y) and half extents (x, y) of the back-of-hand box in the hand DH frame (m).
 HAND_BACK_CENTRE_XY = (-0.0075, -0.001)
 HAND_BACK_HALF_XY = (0.0375, 0.031)
+#: A contact on iCub_SIM's palm box is on its skin cover (the palm face) when its outward normal is within
+#: 60 deg of the palm normal: the cosine. The box's faces are 90 deg apart, so any value in (0, 1) tells
+#: the palm face from the sides.
+ICUB_SIM_PALM_FACE_COS = 0.5
 #: Radius and half thickness (m) of the forearm module markers (visual only; a module is ~3 cm across).
 MODULE_MARKER_SIZE = (0.009, 0.0008)
 
@@ -113,10 +119,29 @@ def _collision_bits(arm: str) -> dict[str, int]:
 
 
 @functools.cache
-def _tip_slot(arm: str, finger: str) -> int:
-    """Position of ``finger``'s distal capsule in ``SimModel.finger_geoms[arm]``."""
-    phs = hand.phalanges(arm, hand.DEFAULT_HAND_DEG)
+def _tip_slot(arm: str, finger: str, hands: str = hand.DEFAULT_HANDS) -> int:
+    """Position of ``finger``'s distal segment in ``SimModel.finger_geoms[arm]``."""
+    phs = segments(arm, hand.DEFAULT_HAND_DEG, hands)
     return next(i for i, ph in enumerate(phs) if ph.finger == finger and ph.tip)
+
+
+def segments(arm: str, hand_deg: np.ndarray, hands: str = hand.DEFAULT_HANDS) -> list[hand.Phalanx]:
+    """The finger segments of ``arm``'s hand for ``hand_deg`` (deg) in the ``hands`` geometry (hand DH
+    frame, m): :func:`.hand.phalanges` (capsules) or :func:`.hand.icub_sim_segments` (cylinders)."""
+    if hands == "icub_sim":
+        return hand.icub_sim_segments(arm, hand_deg)
+    return hand.phalanges(arm, hand_deg)
+
+
+def finger_radius(hands: str) -> float:
+    """Radius (m) of the finger segments of the ``hands`` geometry."""
+    return hand.ICUB_SIM_FINGER_RADIUS if hands == "icub_sim" else hand.FINGER_RADIUS
+
+
+def tip_cap(hands: str) -> float:
+    """How far (m) a fingertip reaches past its segment's end point: a capsule's cap (its radius) for
+    ``"urdf"``, nothing for iCub_SIM's flat-ended cylinders."""
+    return hand.FINGER_RADIUS if hands == "urdf" else 0.0
 
 
 def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
@@ -132,6 +157,78 @@ def _quat(mat: np.ndarray) -> np.ndarray:
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat, dtype=float).ravel())
     return q
+
+
+#: iCub_SIM's arm kinematics, which it lays its arm and hand bodies out by (iCub.cpp loadJointPosition
+#: takes the joint positions from iKin; app/simConfig/conf/Sim_joints.ini lists them: shoulder, elbow
+#: 0.15228 m and wrist 0.1373 m below, end-effector 0.0625 m below the wrist): iKin's ``iCubArm`` v1
+#: (iKinFwd.cpp, iCubArm::allocate), standard DH rows (a m, d m, alpha rad, theta offset rad), three
+#: torso links (held at 0) then the 7 arm joints, after the base rotation ``_IKIN_H0``.
+_IKIN_ARM_DH = {
+    "right": (
+        (0.032, 0.0, np.pi / 2, 0.0),
+        (0.0, -0.0055, np.pi / 2, -np.pi / 2),
+        (-0.0233647, -0.1433, np.pi / 2, np.deg2rad(-105.0)),
+        (0.0, -0.10774, np.pi / 2, -np.pi / 2),
+        (0.0, 0.0, -np.pi / 2, -np.pi / 2),
+        (-0.015, -0.15228, -np.pi / 2, np.deg2rad(-105.0)),
+        (0.015, 0.0, np.pi / 2, 0.0),
+        (0.0, -0.1373, np.pi / 2, -np.pi / 2),
+        (0.0, 0.0, np.pi / 2, np.pi / 2),
+        (0.0625, 0.016, 0.0, np.pi),
+    ),
+    "left": (
+        (0.032, 0.0, np.pi / 2, 0.0),
+        (0.0, -0.0055, np.pi / 2, -np.pi / 2),
+        (0.0233647, -0.1433, -np.pi / 2, np.deg2rad(105.0)),
+        (0.0, 0.10774, -np.pi / 2, np.pi / 2),
+        (0.0, 0.0, np.pi / 2, -np.pi / 2),
+        (0.015, 0.15228, -np.pi / 2, np.deg2rad(75.0)),
+        (-0.015, 0.0, np.pi / 2, 0.0),
+        (0.0, 0.1373, np.pi / 2, -np.pi / 2),
+        (0.0, 0.0, np.pi / 2, np.pi / 2),
+        (0.0625, -0.016, 0.0, 0.0),
+    ),
+}
+_IKIN_H0 = np.array(
+    [[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+_N_TORSO = 3
+
+
+def _dh_fixed(a: float, d: float, alpha: float, offset: float) -> np.ndarray:
+    """The joint-independent part of a standard DH link, Rz(offset) Tz(d) Tx(a) Rx(alpha) (4x4)."""
+    co, so, ca, sa = np.cos(offset), np.sin(offset), np.cos(alpha), np.sin(alpha)
+    return np.array(
+        [
+            [co, -so * ca, so * sa, a * co],
+            [so, co * ca, -co * sa, a * so],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+@functools.cache
+def _ikin_chain(arm: str) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The base (H0 and the torso links at 0 rad) and the 7 arm links' fixed parts of iCub_SIM's arm."""
+    rows = [_dh_fixed(*r) for r in _IKIN_ARM_DH[arm]]
+    base = _IKIN_H0.copy()
+    for t in rows[:_N_TORSO]:
+        base = base @ t
+    return base, tuple(rows[_N_TORSO:])
+
+
+def icub_sim_end_effector(arm: str, q_deg: np.ndarray) -> np.ndarray:
+    """iCub_SIM's end-effector (hand) frame for ``arm``'s 7 joints ``q_deg`` (deg), torso at 0: a 4x4
+    pose in the robot's root frame (m): H0 * prod_i Rz(q_i) * fixed_i (:data:`_IKIN_ARM_DH`)."""
+    base, rows = _ikin_chain(arm)
+    t = base
+    for q, fixed in zip(np.deg2rad(np.asarray(q_deg, float)), rows, strict=True):
+        c, s = np.cos(q), np.sin(q)
+        rz = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        t = t @ rz @ fixed
+    return t
 
 
 @dataclass(frozen=True)
@@ -164,38 +261,59 @@ class SimModel:
     geom_region: np.ndarray  # region number per geom (0: none)
     geom_part: np.ndarray  # SkinPart per geom (0: not skin)
     geom_arm: np.ndarray  # 0 left, 1 right, -1 not an arm
-    finger_geoms: dict[str, list[int]]  # arm -> capsule geom ids (in hand.phalanges order)
+    finger_geoms: dict[str, list[int]]  # arm -> finger segment geom ids (in segments() order)
     hand_geoms: dict[str, list[int]]  # arm -> every collision geom of the hand
     forearm_geom: dict[str, int]
+    hands: str = hand.DEFAULT_HANDS  # the hand geometry, one of hand.HANDS
+    palm_box: dict[str, int] = field(default_factory=dict)  # arm -> iCub_SIM palm box geom ("icub_sim")
     hand_deg: dict[str, np.ndarray] = field(default_factory=dict)
+    # "icub_sim": each hand geom's position in the hand link frame before the shift onto iCub_SIM's
+    # end-effector (see set_arms), and that shift (m, hand link frame)
+    rest_pos: dict[str, np.ndarray] = field(default_factory=dict)
+    shift: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        """``(name, hands)``: what :func:`get_model` builds this model from."""
+        return self.name, self.hands
 
     def set_hand(self, arm: str, hand_deg: np.ndarray) -> None:
-        """Pose the finger capsules of ``arm`` for its 9 hand joints (deg); a no-op when unchanged."""
+        """Pose the finger segments of ``arm`` for its 9 hand joints (deg); a no-op when unchanged."""
         hand_deg = np.asarray(hand_deg, dtype=float)
         old = self.hand_deg.get(arm)
         if old is not None and np.array_equal(old, hand_deg):
             return
         pos0, rot = self.dh_frame[arm]
         m = self.model
-        for gid, ph in zip(self.finger_geoms[arm], hand.phalanges(arm, hand_deg), strict=True):
+        r = finger_radius(self.hands)
+        cap = r if self.hands == "urdf" else 0.0  # capsules reach one radius past their ends
+        for gid, ph in zip(self.finger_geoms[arm], segments(arm, hand_deg, self.hands), strict=True):
             centre, quat, half = _capsule_pose(pos0, rot, ph)
-            m.geom_sameframe[gid] = 0  # the capsule is offset from the hand frame
+            m.geom_sameframe[gid] = 0  # the segment is offset from the hand frame
             m.geom_pos[gid] = centre
             m.geom_quat[gid] = quat
             m.geom_size[gid, 1] = half
-            m.geom_rbound[gid] = half + hand.FINGER_RADIUS
-            m.geom_aabb[gid, 3:] = (hand.FINGER_RADIUS, hand.FINGER_RADIUS, half + hand.FINGER_RADIUS)
+            m.geom_rbound[gid] = half + r if cap else float(np.hypot(half, r))
+            m.geom_aabb[gid, 3:] = (r, r, half + cap)
         self.hand_deg[arm] = hand_deg.copy()
+        if self.hands == "icub_sim":  # the palm box keeps its place; the segments were just posed
+            ids = self.hand_geoms[arm]
+            rest = m.geom_pos[ids].copy()
+            fixed = ~np.isin(ids, self.finger_geoms[arm])
+            rest[fixed] -= self.shift.get(arm, 0.0)
+            self.rest_pos[arm] = rest
+            m.geom_pos[ids] = rest + self.shift.get(arm, 0.0)
 
     def set_hands(self, touching: str | None) -> None:
-        """The ``touching`` arm's hand points (:data:`.hand.POINTING_HAND_DEG`), any other hand is open
-        (:data:`.hand.DEFAULT_HAND_DEG`); ``touching`` None: both open."""
+        """The ``touching`` arm's hand takes :func:`.hand.touching_hand_deg` (it points, with the URDF
+        hands), any other hand is open (:data:`.hand.DEFAULT_HAND_DEG`); ``touching`` None: both open."""
         for arm in ARMS:
-            self.set_hand(arm, hand.POINTING_HAND_DEG if arm == touching else hand.DEFAULT_HAND_DEG)
+            pose = hand.touching_hand_deg(self.hands) if arm == touching else hand.DEFAULT_HAND_DEG
+            self.set_hand(arm, pose)
 
     def tip_geom(self, arm: str, finger: str = "index") -> int:
-        """Geom id of the distal (fingertip) capsule of ``finger`` of ``arm``'s hand."""
-        return self.finger_geoms[arm][_tip_slot(arm, finger)]
+        """Geom id of the distal (fingertip) segment of ``finger`` of ``arm``'s hand."""
+        return self.finger_geoms[arm][_tip_slot(arm, finger, self.hands)]
 
     def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
         """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
@@ -203,6 +321,25 @@ class SimModel:
         d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
         d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
         mujoco.mj_kinematics(self.model, d)
+        if self.hands == "icub_sim":
+            self._follow_icub_sim(left_deg, right_deg)
+
+    def _follow_icub_sim(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
+        """Move each iCub_SIM hand onto iCub_SIM's end-effector (:func:`icub_sim_end_effector`; the
+        world frame is the robot's root frame) for the posture just set: the hand's geoms shift by the
+        translation, in the hand link frame, from the URDF's DH frame to it (the two frames' axes agree
+        in every posture, so a translation is all it takes), and their world positions follow."""
+        m, d = self.model, self.data
+        for arm, q in (("left", left_deg), ("right", right_deg)):
+            b = self.body_id[f"{ARM_PREFIX[arm]}_hand"]
+            xpos, xmat = d.xpos[b], d.xmat[b].reshape(3, 3)
+            pos0, _ = self.dh_frame[arm]
+            target = icub_sim_end_effector(arm, q)[:3, 3]
+            shift = xmat.T @ (target - xpos) - pos0
+            ids = self.hand_geoms[arm]
+            m.geom_pos[ids] = self.rest_pos[arm] + shift
+            d.geom_xpos[ids] = xpos + m.geom_pos[ids] @ xmat.T
+            self.shift[arm] = shift
 
     def collide(self) -> None:
         """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
@@ -299,7 +436,8 @@ def _modules(root: ET.Element, arm: str) -> dict[int, Module]:
     return mods
 
 
-def _build(name: str) -> SimModel:
+def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
+    hand.check_hands(hands)
     root, urdf = _urdf_root(name)
     hand_dh: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     modules: dict[str, dict[int, Module]] = {}
@@ -347,52 +485,7 @@ def _build(name: str) -> SimModel:
     for arm, p in ARM_PREFIX.items():
         hb = bodies[f"{p}_hand"]
         pos0, rot = hand_dh[arm]
-        zsign = palm_sign(arm)
-        first = REGION_OFFSET[arm] + 1
-        bits = _collision_bits(arm)
-        part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
-        for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
-            c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
-            gname = f"{p}_palm_{i + 1}"
-            hb.add_geom(
-                name=gname,
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2],
-                pos=pos0 + rot @ c,
-                quat=_quat(rot),
-                rgba=[0.2, 0.5, 0.9, 1.0],
-                group=2,
-                **bits,
-            )
-            names.append((gname, arm, first + N_FINGERTIPS + i, int(part)))
-        zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
-        c = np.array([*HAND_BACK_CENTRE_XY, zsign * (zb0 + zb1) / 2])
-        hb.add_geom(
-            name=f"{p}_hand_back",
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[*HAND_BACK_HALF_XY, (zb1 - zb0) / 2],
-            pos=pos0 + rot @ c,
-            quat=_quat(rot),
-            rgba=[0.6, 0.6, 0.6, 1.0],
-            group=2,
-            **bits,
-        )
-        names.append((f"{p}_hand_back", arm, 0, int(part)))
-        for ph in hand.phalanges(arm, hand.DEFAULT_HAND_DEG):
-            gname = f"{p}_{ph.finger}_{ph.index}"
-            centre, quat, half = _capsule_pose(pos0, rot, ph)
-            hb.add_geom(
-                name=gname,
-                type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                size=[hand.FINGER_RADIUS, half, 0.0],
-                pos=centre,
-                quat=quat,
-                rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
-                group=2,
-                **bits,
-            )
-            region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
-            names.append((gname, arm, region, int(part)))
+        (_add_icub_sim_hand if hands == "icub_sim" else _add_urdf_hand)(hb, arm, pos0, rot, names)
         fb = bodies[f"{p}_forearm"]
         for mod in modules[arm].values():  # visual markers of the modules
             fb.add_geom(
@@ -428,11 +521,14 @@ def _build(name: str) -> SimModel:
     geom_arm = np.full(m.ngeom, -1, dtype=np.int64)
     finger_geoms: dict[str, list[int]] = {"left": [], "right": []}
     hand_geoms: dict[str, list[int]] = {"left": [], "right": []}
+    palm_box: dict[str, int] = {}
     for gname, arm, region, part in names:
         gid = m.geom(gname).id
         geom_region[gid], geom_part[gid], geom_arm[gid] = region, part, ARMS.index(arm)
         hand_geoms[arm].append(gid)
-        if "_palm_" not in gname and not gname.endswith("_hand_back"):
+        if gname.endswith("_simpalm"):
+            palm_box[arm] = gid
+        elif "_palm_" not in gname and not gname.endswith("_hand_back"):
             finger_geoms[arm].append(gid)
     forearm_geom: dict[str, int] = {}
     for arm, p in ARM_PREFIX.items():
@@ -446,11 +542,104 @@ def _build(name: str) -> SimModel:
                 geom_part[gid] = body.SkinPart.LEFT_FOREARM if arm == "left" else body.SkinPart.RIGHT_FOREARM
     sm = SimModel(
         name, m, d, arm_qadr, arm_dofadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
-        finger_geoms, hand_geoms, forearm_geom,
+        finger_geoms, hand_geoms, forearm_geom, hands, palm_box,
     )  # fmt: skip
     sm.set_hands(None)
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
     return sm
+
+
+def _add_urdf_hand(
+    hb: mujoco.MjsBody, arm: str, pos0: np.ndarray, rot: np.ndarray, names: list[tuple[str, str, int, int]]
+) -> None:
+    """The URDF hand's collision primitives on the hand body ``hb``: palm tiles, back box, phalanx
+    capsules (DH frame ``pos0``, ``rot`` in the hand link frame); appends (geom, arm, region, part)."""
+    p = ARM_PREFIX[arm]
+    zsign = palm_sign(arm)
+    first = REGION_OFFSET[arm] + 1
+    bits = _collision_bits(arm)
+    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+    for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
+        c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
+        gname = f"{p}_palm_{i + 1}"
+        hb.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2],
+            pos=pos0 + rot @ c,
+            quat=_quat(rot),
+            rgba=[0.2, 0.5, 0.9, 1.0],
+            group=2,
+            **bits,
+        )
+        names.append((gname, arm, first + N_FINGERTIPS + i, int(part)))
+    zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
+    c = np.array([*HAND_BACK_CENTRE_XY, zsign * (zb0 + zb1) / 2])
+    hb.add_geom(
+        name=f"{p}_hand_back",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[*HAND_BACK_HALF_XY, (zb1 - zb0) / 2],
+        pos=pos0 + rot @ c,
+        quat=_quat(rot),
+        rgba=[0.6, 0.6, 0.6, 1.0],
+        group=2,
+        **bits,
+    )
+    names.append((f"{p}_hand_back", arm, 0, int(part)))
+    for ph in hand.phalanges(arm, hand.DEFAULT_HAND_DEG):
+        gname = f"{p}_{ph.finger}_{ph.index}"
+        centre, quat, half = _capsule_pose(pos0, rot, ph)
+        hb.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=[hand.FINGER_RADIUS, half, 0.0],
+            pos=centre,
+            quat=quat,
+            rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
+            group=2,
+            **bits,
+        )
+        region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
+        names.append((gname, arm, region, int(part)))
+
+
+def _add_icub_sim_hand(
+    hb: mujoco.MjsBody, arm: str, pos0: np.ndarray, rot: np.ndarray, names: list[tuple[str, str, int, int]]
+) -> None:
+    """iCub_SIM's hand on the hand body ``hb``: the palm box (:data:`.hand.ICUB_SIM_PALM_SIZE`, centred
+    at :func:`.hand.icub_sim_palm_centre`; its regions follow from where a contact falls, see
+    :mod:`.skin`) and the finger cylinders (:func:`.hand.icub_sim_segments`); appends
+    (geom, arm, region, part), region 0 for the palm box and the segments that are not fingertips."""
+    p = ARM_PREFIX[arm]
+    first = REGION_OFFSET[arm] + 1
+    bits = _collision_bits(arm)
+    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+    hb.add_geom(
+        name=f"{p}_simpalm",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[s / 2 for s in hand.ICUB_SIM_PALM_SIZE],
+        pos=pos0 + rot @ hand.icub_sim_palm_centre(),
+        quat=_quat(rot),
+        rgba=[0.2, 0.5, 0.9, 1.0],
+        group=2,
+        **bits,
+    )
+    names.append((f"{p}_simpalm", arm, 0, int(part)))
+    for ph in hand.icub_sim_segments(arm, hand.DEFAULT_HAND_DEG):
+        gname = f"{p}_{ph.finger}_{ph.index}"
+        centre, quat, half = _capsule_pose(pos0, rot, ph)
+        hb.add_geom(
+            name=gname,
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[hand.ICUB_SIM_FINGER_RADIUS, half, 0.0],
+            pos=centre,
+            quat=quat,
+            rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
+            group=2,
+            **bits,
+        )
+        region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
+        names.append((gname, arm, region, int(part)))
 
 
 def _frame_from_z(z: np.ndarray) -> np.ndarray:
@@ -461,6 +650,7 @@ def _frame_from_z(z: np.ndarray) -> np.ndarray:
 
 
 @functools.cache
-def get_model(name: str = DEFAULT_MODEL) -> SimModel:
-    """The simulator's compiled model of ``name`` (an icub-models robot), built once per process."""
-    return _build(name)
+def get_model(name: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS) -> SimModel:
+    """The simulator's compiled model of ``name`` (an icub-models robot) with the ``hands`` geometry
+    (:data:`.hand.HANDS`), built once per process and pair."""
+    return _build(name, hand.check_hands(hands))

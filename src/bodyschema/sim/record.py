@@ -72,10 +72,13 @@ def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -
     return t[t < duration]
 
 
-def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODEL) -> TrajectoryRecord:
-    """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target``."""
+def run_trajectory(
+    index: int, seed: int, target: int, model: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS
+) -> TrajectoryRecord:
+    """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target`` (with the
+    ``hands`` geometry, :data:`.hand.HANDS`)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-    sm = get_model(model)
+    sm = get_model(model, hands)
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ARMS:
@@ -101,8 +104,8 @@ def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODE
     )  # fmt: skip
 
 
-def _worker(args: tuple[int, int, int, str]) -> TrajectoryRecord:
-    """:func:`run_trajectory` on one ``(index, seed, target, model)`` job (picklable for the pool)."""
+def _worker(args: tuple[int, int, int, str, str]) -> TrajectoryRecord:
+    """:func:`run_trajectory` on one ``(index, seed, target, model, hands)`` job (picklable for the pool)."""
     return run_trajectory(*args)
 
 
@@ -185,6 +188,7 @@ def simulate(
     model: str = DEFAULT_MODEL,
     progress: bool = True,
     float_style: str = "yarp3",
+    hands: str = hand.DEFAULT_HANDS,
 ) -> dict:
     """Simulate ``trajectories`` double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -195,15 +199,18 @@ def simulate(
     (:attr:`.behaviour.Plan.mode`); ``hand_deg``: the 9 hand joints (deg) of the touching hand
     (``"touching"``) and of the target hand (``"target"``). ``seed``: a non-negative integer. The
     output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
+    ``hands``: the hands' collision geometry (:data:`.hand.HANDS`): ``"urdf"`` (default, the real
+    robot's) or ``"icub_sim"`` (iCub_SIM's boxes and cylinders, placed by iCub_SIM's arm kinematics);
+    the manifest records it as ``"hands"``.
     """
     for name, value, least in (("trajectories", trajectories, 1), ("workers", workers, 1), ("seed", seed, 0)):
         if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < least:
             raise SimError(f"{name}: expected an integer >= {least}, got {value!r}")
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
-    get_model(model)  # fail early on a bad model name
+    get_model(model, hand.check_hands(hands))  # fail early on a bad model name or hands
     targets = behaviour.schedule(trajectories, seed)
-    jobs = [(i, seed, targets[i], model) for i in range(trajectories)]
+    jobs = [(i, seed, targets[i], model, hands) for i in range(trajectories)]
     from tqdm import tqdm
 
     # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
@@ -226,10 +233,11 @@ def simulate(
     manifest = {
         "seed": seed,
         "model": model,
+        "hands": hands,
         "epoch": EPOCH,
         "duration": entries[-1]["end"] - EPOCH,
         "hand_deg": {
-            "touching": hand.POINTING_HAND_DEG.tolist(),
+            "touching": hand.touching_hand_deg(hands).tolist(),
             "target": hand.DEFAULT_HAND_DEG.tolist(),
         },
         "float_style": float_style,

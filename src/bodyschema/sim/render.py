@@ -20,6 +20,7 @@ import numpy as np
 
 from bodyschema._io import atomic_path
 from bodyschema.sim.errors import SimError
+from bodyschema.sim.hand import DEFAULT_HANDS, check_hands
 from bodyschema.sim.model import ARM_PREFIX, ARMS, DEFAULT_MODEL, SimModel, arm_angles, get_model, other_arm
 
 #: Candidate views (deg): azimuth 0 looks along the robot's +x, i.e. from its front; negative
@@ -56,14 +57,19 @@ def check_touching(touching: str | None) -> None:
 
 
 def pose(
-    left_q_deg: np.ndarray, right_q_deg: np.ndarray, touching: str | None, model: str, what: str
+    left_q_deg: np.ndarray,
+    right_q_deg: np.ndarray,
+    touching: str | None,
+    model: str,
+    what: str,
+    hands: str = DEFAULT_HANDS,
 ) -> tuple[SimModel, str | None]:
     """Check and set a posture (7 arm joints per arm, deg) and its hands (``touching`` as in
-    :func:`render`; ``"auto"`` resolved by :func:`touching_arm`) on ``model``'s compiled model; returns
-    the model and the touching arm. Errors name ``what`` (the caller)."""
+    :func:`render`; ``"auto"`` resolved by :func:`touching_arm`) on ``model``'s compiled model with the
+    ``hands`` geometry; returns the model and the touching arm. Errors name ``what`` (the caller)."""
     check_touching(touching)
     ql, qr = arm_angles(left_q_deg, f"{what}left_q_deg"), arm_angles(right_q_deg, f"{what}right_q_deg")
-    sm = get_model(model)
+    sm = get_model(model, check_hands(hands))
     if touching == "auto":
         touching = touching_arm(sm, ql, qr)
     sm.set_hands(touching)
@@ -155,12 +161,15 @@ def render(
     meshes: float = 1.0,
     touching: str | None = "auto",
     hand_meshes: bool = False,
+    hands: str = DEFAULT_HANDS,
 ) -> Path:
     """Render the posture (7 arm joints per arm, deg) to the PNG ``path``; returns the path.
 
-    ``touching``: the arm whose hand points (:data:`.hand.POINTING_HAND_DEG`, as in the simulated
-    trajectories), the other hand open; ``"auto"``: the arm that :func:`touching_arm` picks; None:
-    both hands open (:data:`.hand.DEFAULT_HAND_DEG`).
+    ``hands``: the hands' collision geometry (:data:`.hand.HANDS`; ``"icub_sim"`` draws iCub_SIM's palm
+    box in blue, its finger cylinders grey and fingertips red).
+    ``touching``: the arm whose hand takes the touching posture (:func:`.hand.touching_hand_deg`, as in
+    the simulated trajectories), the other hand open; ``"auto"``: the arm that :func:`touching_arm`
+    picks; None: both hands open (:data:`.hand.DEFAULT_HAND_DEG`).
     ``camera``: ``{"lookat": (x, y, z) m, "distance": m, "azimuth": deg, "elevation": deg}``, any of
     them; the rest from :func:`default_camera` (the contact, or the hands, from the front and above).
     The picture shows the meshes (opacity ``meshes``, 0 to 1; the hand's mesh, whose fingers are fused
@@ -170,7 +179,7 @@ def render(
     """
     if width < 1 or height < 1:
         raise SimError(f"render size: expected positive width and height in pixels, got {width}x{height}")
-    sm, touching = pose(left_q_deg, right_q_deg, touching, model, "render: ")
+    sm, touching = pose(left_q_deg, right_q_deg, touching, model, "render: ", hands)
     d = sm.data
     cfg = default_camera(sm, touching)  # also fills the contacts that the picture shows
     cfg.update(camera or {})

@@ -1,9 +1,16 @@
 """The simulated skin: which region a MuJoCo contact falls on, and the ``skinContact`` it produces.
 
-* Hands: each collision primitive of a hand (see :mod:`.model`) carries its region: the five palm tiles
-  are the palm regions, the distal phalanx capsules the fingertips. A contact elsewhere on the hand
-  (back, proximal phalanges) is reported like iCub_SIM did for hand contacts it could not attribute: a
-  contact of the hand's skin part whose only taxel is :data:`bodyschema.body.FAKE_TAXEL`.
+* Hands, URDF geometry: each collision primitive of a hand (see :mod:`.model`) carries its region: the
+  five palm tiles are the palm regions, the distal phalanx capsules the fingertips. A contact elsewhere
+  on the hand (back, proximal phalanges) is reported like iCub_SIM did for hand contacts it could not
+  attribute: a contact of the hand's skin part whose only taxel is :data:`bodyschema.body.FAKE_TAXEL`.
+* Hands, iCub_SIM geometry, as iCub_SIM's skin emulation mapped them (iCub_Sim.cpp,
+  OdeSdlSimulation::inspectWholeBodyContactsAndSendTouch, mapFingertipIntoTaxelList and
+  mapPositionIntoTaxelList): a distal finger cylinder gives its fingertip's 12 taxels; a contact on the
+  palm face of the palm box (the skin cover's side: outward normal within 60 deg of the palm normal)
+  gives the palm region whose rectangle of :data:`ICUB_SIM_PALM_RECTS` holds the contact point (hand
+  DH frame, first match); any other hand contact, and a palm contact outside every rectangle, gives
+  the fake taxel.
 * Forearms: a contact point on the forearm falls on the nearest skin module (distance between the point
   and the module centres, forearm frame); its region is the Table B.1 region holding that module.
   Modules of no region still report their own 10 taxel ids.
@@ -30,6 +37,7 @@ from bodyschema.sim.model import (
     ARM_PREFIX,
     ARMS,
     DEFAULT_MODEL,
+    ICUB_SIM_PALM_FACE_COS,
     N_FINGERTIPS,
     N_PALM_TILES,
     PALM_FACE_Z,
@@ -38,6 +46,8 @@ from bodyschema.sim.model import (
     SimModel,
     get_model,
     palm_sign,
+    segments,
+    tip_cap,
 )
 
 #: Contact stiffness of the penetration-based force, N/m (2 mm -> 2 N, a firm fingertip press).
@@ -73,6 +83,30 @@ class SkinContact:
 
 _FOREARM_OFFSET = N_FINGERTIPS + N_PALM_TILES  # the first forearm region of an arm, less one
 
+# iCub_SIM's palm taxel rectangles (mapPositionIntoTaxelList, SKIN_LEFT_HAND / SKIN_RIGHT_HAND): x and
+# y bounds (m) in the hand frame, with its margins EXTRA = 0.03 m and MORE_EXTRA = 0.01 m, tested in
+# this order; each gives the taxels of one Table B.1 palm region (palm number 1..5 per arm: the left and
+# right hands' taxel lists differ, the bounds do not).
+_E, _M = 0.03, 0.01
+ICUB_SIM_PALM_RECTS: tuple[tuple[float, float, float, float], ...] = (
+    (-0.014, 0.003 + _M, -0.026 - _E - 1.5 * _M, -0.0055),  # left 121..128, right 120..126, 128
+    (-0.014, 0.003 + _M, -0.0055, 0.01),  # left 96..99, 102, 103, 120, 129, 130; right 99, 102..106, ...
+    (-0.014, 0.003 + _M, 0.01, 0.03 + _E),  # left 100, 101, 104..106, 113, 116, 117; right 96..98, ...
+    (-0.024, -0.014, -_E - 2 * _M, 0.03 + _E),  # 108.. 118, 142, 143 (both)
+    (-0.040 - _E - 2 * _M, -0.024, -_E - 2 * _M, 0.03 + _E),  # 132..138, 140, 141 (both)
+)
+#: Palm number (1..5, Table B.1 order) of each rectangle, per arm.
+ICUB_SIM_RECT_PALM = {"left": (4, 1, 2, 3, 5), "right": (4, 2, 1, 3, 5)}
+
+
+def icub_sim_palm_region(arm: str, x: float, y: float) -> int:
+    """The region (Table B.1 number) that iCub_SIM gave a palm-cover contact at (``x``, ``y``) (m, hand
+    DH frame) on ``arm``'s palm, or 0 where no rectangle of :data:`ICUB_SIM_PALM_RECTS` holds it."""
+    for (x0, x1, y0, y1), palm in zip(ICUB_SIM_PALM_RECTS, ICUB_SIM_RECT_PALM[arm], strict=True):
+        if x0 <= x <= x1 and y0 <= y <= y1:
+            return REGION_OFFSET[arm] + N_FINGERTIPS + palm
+    return 0
+
 
 @functools.cache
 def _module_region(arm: str) -> dict[int, int]:
@@ -93,16 +127,34 @@ def _palm_tile(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, np.ndarra
 
 
 def _fingertip_points(sm: SimModel, arm: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Extreme point of each fingertip capsule and the finger's distal direction, hand link frame,
+    """Extreme point of each fingertip segment and the finger's distal direction, hand link frame,
     for the default hand posture."""
     pos0, rot = sm.dh_frame[arm]
+    pos0 = pos0 + sm.shift.get(arm, 0.0)
     out = {}
-    for ph in handgeo.phalanges(arm, handgeo.DEFAULT_HAND_DEG):
+    for ph in segments(arm, handgeo.DEFAULT_HAND_DEG, sm.hands):
         if ph.tip:
             a, b = pos0 + rot @ ph.p0, pos0 + rot @ ph.p1
             u = (b - a) / np.linalg.norm(b - a)
-            out[ph.finger] = (b + handgeo.FINGER_RADIUS * u, u)
+            out[ph.finger] = (b + tip_cap(sm.hands) * u, u)
     return out
+
+
+def _icub_sim_palm_site(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """iCub_SIM palm rectangle of palm ``tile`` (0..4) clipped to the palm box's face, hand link frame
+    (m): its centre, its four corners and the outward unit normal."""
+    pos0, rot = sm.dh_frame[arm]
+    pos0 = pos0 + sm.shift.get(arm, 0.0)
+    zs = palm_sign(arm)
+    k = ICUB_SIM_RECT_PALM[arm].index(tile + 1)
+    x0, x1, y0, y1 = ICUB_SIM_PALM_RECTS[k]
+    cx = handgeo.icub_sim_palm_centre()[0]
+    hx, hy, hz = (v / 2 for v in handgeo.ICUB_SIM_PALM_SIZE)
+    x0, x1 = max(x0, cx - hx), min(x1, cx + hx)
+    y0, y1 = max(y0, -hy), min(y1, hy)
+    centre = pos0 + rot @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, zs * hz])
+    corners = np.array([pos0 + rot @ np.array([x, y, zs * hz]) for x in (x0, x1) for y in (y0, y1)])
+    return centre, corners, rot[:, 2] * zs
 
 
 @dataclass(frozen=True)
@@ -117,10 +169,11 @@ class RegionSite:
 
 
 @functools.cache
-def region_sites(model: str = DEFAULT_MODEL) -> dict[int, RegionSite]:
-    """The 42 regions' sites on ``model``: forearm centres are module centres projected on the surface
-    (cast with both arms at ``body.HOME_DEG``, whatever the model's current posture, which is kept)."""
-    sm = get_model(model)
+def region_sites(model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS) -> dict[int, RegionSite]:
+    """The 42 regions' sites on ``model`` with the ``hands`` geometry: forearm centres are module centres
+    projected on the surface (cast with both arms at ``body.HOME_DEG``, whatever the model's current
+    posture, which is kept; iCub_SIM hands are placed as at home)."""
+    sm = get_model(model, hands)
     qpos = sm.data.qpos.copy()
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
     sites: dict[int, RegionSite] = {}
@@ -133,7 +186,7 @@ def region_sites(model: str = DEFAULT_MODEL) -> dict[int, RegionSite]:
             pt, u = tips[f]
             sites[first + i] = RegionSite(first + i, hand_link, pt, u, pt[None, :])
         for t in range(N_PALM_TILES):
-            c, corners, n = _palm_tile(sm, arm, t)
+            c, corners, n = (_icub_sim_palm_site if hands == "icub_sim" else _palm_tile)(sm, arm, t)
             r = first + N_FINGERTIPS + t
             sites[r] = RegionSite(r, hand_link, c, n, corners)
         mods = sm.modules[arm]
@@ -146,6 +199,9 @@ def region_sites(model: str = DEFAULT_MODEL) -> dict[int, RegionSite]:
             sites[r] = RegionSite(r, fore_link, c, n, pts)
     sm.data.qpos[:] = qpos
     mujoco.mj_kinematics(sm.model, sm.data)
+    if hands == "icub_sim":  # the hands follow the restored posture again
+        q = np.rad2deg([sm.data.qpos[sm.arm_qadr[a]] for a in ARMS])
+        sm.set_arms(q[0], q[1])
     return sites
 
 
@@ -167,8 +223,10 @@ def _project_to_forearm(sm: SimModel, arm: str, p_link: np.ndarray, n_link: np.n
 
 
 @functools.cache
-def _neighbour_table(model: str = DEFAULT_MODEL) -> dict[int, frozenset[int]]:
-    sites = region_sites(model)
+def _neighbour_table(
+    model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS
+) -> dict[int, frozenset[int]]:
+    sites = region_sites(model, hands)
     table: dict[int, frozenset[int]] = {}
     for r in body.REGIONS:
         near = set()
@@ -182,27 +240,29 @@ def _neighbour_table(model: str = DEFAULT_MODEL) -> dict[int, frozenset[int]]:
     return table
 
 
-def neighbours(region: int, *, model: str = DEFAULT_MODEL) -> frozenset[int]:
+def neighbours(
+    region: int, *, model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS
+) -> frozenset[int]:
     """Regions next to ``region`` (1..42) on the same link: skin points within ``NEIGHBOUR_DISTANCE``.
 
     Skin points: forearm module centres, palm tile corners, the fingertip's extreme point. Forearm
     regions neighbour forearm regions, hand regions (palm and fingertips of one hand) each other.
     """
     r = body.region(region)
-    return _neighbour_table(model)[r.number]
+    return _neighbour_table(model, handgeo.check_hands(hands))[r.number]
 
 
-def skin_contacts(sm: SimModel) -> list[SkinContact]:
-    """Skin contacts of the current collision state (call ``sm.collide()`` first), one per skin region.
-
-    Only penetrating contacts (MuJoCo ``dist < 0``) count; each side of a contact that lies on a hand
-    or forearm contributes to that arm's skin.
-    """
+def _contact_groups(
+    sm: SimModel, within: float = 0.0
+) -> dict[tuple[str, int, int], list[tuple[np.ndarray, np.ndarray, float, str]]]:
+    """The current contacts closer than ``within`` (m; MuJoCo ``dist < within``, so 0 keeps the
+    penetrating ones) grouped by (arm, skin part, key): key > 0 a region, 0 a hand contact outside
+    every region, -1 - m forearm module m. Each item: world point, outward normal, depth (m), link."""
     d = sm.data
     groups: dict[tuple[str, int, int], list[tuple[np.ndarray, np.ndarray, float, str]]] = {}
     for i in range(d.ncon):
         c = d.contact[i]
-        if c.dist >= 0:
+        if c.dist >= within:
             continue
         depth = -float(c.dist)
         n = c.frame[:3].copy()  # from geom1 to geom2
@@ -212,13 +272,38 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
                 continue
             arm = ARMS[int(sm.geom_arm[g])]
             if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
-                key = int(sm.geom_region[g])
                 link = f"{ARM_PREFIX[arm]}_hand"
+                key = int(sm.geom_region[g])
+                if g == sm.palm_box.get(arm):
+                    key = _icub_sim_palm_key(sm, arm, sm.to_link(link, c.pos), sm.vec_to_link(link, outward))
             else:
                 link = f"{ARM_PREFIX[arm]}_forearm"
                 key = -1 - _nearest_module(sm, arm, sm.to_link(link, c.pos))
             groups.setdefault((arm, part, key), []).append((c.pos.copy(), outward, depth, link))
-    sites = region_sites(sm.name)
+    return groups
+
+
+def contact_regions(sm: SimModel, within: float = 0.0) -> set[int]:
+    """Regions (1..42) of the current contacts closer than ``within`` (m; 0: penetrating only); the
+    collision detection must have looked that far (geom margins >= ``within``)."""
+    out = set()
+    for arm, _, key in _contact_groups(sm, within):
+        if key > 0:
+            out.add(key)
+        elif key < 0:
+            out.add(_module_region(arm).get(-1 - key, 0))
+    out.discard(0)
+    return out
+
+
+def skin_contacts(sm: SimModel) -> list[SkinContact]:
+    """Skin contacts of the current collision state (call ``sm.collide()`` first), one per skin region.
+
+    Only penetrating contacts (MuJoCo ``dist < 0``) count; each side of a contact that lies on a hand
+    or forearm contributes to that arm's skin.
+    """
+    groups = _contact_groups(sm)
+    sites = region_sites(sm.name, sm.hands)
     out: list[SkinContact] = []
     for (arm, part, key), items in sorted(groups.items(), key=lambda kv: (kv[0][1], kv[0][2])):
         link = items[0][3]
@@ -253,6 +338,16 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
             )
         )
     return out
+
+
+def _icub_sim_palm_key(sm: SimModel, arm: str, p_link: np.ndarray, out_link: np.ndarray) -> int:
+    """Region of a contact on iCub_SIM's palm box at ``p_link`` with outward normal ``out_link`` (hand
+    link frame): :func:`icub_sim_palm_region` on the palm face, else 0."""
+    pos0, rot = sm.dh_frame[arm]
+    if float(out_link @ (rot[:, 2] * palm_sign(arm))) < ICUB_SIM_PALM_FACE_COS:
+        return 0
+    p = rot.T @ (p_link - pos0 - sm.shift.get(arm, 0.0))
+    return icub_sim_palm_region(arm, float(p[0]), float(p[1]))
 
 
 @functools.cache
