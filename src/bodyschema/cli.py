@@ -3,6 +3,7 @@
 Each sub-command is a thin wrapper over one stage's Python API::
 
     bodyschema simulate -o RECORDING      -> bodyschema.sim.simulate
+    bodyschema validate RECORDING         -> bodyschema.sim.validate.hand_contact_agreement
     bodyschema prepare RECORDING -o DATA  -> bodyschema.dataset.prepare
     bodyschema inspect PATH               -> bodyschema.dataset.inspect_path
     bodyschema train DATA -o MODEL        -> bodyschema.model.train
@@ -62,10 +63,29 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         model=args.model,
         float_style=args.float_style,
         progress=not args.quiet,
+        hands=args.hands,
     )
     trajs = manifest.get("trajectories", [])
     robot_s = sum(t["end"] - t["start"] for t in trajs)
     _say(f"wrote {len(trajs)} trajectories ({robot_s:.0f} s of robot time) to {args.output}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from bodyschema.sim import SimError
+    from bodyschema.sim.validate import hand_contact_agreement
+
+    if not args.tolerance >= 0:  # also NaN
+        raise SimError(f"--tolerance: expected a distance >= 0 in mm, got {args.tolerance}")
+    _print_json(
+        hand_contact_agreement(
+            args.recording,
+            tolerance=args.tolerance / 1000.0,
+            hands=args.hands,
+            model=args.model,
+            regions=True,
+        )
+    )
     return 0
 
 
@@ -255,6 +275,23 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--float-style", choices=("yarp3", "yarp2"), default="yarp3", help="float format in dumps"
     )
+    sp.add_argument(
+        "--hands", choices=("urdf", "icub_sim"), default="urdf", help="hand geometry (default: urdf)"
+    )
+
+    sp = add(
+        "validate",
+        cmd_validate,
+        "print (JSON) how the simulator's hand-hand contact agrees with an iCub_SIM recording's",
+    )
+    sp.add_argument("recording", type=Path, help="recording folder (dumper layout)")
+    sp.add_argument(
+        "--hands", choices=("urdf", "icub_sim"), default="urdf", help="hand geometry (default: urdf)"
+    )
+    sp.add_argument(
+        "--tolerance", type=float, default=0.0, help="contact tolerance in mm (default 0: penetration)"
+    )
+    sp.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
 
     sp = add("prepare", cmd_prepare, "turn a recording folder (dumper layout) into a Parquet dataset")
     sp.add_argument("recording", type=Path, help="recording folder")

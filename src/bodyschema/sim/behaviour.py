@@ -389,7 +389,7 @@ def _search(
     site = skin.region_sites(sm.name, sm.hands)[aim]
     home = body.HOME_DEG[:7].copy()
     tip_p, tip_u = ik.fingertip_local(sm, toucher)
-    hand_link = f"{ARM_PREFIX[toucher]}_hand"
+    hand_link = sm.hand_body(toucher)
     for attempt in range(1, attempts + 1):
         q_pres = _present(sm, tarm, toucher, site, home, rng, relaxed)
         if q_pres is None:

@@ -300,6 +300,15 @@ def _about(axis: np.ndarray, angle: float, point: np.ndarray) -> np.ndarray:
     return t
 
 
+#: Whether motor 7 (adduction) spreads the fingers. iCubLogicalJoints.cpp gives it the index's hinge 6
+#: and, mirrored, the ring-and-little hinge 8, at the full motor angle (the recording's 59 deg would
+#: splay the fingers 59 deg). iCub_SIM's own skin events in the shared recording show no such spread:
+#: their fingertip contact points (hand frame) lie on the fingers' rest lines (y = -0.028, -0.015,
+#: +0.005, +0.017 m for index..little against -0.025, -0.010, +0.008, +0.024 m), where a 59 deg spread
+#: would put the ring and little tips 5-7 cm away. So the spread is not applied (False).
+ICUB_SIM_SPREAD = False
+
+
 def icub_sim_joint_angles(hand_deg: np.ndarray) -> dict[str, tuple[float, ...]]:
     """iCub_SIM's hinge angles (rad) for the 9 hand motors ``hand_deg`` (deg, arm state values 7..15).
 
@@ -308,18 +317,20 @@ def icub_sim_joint_angles(hand_deg: np.ndarray) -> dict[str, tuple[float, ...]]:
     12, 14 both distal hinges of the index and middle, each by the full motor angle (OdeLogicalJoint
     passes a nested joint the same target); 15 all three ring-and-little flexion hinges; 8, 9 the
     thumb's universal joint (opposition, proximal); 10 both distal thumb hinges. Each angle is held
-    within the hinge stops (:data:`ICUB_SIM_JOINT_STOP_DEG`). Returns per finger
+    within the hinge stops (:data:`ICUB_SIM_JOINT_STOP_DEG`); the spread is 0 unless
+    :data:`ICUB_SIM_SPREAD`. Returns per finger
     ``(abduction, flex1, flex2, flex3)``; the thumb ``(opposition, proximal, distal1, distal2)``.
     """
     q = np.asarray(hand_deg, dtype=float)
     if q.shape != (9,) or not np.all(np.isfinite(q)):
         raise SimError(f"hand_deg: expected 9 finite hand joint angles in deg, got shape {q.shape}")
     q = np.deg2rad(np.clip(q, -ICUB_SIM_JOINT_STOP_DEG, ICUB_SIM_JOINT_STOP_DEG))
+    spread = q[0] if ICUB_SIM_SPREAD else 0.0
     return {
-        "index": (q[0], q[4], q[5], q[5]),
+        "index": (spread, q[4], q[5], q[5]),
         "middle": (0.0, q[6], q[7], q[7]),
-        "ring": (q[0], q[8], q[8], q[8]),
-        "little": (q[0], q[8], q[8], q[8]),
+        "ring": (spread, q[8], q[8], q[8]),
+        "little": (spread, q[8], q[8], q[8]),
         "thumb": (q[1], q[2], q[3], q[3]),
     }
 

@@ -99,7 +99,7 @@ def solve(
     other = np.asarray(other_q, float)
     b = np.asarray(target_dir, float) / np.linalg.norm(target_dir)
     u = np.asarray(direction, float) / np.linalg.norm(direction)
-    dofs = sm.arm_dofadr[arm]
+    dofs = sm.arm_dofs(arm, link)
     hb = sm.body_id[link]
     jacp = np.zeros((3, m.nv))
     jacr = np.zeros((3, m.nv))

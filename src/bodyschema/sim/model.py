@@ -267,10 +267,23 @@ class SimModel:
     hands: str = hand.DEFAULT_HANDS  # the hand geometry, one of hand.HANDS
     palm_box: dict[str, int] = field(default_factory=dict)  # arm -> iCub_SIM palm box geom ("icub_sim")
     hand_deg: dict[str, np.ndarray] = field(default_factory=dict)
-    # "icub_sim": each hand geom's position in the hand link frame before the shift onto iCub_SIM's
-    # end-effector (see set_arms), and that shift (m, hand link frame)
-    rest_pos: dict[str, np.ndarray] = field(default_factory=dict)
-    shift: dict[str, np.ndarray] = field(default_factory=dict)
+    # "icub_sim": qpos addresses of the iCub_SIM arm chains that carry its hands, their dof addresses,
+    # and the bodies of those chains per arm
+    sim_qadr: dict[str, np.ndarray | slice] = field(default_factory=dict)
+    sim_dofadr: dict[str, np.ndarray] = field(default_factory=dict)
+    sim_bodies: dict[str, frozenset[int]] = field(default_factory=dict)
+
+    def hand_body(self, arm: str) -> str:
+        """Name of the body that carries ``arm``'s hand geoms: the URDF's ``{l,r}_hand``, or for the
+        iCub_SIM hands the last body of iCub_SIM's arm chain, ``{l,r}_simarm_wrist_yaw``."""
+        return f"{ARM_PREFIX[arm]}_{'simarm_wrist_yaw' if self.hands == 'icub_sim' else 'hand'}"
+
+    def arm_dofs(self, arm: str, body_name: str) -> np.ndarray:
+        """Dof (Jacobian column) addresses of ``arm``'s 7 joints that move ``body_name``: those of
+        iCub_SIM's chain for a body on it, else the URDF arm's."""
+        if self.body_id[body_name] in self.sim_bodies.get(arm, ()):
+            return self.sim_dofadr[arm]
+        return self.arm_dofadr[arm]
 
     @property
     def key(self) -> tuple[str, str]:
@@ -296,13 +309,6 @@ class SimModel:
             m.geom_rbound[gid] = half + r if cap else float(np.hypot(half, r))
             m.geom_aabb[gid, 3:] = (r, r, half + cap)
         self.hand_deg[arm] = hand_deg.copy()
-        if self.hands == "icub_sim":  # the palm box keeps its place; the segments were just posed
-            ids = self.hand_geoms[arm]
-            rest = m.geom_pos[ids].copy()
-            fixed = ~np.isin(ids, self.finger_geoms[arm])
-            rest[fixed] -= self.shift.get(arm, 0.0)
-            self.rest_pos[arm] = rest
-            m.geom_pos[ids] = rest + self.shift.get(arm, 0.0)
 
     def set_hands(self, touching: str | None) -> None:
         """The ``touching`` arm's hand takes :func:`.hand.touching_hand_deg` (it points, with the URDF
@@ -320,26 +326,10 @@ class SimModel:
         d = self.data
         d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
         d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
+        if self.sim_qadr:  # iCub_SIM's arm chains carry its hands
+            d.qpos[self.sim_qadr["left"]] = d.qpos[self.arm_qadr["left"]]
+            d.qpos[self.sim_qadr["right"]] = d.qpos[self.arm_qadr["right"]]
         mujoco.mj_kinematics(self.model, d)
-        if self.hands == "icub_sim":
-            self._follow_icub_sim(left_deg, right_deg)
-
-    def _follow_icub_sim(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
-        """Move each iCub_SIM hand onto iCub_SIM's end-effector (:func:`icub_sim_end_effector`; the
-        world frame is the robot's root frame) for the posture just set: the hand's geoms shift by the
-        translation, in the hand link frame, from the URDF's DH frame to it (the two frames' axes agree
-        in every posture, so a translation is all it takes), and their world positions follow."""
-        m, d = self.model, self.data
-        for arm, q in (("left", left_deg), ("right", right_deg)):
-            b = self.body_id[f"{ARM_PREFIX[arm]}_hand"]
-            xpos, xmat = d.xpos[b], d.xmat[b].reshape(3, 3)
-            pos0, _ = self.dh_frame[arm]
-            target = icub_sim_end_effector(arm, q)[:3, 3]
-            shift = xmat.T @ (target - xpos) - pos0
-            ids = self.hand_geoms[arm]
-            m.geom_pos[ids] = self.rest_pos[arm] + shift
-            d.geom_xpos[ids] = xpos + m.geom_pos[ids] @ xmat.T
-            self.shift[arm] = shift
 
     def collide(self) -> None:
         """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
@@ -484,8 +474,13 @@ def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
     names: list[tuple[str, str, int, int]] = []  # (geom name, arm, region, part)
     for arm, p in ARM_PREFIX.items():
         hb = bodies[f"{p}_hand"]
-        pos0, rot = hand_dh[arm]
-        (_add_icub_sim_hand if hands == "icub_sim" else _add_urdf_hand)(hb, arm, pos0, rot, names)
+        if hands == "icub_sim":
+            wrist, ee = _add_icub_sim_arm(spec, arm)
+            hand_dh[arm] = (ee[:3, 3].copy(), ee[:3, :3].copy())  # iCub_SIM's hand frame in that body
+            _add_icub_sim_hand(wrist, arm, *hand_dh[arm], names)
+        else:
+            pos0, rot = hand_dh[arm]
+            _add_urdf_hand(hb, arm, pos0, rot, names)
         fb = bodies[f"{p}_forearm"]
         for mod in modules[arm].values():  # visual markers of the modules
             fb.add_geom(
@@ -540,9 +535,18 @@ def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
             if bname == f"{p}_forearm" and m.geom_contype[gid]:
                 forearm_geom[arm] = gid
                 geom_part[gid] = body.SkinPart.LEFT_FOREARM if arm == "left" else body.SkinPart.RIGHT_FOREARM
+    sim_qadr: dict[str, np.ndarray | slice] = {}
+    sim_dofadr: dict[str, np.ndarray] = {}
+    sim_bodies: dict[str, frozenset[int]] = {}
+    if hands == "icub_sim":
+        for arm, p in ARM_PREFIX.items():
+            ids = [m.joint(f"{p}_sim_{k}").id for k in body.ARM_JOINT_KINDS]
+            sim_qadr[arm] = _as_slice(m.jnt_qposadr[ids])
+            sim_dofadr[arm] = m.jnt_dofadr[ids]
+            sim_bodies[arm] = frozenset(i for i in range(m.nbody) if m.body(i).name.startswith(f"{p}_sim"))
     sm = SimModel(
         name, m, d, arm_qadr, arm_dofadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
-        finger_geoms, hand_geoms, forearm_geom, hands, palm_box,
+        finger_geoms, hand_geoms, forearm_geom, hands, palm_box, {}, sim_qadr, sim_dofadr, sim_bodies,
     )  # fmt: skip
     sm.set_hands(None)
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
@@ -601,6 +605,25 @@ def _add_urdf_hand(
         )
         region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
         names.append((gname, arm, region, int(part)))
+
+
+def _add_icub_sim_arm(spec: mujoco.MjSpec, arm: str) -> tuple[mujoco.MjsBody, np.ndarray]:
+    """iCub_SIM's arm chain for ``arm`` (:data:`_IKIN_ARM_DH`) as bodies under the world (the robot's
+    root frame): the base (H0 and the torso at 0), then one body per arm joint with a hinge about its
+    local z (``{l,r}_sim_<joint kind>``, set to the same angles as the URDF arm's joints). Returns the
+    last body and, in its frame, iCub_SIM's hand (end-effector) frame (4x4). The chain has no geoms
+    of its own: it only carries the iCub_SIM hand."""
+    p = ARM_PREFIX[arm]
+    base, rows = _ikin_chain(arm)
+    parent = spec.worldbody.add_body(name=f"{p}_simarm_base", pos=base[:3, 3], quat=_quat(base[:3, :3]))
+    pose = np.eye(4)
+    for kind, fixed in zip(body.ARM_JOINT_KINDS, rows, strict=True):
+        child = parent.add_body(name=f"{p}_simarm_{kind}", pos=pose[:3, 3], quat=_quat(pose[:3, :3]))
+        child.explicitinertial = True  # kinematics only: a token mass so that the model compiles
+        child.mass, child.inertia = 1e-3, [1e-6, 1e-6, 1e-6]
+        child.add_joint(name=f"{p}_sim_{kind}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0])
+        parent, pose = child, fixed
+    return parent, pose
 
 
 def _add_icub_sim_hand(

@@ -130,7 +130,7 @@ def default_camera(sm: SimModel, touching: str | None = None) -> dict:
     sm.collide()
     d = sm.data
     pts = [d.contact[i].pos.copy() for i in range(d.ncon) if d.contact[i].dist < 0]
-    hl, hr = d.xpos[sm.body_id["l_hand"]], d.xpos[sm.body_id["r_hand"]]
+    hl, hr = d.xpos[sm.body_id[sm.hand_body("left")]], d.xpos[sm.body_id[sm.hand_body("right")]]
     lookat = np.mean(pts, axis=0) if pts else (hl + hr) / 2
     distance = float(np.clip(FRAME_SCALE * np.linalg.norm(hl - hr) + FRAME_MARGIN, *DISTANCE_RANGE))
     axis = None

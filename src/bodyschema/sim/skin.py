@@ -130,7 +130,6 @@ def _fingertip_points(sm: SimModel, arm: str) -> dict[str, tuple[np.ndarray, np.
     """Extreme point of each fingertip segment and the finger's distal direction, hand link frame,
     for the default hand posture."""
     pos0, rot = sm.dh_frame[arm]
-    pos0 = pos0 + sm.shift.get(arm, 0.0)
     out = {}
     for ph in segments(arm, handgeo.DEFAULT_HAND_DEG, sm.hands):
         if ph.tip:
@@ -144,7 +143,6 @@ def _icub_sim_palm_site(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, 
     """iCub_SIM palm rectangle of palm ``tile`` (0..4) clipped to the palm box's face, hand link frame
     (m): its centre, its four corners and the outward unit normal."""
     pos0, rot = sm.dh_frame[arm]
-    pos0 = pos0 + sm.shift.get(arm, 0.0)
     zs = palm_sign(arm)
     k = ICUB_SIM_RECT_PALM[arm].index(tile + 1)
     x0, x1, y0, y1 = ICUB_SIM_PALM_RECTS[k]
@@ -172,7 +170,7 @@ class RegionSite:
 def region_sites(model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS) -> dict[int, RegionSite]:
     """The 42 regions' sites on ``model`` with the ``hands`` geometry: forearm centres are module centres
     projected on the surface (cast with both arms at ``body.HOME_DEG``, whatever the model's current
-    posture, which is kept; iCub_SIM hands are placed as at home)."""
+    posture, which is kept)."""
     sm = get_model(model, hands)
     qpos = sm.data.qpos.copy()
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
@@ -180,7 +178,7 @@ def region_sites(model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS)
     for arm in ARMS:
         p = ARM_PREFIX[arm]
         first = REGION_OFFSET[arm] + 1
-        hand_link, fore_link = f"{p}_hand", f"{p}_forearm"
+        hand_link, fore_link = sm.hand_body(arm), f"{p}_forearm"
         tips = _fingertip_points(sm, arm)
         for i, f in enumerate(handgeo.FINGER_ORDER):
             pt, u = tips[f]
@@ -199,9 +197,6 @@ def region_sites(model: str = DEFAULT_MODEL, hands: str = handgeo.DEFAULT_HANDS)
             sites[r] = RegionSite(r, fore_link, c, n, pts)
     sm.data.qpos[:] = qpos
     mujoco.mj_kinematics(sm.model, sm.data)
-    if hands == "icub_sim":  # the hands follow the restored posture again
-        q = np.rad2deg([sm.data.qpos[sm.arm_qadr[a]] for a in ARMS])
-        sm.set_arms(q[0], q[1])
     return sites
 
 
@@ -272,7 +267,7 @@ def _contact_groups(
                 continue
             arm = ARMS[int(sm.geom_arm[g])]
             if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
-                link = f"{ARM_PREFIX[arm]}_hand"
+                link = sm.hand_body(arm)
                 key = int(sm.geom_region[g])
                 if g == sm.palm_box.get(arm):
                     key = _icub_sim_palm_key(sm, arm, sm.to_link(link, c.pos), sm.vec_to_link(link, outward))
@@ -346,7 +341,7 @@ def _icub_sim_palm_key(sm: SimModel, arm: str, p_link: np.ndarray, out_link: np.
     pos0, rot = sm.dh_frame[arm]
     if float(out_link @ (rot[:, 2] * palm_sign(arm))) < ICUB_SIM_PALM_FACE_COS:
         return 0
-    p = rot.T @ (p_link - pos0 - sm.shift.get(arm, 0.0))
+    p = rot.T @ (p_link - pos0)
     return icub_sim_palm_region(arm, float(p[0]), float(p[1]))
 
 
