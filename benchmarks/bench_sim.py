@@ -1,7 +1,8 @@
 """Benchmark of the double-touch simulator: real-time factor and peak memory.
 
 ``run()`` returns one record per case: building the model, a 20-trajectory run (1 and 2 workers) and
-the default 200-trajectory run (2 workers). Real-time factor = robot time (s, the dumps' span) /
+the default 200-trajectory run (2 workers), then the same 20-trajectory runs with iCub_SIM's hands
+(``hands="icub_sim"``, target: >= 100x with 2 workers). Real-time factor = robot time (s, the dumps' span) /
 wall time (s). Peak memory: the largest resident set (MiB) of this process and of the largest of
 its finished worker processes so far (``getrusage``, Linux KiB; a high-water mark over the cases run
 until then, not per case). Also: the share of trajectories that end touching their
@@ -30,21 +31,24 @@ def _peak_mib() -> tuple[float, float]:
     return own, kids
 
 
-def _case(trajectories: int, workers: int) -> dict:
-    """Simulate ``trajectories`` (seed 0) with ``workers`` processes into a temporary folder; its record."""
+def _case(trajectories: int, workers: int, hands: str = "urdf") -> dict:
+    """Simulate ``trajectories`` (seed 0) with ``workers`` processes and the ``hands`` geometry into a
+    temporary folder; its record."""
     with tempfile.TemporaryDirectory(prefix="bench_sim_") as out:
         t0 = time.perf_counter()
-        man = simulate(out, trajectories=trajectories, seed=0, workers=workers, progress=False)
+        man = simulate(out, trajectories=trajectories, seed=0, workers=workers, progress=False, hands=hands)
         wall = time.perf_counter() - t0
     trajs = man["trajectories"]
     hit = sum(
-        bool(set(e["touched_regions"]) & ({e["target_region"]} | neighbours(e["target_region"])))
+        bool(set(e["touched_regions"]) & ({e["target_region"]} | neighbours(e["target_region"], hands=hands)))
         for e in trajs
     )
     exact = sum(e["target_region"] in e["touched_regions"] for e in trajs)
     own, kids = _peak_mib()
     return {
-        "name": f"simulate {trajectories} trajectories, {workers} worker(s)",
+        "name": f"simulate {trajectories} trajectories, {workers} worker(s)"
+        + ("" if hands == "urdf" else f", {hands} hands"),
+        "hands": hands,
         "trajectories": trajectories,
         "workers": workers,
         "wall_s": round(wall, 2),
@@ -69,6 +73,12 @@ def run(quick: bool = False) -> list[dict]:
     cases += [_case(20, 1), _case(20, 2)]
     if not quick:
         cases.append(_case(200, 2))
+    t0 = time.perf_counter()
+    get_model(hands="icub_sim")
+    cases.append(
+        {"name": "build the MuJoCo model, icub_sim hands", "wall_s": round(time.perf_counter() - t0, 2)}
+    )
+    cases += [_case(20, 1, "icub_sim"), _case(20, 2, "icub_sim")]
     return cases
 
 

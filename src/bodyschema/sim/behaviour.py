@@ -5,7 +5,9 @@ robot, then the other, *touching*, arm brings its index fingertip onto it, the f
 normal (the touching hand points with its index, :data:`.hand.POINTING_HAND_DEG`, for the whole
 trajectory; the target hand stays open, :data:`.hand.DEFAULT_HAND_DEG`: see :func:`hand_postures`);
 the touch is held ~5 s, then both arms return home, the target arm starting 0.1-0.3 s after
-the fingertip has left the skin.
+the fingertip has left the skin. With iCub_SIM's hands (``hands="icub_sim"``) the touching hand stays
+open, as in the iCub_SIM recording, and each planning pass aims one of its index, middle, ring and
+little fingertips (:data:`ICUB_SIM_AIMING_FINGERS`, drawn from the trajectory's RNG).
 
 Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory` for the passes):
 
@@ -372,6 +374,19 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
     return plan
 
 
+#: The fingers that aim at the target with iCub_SIM's open hand, one drawn per pass (the iCub_SIM
+#: recording's touches are made with the index, middle, ring and little fingertips).
+ICUB_SIM_AIMING_FINGERS = ("index", "middle", "ring", "little")
+
+
+def _aiming_finger(sm: SimModel, rng: np.random.Generator) -> str:
+    """The fingertip that a pass aims with: the pointing index with the URDF hands (no draw); with
+    iCub_SIM's open hand one of :data:`ICUB_SIM_AIMING_FINGERS`, uniformly."""
+    if sm.hands != "icub_sim":
+        return "index"
+    return ICUB_SIM_AIMING_FINGERS[int(rng.integers(len(ICUB_SIM_AIMING_FINGERS)))]
+
+
 #: Attempts of a pass aimed at the target (the first pass takes ``TARGET_ATTEMPTS``).
 _PASS_ATTEMPTS = {"target": ATTEMPTS, "oblique": ATTEMPTS, "any": ATTEMPTS // 4}
 
@@ -388,7 +403,7 @@ def _search(
     toucher = other_arm(tarm)
     site = skin.region_sites(sm.name, sm.hands)[aim]
     home = body.HOME_DEG[:7].copy()
-    tip_p, tip_u = ik.fingertip_local(sm, toucher)
+    tip_p, tip_u = ik.fingertip_local(sm, toucher, _aiming_finger(sm, rng))
     hand_link = sm.hand_body(toucher)
     for attempt in range(1, attempts + 1):
         q_pres = _present(sm, tarm, toucher, site, home, rng, relaxed)

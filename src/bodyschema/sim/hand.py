@@ -1,4 +1,5 @@
-"""iCub hand geometry: finger kinematics driven by the 9 hand joints, and the palm.
+"""iCub hand geometry: finger kinematics driven by the 9 hand joints, and the palm, in two geometries
+(:data:`HANDS`): the URDF hand's (this docstring) and iCub_SIM's own (the second half of the module).
 
 The V2_5 URDF has a single rigid hand link whose mesh has its fingers fused together in one fixed pose,
 while iCub's hand (and iCub_SIM's) moves its fingers with 9 motors (arm state values 7..15, deg):
