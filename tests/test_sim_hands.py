@@ -183,6 +183,11 @@ def test_icub_sim_run_records_its_hands(tmp_path):
     assert man["hands"] == "icub_sim"
     assert man["hand_deg"]["touching"] == hand.DEFAULT_HAND_DEG.tolist()  # iCub_SIM's open hand
     assert any(e["touched_regions"] for e in man["trajectories"])
+    # the same dumps whatever the workers
+    simulate(tmp_path / "rec2", trajectories=2, seed=3, workers=2, progress=False, hands="icub_sim")
+    for folder in ("joints_leftArm", "joints_rightArm", "skin_events"):
+        a = (tmp_path / "rec" / folder / "data.log").read_bytes()
+        assert a == (tmp_path / "rec2" / folder / "data.log").read_bytes()
     with pytest.raises(SimError, match="hands must be one of"):
         simulate(tmp_path / "bad", trajectories=1, progress=False, hands="mesh")
 
