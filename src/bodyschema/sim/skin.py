@@ -7,10 +7,12 @@
 * Hands, iCub_SIM geometry, as iCub_SIM's skin emulation mapped them (iCub_Sim.cpp,
   OdeSdlSimulation::inspectWholeBodyContactsAndSendTouch, mapFingertipIntoTaxelList and
   mapPositionIntoTaxelList): a distal finger cylinder gives its fingertip's 12 taxels; a contact on the
-  palm face of the palm box (the skin cover's side: outward normal within 60 deg of the palm normal)
-  gives the palm region whose rectangle of :data:`ICUB_SIM_PALM_RECTS` holds the contact point (hand
-  DH frame, first match); any other hand contact, and a palm contact outside every rectangle, gives
-  the fake taxel.
+  palm face of the palm box (outward normal within 60 deg of the palm normal) gives the palm region
+  whose rectangle of :data:`ICUB_SIM_PALM_RECTS` holds the contact point (hand DH frame, first
+  match); any other hand contact, and a palm contact outside every rectangle, gives the fake taxel.
+  The palm face stands in for iCub_SIM's palm skin cover, a mesh (app/simConfig/models/leftPalm.x,
+  rightPalm.x) that iCub.cpp initCovers fixes to the palm body 0.01 m toward the palm side and whose
+  contacts alone it mapped to taxels; the mesh itself is not rebuilt.
 * Forearms: a contact point on the forearm falls on the nearest skin module (distance between the point
   and the module centres, forearm frame); its region is the Table B.1 region holding that module.
   Modules of no region still report their own 10 taxel ids.
