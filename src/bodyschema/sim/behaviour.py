@@ -5,7 +5,9 @@ robot, then the other, *touching*, arm brings its index fingertip onto it, the f
 normal (the touching hand points with its index, :data:`.hand.POINTING_HAND_DEG`, for the whole
 trajectory; the target hand stays open, :data:`.hand.DEFAULT_HAND_DEG`: see :func:`hand_postures`);
 the touch is held ~5 s, then both arms return home, the target arm starting 0.1-0.3 s after
-the fingertip has left the skin.
+the fingertip has left the skin. With iCub_SIM's hands (``hands="icub_sim"``) the touching hand stays
+open, as in the iCub_SIM recording, and each planning pass aims one of its index, middle, ring and
+little fingertips (:data:`ICUB_SIM_AIMING_FINGERS`, drawn from the trajectory's RNG).
 
 Planning, per trajectory (its own RNG), by attempts (see :func:`plan_trajectory` for the passes):
 
@@ -147,18 +149,19 @@ class Plan:
         return q
 
 
-def hand_postures(toucher: str) -> dict[str, np.ndarray]:
+def hand_postures(toucher: str, hands: str = hand.DEFAULT_HANDS) -> dict[str, np.ndarray]:
     """The 9 hand joints (deg) of each arm during a trajectory whose touching arm is ``toucher``:
-    the touching hand points (:data:`.hand.POINTING_HAND_DEG`), the target hand is open
+    the touching hand takes :func:`.hand.touching_hand_deg` (it points, with the URDF hands; open, as
+    in the iCub_SIM recording, with iCub_SIM's hands), the target hand is open
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's posture)."""
     if toucher not in ("left", "right"):
         raise SimError(f"touching arm must be 'left' or 'right', got {toucher!r}")
-    return {toucher: hand.POINTING_HAND_DEG.copy(), other_arm(toucher): hand.DEFAULT_HAND_DEG.copy()}
+    return {toucher: hand.touching_hand_deg(hands), other_arm(toucher): hand.DEFAULT_HAND_DEG.copy()}
 
 
 def set_hands(sm: SimModel, toucher: str) -> dict[str, np.ndarray]:
     """Pose both hands of ``sm`` as :func:`hand_postures` says; returns those postures (deg)."""
-    hands = hand_postures(toucher)
+    hands = hand_postures(toucher, sm.hands)
     sm.set_hands(toucher)
     return hands
 
@@ -188,7 +191,7 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exac
         return target in touched
     if not strict:
         return bool(touched)
-    return bool(touched & ({target} | skin.neighbours(target, model=sm.name)))
+    return bool(touched & ({target} | skin.neighbours(target, model=sm.name, hands=sm.hands)))
 
 
 def _path_free(
@@ -346,7 +349,7 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
         raise SimError(f"target region {target} ({reg.name}) is not a palm or forearm region")
     toucher = other_arm(reg.arm)
     hands = set_hands(sm, toucher)
-    near = sorted(skin.neighbours(target, model=sm.name))
+    near = sorted(skin.neighbours(target, model=sm.name, hands=sm.hands))
     passes = [("target", r) for r in [target, *near]] + [("oblique", r) for r in [target, *near]]
     passes.append(("any", target))
     for mode, aim in passes:
@@ -360,7 +363,7 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
             plan.mode = mode
             plan.hand_deg = hands
             return plan
-    site = skin.region_sites(sm.name)[target]
+    site = skin.region_sites(sm.name, sm.hands)[target]
     home = body.HOME_DEG[:7].copy()
     q = _present(sm, reg.arm, toucher, site, home, rng)
     if q is None:
@@ -369,6 +372,19 @@ def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan
     plan.mode = "none"
     plan.hand_deg = hands
     return plan
+
+
+#: The fingers that aim at the target with iCub_SIM's open hand, one drawn per pass (the iCub_SIM
+#: recording's touches are made with the index, middle, ring and little fingertips).
+ICUB_SIM_AIMING_FINGERS = ("index", "middle", "ring", "little")
+
+
+def _aiming_finger(sm: SimModel, rng: np.random.Generator) -> str:
+    """The fingertip that a pass aims with: the pointing index with the URDF hands (no draw); with
+    iCub_SIM's open hand one of :data:`ICUB_SIM_AIMING_FINGERS`, uniformly."""
+    if sm.hands != "icub_sim":
+        return "index"
+    return ICUB_SIM_AIMING_FINGERS[int(rng.integers(len(ICUB_SIM_AIMING_FINGERS)))]
 
 
 #: Attempts of a pass aimed at the target (the first pass takes ``TARGET_ATTEMPTS``).
@@ -385,10 +401,10 @@ def _search(
     (``strict``) or any region of the target arm (neither; see :func:`_final_ok`)."""
     tarm = body.region(target).arm
     toucher = other_arm(tarm)
-    site = skin.region_sites(sm.name)[aim]
+    site = skin.region_sites(sm.name, sm.hands)[aim]
     home = body.HOME_DEG[:7].copy()
-    tip_p, tip_u = ik.fingertip_local(sm, toucher)
-    hand_link = f"{ARM_PREFIX[toucher]}_hand"
+    tip_p, tip_u = ik.fingertip_local(sm, toucher, _aiming_finger(sm, rng))
+    hand_link = sm.hand_body(toucher)
     for attempt in range(1, attempts + 1):
         q_pres = _present(sm, tarm, toucher, site, home, rng, relaxed)
         if q_pres is None:

@@ -23,6 +23,7 @@ import numbers
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,10 +77,13 @@ def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -
     return t[t < duration]
 
 
-def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODEL) -> TrajectoryRecord:
-    """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target``."""
+def run_trajectory(
+    index: int, seed: int, target: int, model: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS
+) -> TrajectoryRecord:
+    """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target`` (with the
+    ``hands`` geometry, :data:`.hand.HANDS`)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-    sm = get_model(model)
+    sm = get_model(model, hands)
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ARMS:
@@ -105,8 +109,8 @@ def run_trajectory(index: int, seed: int, target: int, model: str = DEFAULT_MODE
     )  # fmt: skip
 
 
-def _worker(args: tuple[int, int, int, str]) -> TrajectoryRecord:
-    """:func:`run_trajectory` on one ``(index, seed, target, model)`` job (picklable for the pool)."""
+def _worker(args: tuple[int, int, int, str, str]) -> TrajectoryRecord:
+    """:func:`run_trajectory` on one ``(index, seed, target, model, hands)`` job (picklable for the pool)."""
     return run_trajectory(*args)
 
 
@@ -194,7 +198,13 @@ def _write(
 
 
 def _run_jobs(
-    seed: int, model: str, hours: float | None, trajectories: int, pool: multiprocessing.pool.Pool | None, bar
+    seed: int,
+    model: str,
+    hands: str,
+    hours: float | None,
+    trajectories: int,
+    pool: multiprocessing.pool.Pool | None,
+    bar: Any,
 ) -> list[TrajectoryRecord]:
     """Trajectories 0, 1, ... of a run, in order: ``trajectories`` of them, or with ``hours`` the fewest
     whose durations add up to at least ``hours`` h of robot time (simulated in batches sized by
@@ -207,7 +217,7 @@ def _run_jobs(
     n = trajectories
     while True:
         targets = behaviour.schedule(n, seed)
-        jobs = [(i, seed, targets[i], model) for i in range(len(records), n)]
+        jobs = [(i, seed, targets[i], model, hands) for i in range(len(records), n)]
         it = map(_worker, jobs) if pool is None else pool.imap(_worker, jobs, chunksize=CHUNKSIZE)
         for rec in it:
             records.append(rec)
@@ -235,6 +245,7 @@ def simulate(
     model: str = DEFAULT_MODEL,
     progress: bool = True,
     float_style: str = "yarp3",
+    hands: str = hand.DEFAULT_HANDS,
 ) -> dict:
     """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -249,6 +260,9 @@ def simulate(
     (:attr:`.behaviour.Plan.mode`); ``hand_deg``: the 9 hand joints (deg) of the touching hand
     (``"touching"``) and of the target hand (``"target"``). ``seed``: a non-negative integer. The
     output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
+    ``hands``: the hands' collision geometry (:data:`.hand.HANDS`): ``"urdf"`` (default, the real
+    robot's) or ``"icub_sim"`` (iCub_SIM's boxes and cylinders, placed by iCub_SIM's arm kinematics);
+    the manifest records it as ``"hands"``.
     """
     if trajectories is not None and hours is not None:
         raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
@@ -264,7 +278,7 @@ def simulate(
             raise SimError(f"{name}: expected an integer >= {least}, got {value!r}")
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
-    get_model(model)  # fail early on a bad model name
+    get_model(model, hand.check_hands(hands))  # fail early on a bad model name or hands
     from tqdm import tqdm
 
     # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
@@ -275,7 +289,7 @@ def simulate(
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     try:
         with mp.get_context(method).Pool(workers) if workers > 1 else contextlib.nullcontext() as pool:
-            records = _run_jobs(seed, model, hours, trajectories, pool, bar)
+            records = _run_jobs(seed, model, hands, hours, trajectories, pool, bar)
             bar.close()
             entries = _write(out, records, float_style, pool)
     finally:
@@ -284,11 +298,12 @@ def simulate(
     manifest = {
         "seed": seed,
         "model": model,
+        "hands": hands,
         "epoch": EPOCH,
         "duration": entries[-1]["end"] - EPOCH,
         "hours_requested": hours,
         "hand_deg": {
-            "touching": hand.POINTING_HAND_DEG.tolist(),
+            "touching": hand.touching_hand_deg(hands).tolist(),
             "target": hand.DEFAULT_HAND_DEG.tolist(),
         },
         "float_style": float_style,
