@@ -86,13 +86,27 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     df = pd.read_parquet(out / "dataset.parquet")
     assert list(df.columns[3:17]) == list(body.JOINT_NAMES)
     assert set(df["trajectory"]) == {0, 1, 2, 3}
-    for name in ("thesis", "fast", *cli.DEMO_VARIANTS):
+    for name in ("thesis", "fast", "schema", *cli.DEMO_VARIANTS):
         assert (out / "models" / name / "model.json").is_file()
         assert (out / "models" / name / "history.csv").is_file()
     metrics = json.loads((out / "report" / "metrics.json").read_text())
     for key in ("test_mse", "joint_rmse_deg", "touch_auroc_macro", "touch_f1_macro"):
         assert key in metrics
-    assert "anticipation_ms_median" in metrics and "baselines" in metrics
+    assert "anticipation_ms_median" in metrics
+    assert {"thesis", "schema", "fast", "no_change", "knn", "oracle"} <= set(metrics["predictors"])
+    assert metrics["best"] in metrics["predictors"]
+    assert set(metrics["further"]) == {"seed 1, 0.25 h"}
+    # the summary table is printed, the best row marked
+    assert f"{metrics['best']} *" in res.stdout and "no_change" in res.stdout
+    # a rerun keeps every finished step; with the report gone, it redoes only the evaluation
+    res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stderr.count("already done, kept") == len(json.loads((out / "demo-steps.json").read_text()))
+    (out / "report" / "metrics.json").unlink()
+    res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
+    assert res.returncode == 0, res.stderr[-3000:]
+    redone = [ln for ln in res.stderr.splitlines() if ln.startswith("[bodyschema] step") and "done in" in ln]
+    assert len(redone) == 1 and (out / "report" / "metrics.json").is_file()
     assert _finite_or_null(metrics)
     assert math.isfinite(metrics["test_mse"]["all"])
     html = report.read_text(encoding="utf-8")

@@ -30,8 +30,11 @@ REQUIRED = (
     "touch_auroc_macro",
     "touch_f1_macro",
     "anticipation_ms_median",
-    "baselines",
+    "predictors",
+    "best",
+    "onsets",
 )
+BASELINES = {"no_change", "knn", "sklearn_mlp", "oracle"}
 
 
 def synthetic_dataset(path: Path, *, trajectories: int = 12, records: int = 40, seed: int = 0) -> Path:
@@ -98,6 +101,9 @@ def _check_artefacts(out: Path, metrics: dict[str, Any]) -> None:
     # every thesis figure and the skin map are written, PNG, and embedded in the report
     html = (out / "report.html").read_text(encoding="utf-8")
     for key, (fname, _) in FIGURES.items():
+        if key == "experience" and not on_disk["curve"]:
+            assert key not in on_disk["figures"]  # drawn only when a curve was asked for
+            continue
         assert on_disk["figures"][key] == fname, (key, on_disk["unavailable"].get(key))
         data = (out / fname).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
@@ -135,12 +141,19 @@ def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> Non
     # the thesis recipe logs the test MSE of its final weights: the evaluation must agree
     assert m["test_mse"]["all"] == pytest.approx(m["history_final_test_mse"], rel=1e-9)
     assert set(m["joint_rmse_deg"]) == {*body.JOINT_NAMES, "mean"}
-    assert set(m["baselines"]) == {"no_touch", "knn", "sklearn_mlp", "sim_oracle"}
-    for name in ("no_touch", "knn", "sklearn_mlp"):
-        assert m["baselines"][name]["available"], name
-    oracle = m["baselines"]["sim_oracle"]
+    # one table: the main model, the further model, the baselines and the oracle
+    assert list(m["predictors"])[:2] == ["thesis", "fast"]
+    assert set(m["predictors"]) == {"thesis", "fast", *BASELINES}
+    for name in ("no_change", "knn", "sklearn_mlp"):
+        assert m["predictors"][name]["available"] and m["predictors"][name]["kind"] == "baseline", name
+    oracle = m["predictors"]["oracle"]
     assert oracle["available"] or oracle["reason"]  # the simulator may be absent: then the reason is kept
-    assert m["others"]["fast"]["available"] and m["others"]["fast"]["recipe"] == "fast"
+    assert m["predictors"]["fast"]["available"] and m["predictors"]["fast"]["recipe"] == "fast"
+    assert m["predictors"]["thesis"]["kind"] == "model"
+    assert m["best"] in m["predictors"] and m["best"] != "oracle"
+    # the main model's table row is the detail's headline
+    assert m["predictors"]["thesis"]["touch_auroc_macro"] == m["touch_auroc_macro"]
+    assert m["predictors"]["thesis"]["test_mse"] == m["test_mse"]
     # three test trajectories with one onset each
     assert m["anticipation"]["n_onsets"] == 3
     assert m["zero_action"]["n_postures"] == m["zero_action_postures"] > 0
@@ -156,7 +169,7 @@ def test_evaluate_scores_the_no_touch_baseline_by_hand(synthetic_run) -> None:
     pairs = dataset.learning_pairs(dataset.load(root / "synthetic.parquet"))
     test = pairs.split == "test"
     err = pairs.q[test] - pairs.q_next[test]
-    nt = m["baselines"]["no_touch"]
+    nt = m["predictors"]["no_change"]
     assert nt["joint_rmse_deg_mean"] == pytest.approx(np.mean(np.sqrt(np.mean(err**2, axis=0))))
     assert nt["test_mse"]["touch"] == pytest.approx(np.mean(pairs.touch[test].astype(float) ** 2))
     assert nt["touch_auroc_macro"] == pytest.approx(0.5)  # constant scores: every pair is a tie
@@ -187,9 +200,9 @@ def test_evaluate_without_variants_baselines_or_renders(synthetic_run, tmp_path:
         others={"missing": tmp_path / "no-such-model"},
         progress=False,
     )
-    assert m["baselines"] == {}
+    assert set(m["predictors"]) == {"thesis", "missing"}
     # a further model that cannot be loaded is scored as unavailable, with the reason naming it
-    missing = m["others"]["missing"]
+    missing = m["predictors"]["missing"]
     assert not missing["available"] and "no-such-model" in missing["reason"]
     assert m["variants"]["gaussian"]["error"] == "variants not trained"
     assert m["figures"]["fig4_3"] == FIGURES["fig4_3"][0]  # drawn, with the empty panel labelled
@@ -248,13 +261,14 @@ def test_evaluate_on_simulated_data_the_oracle_is_the_upper_bound(tmp_path: Path
         tmp_path / "fast", data, tmp_path / "out", train_variants=False, mlp_max_iter=5, progress=False
     )
     _check_artefacts(tmp_path / "out", m)
-    oracle = m["baselines"]["sim_oracle"]
+    oracle = m["predictors"]["oracle"]
     assert oracle["available"], oracle["reason"]
     # the simulator's own geometry labelled this data: its oracle must beat every learnt predictor
     assert oracle["touch_auroc_macro"] > 0.9
     assert oracle["touch_auroc_macro"] >= max(
-        m["touch_auroc_macro"], m["baselines"]["knn"]["touch_auroc_macro"]
+        m["touch_auroc_macro"], m["predictors"]["knn"]["touch_auroc_macro"]
     )
+    assert oracle["touch_f1_macro"] > 0.9
     try:  # renders appear exactly when this machine can render
         sim.render(body.HOME_DEG[:7], body.HOME_DEG[7:], tmp_path / "probe.png", width=64, height=48)
     except sim.SimError:
@@ -286,3 +300,72 @@ def test_evaluate_wraps_bad_model_and_dataset_files(tmp_path: Path, synthetic_ru
     )
     with pytest.raises(EvaluateError, match=r"t\.parquet.*no test records"):
         evaluate(root / "thesis", tmp_path / "t.parquet", tmp_path / "o", progress=False)
+
+
+def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tmp_path: Path, monkeypatch):
+    """The table, the experience curve and the further dataset: each row is made by ``core.score``."""
+    from bodyschema.evaluate import core
+
+    root, _, _ = synthetic_run
+    data = root / "synthetic.parquet"
+    calls: list[tuple[str, str]] = []
+    real = core.score
+
+    def spy(predictor, d, codec):
+        calls.append((predictor.name, d.path))
+        return real(predictor, d, codec)
+
+    monkeypatch.setattr(core, "score", spy)
+    m = evaluate(
+        root / "thesis",
+        data,
+        tmp_path / "out",
+        others={"fast": root / "fast"},
+        curve={"fast": [0.003, 0.006]},
+        further={"again": data},
+        train_variants=False,
+        render=False,
+        mlp_max_iter=3,
+        progress=False,
+    )
+    table = [n for n, e in m["predictors"].items() if e["available"]]
+    assert set(table) >= {"thesis", "fast", "no_change", "knn", "sklearn_mlp"}
+    # every available row once on the dataset, the models again on the further one, the curve's points
+    curve_names = [f"fast ({h:g} h)" for h in (0.003, 0.006)]
+    assert sorted(calls) == sorted(
+        [(n, str(data)) for n in table]
+        + [(n, str(data)) for n in ("thesis", "fast")]
+        + [(n, str(data)) for n in curve_names]
+    )
+    assert set(m["further"]["again"]["predictors"]) == {"thesis", "fast"}
+    # the same model on the same test pairs scores the same, whichever path asked
+    assert (
+        m["further"]["again"]["predictors"]["fast"]["touch_auroc_macro"]
+        == m["predictors"]["fast"]["touch_auroc_macro"]
+    )
+    # the curve: two retrained points below the model's own experience, then the model itself
+    rows = m["curve"]
+    assert [r["model"] for r in rows] == ["fast"] * 3
+    hours = [r["hours"] for r in rows]
+    assert hours == sorted(hours) and hours[0] >= 0.003 and rows[-1]["requested_hours"] is None
+    assert [r["train_pairs"] for r in rows] == sorted(r["train_pairs"] for r in rows)
+    assert (tmp_path / "out" / "curve.csv").is_file()
+    assert m["figures"]["experience"] == FIGURES["experience"][0]
+    assert (tmp_path / "out" / FIGURES["experience"][0]).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_best_predictor_is_the_best_mean_rank() -> None:
+    from bodyschema.evaluate.core import best_predictor
+
+    def row(kind, rmse, auc, ap, f1):
+        return {"available": True, "kind": kind, "joint_rmse_deg_mean": rmse, "touch_auroc_macro": auc,
+                "touch_ap_macro": ap, "touch_f1_macro": f1}  # fmt: skip
+
+    rows = {
+        "a": row("model", 1.0, 0.9, 0.5, 0.5),
+        "b": row("model", 0.5, 0.95, 0.6, 0.4),  # best on three of four
+        "c": row("baseline", 2.0, 0.5, None, 0.0),
+        "oracle": row("oracle", None, 1.0, 1.0, 1.0),  # never the best: it sees the answer
+    }
+    assert best_predictor(rows) == "b"
+    assert best_predictor({"x": {"available": False}}) is None

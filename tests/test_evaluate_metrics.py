@@ -81,27 +81,43 @@ def test_f1_hand_computed() -> None:
     assert out["micro"] == pytest.approx(f1_score(labels, scores > 0.5, average="micro"))
 
 
-def test_best_threshold_picks_the_separating_value() -> None:
-    scores = np.array([0.05, 0.15, 0.25, 0.35, 0.45])
-    labels = np.array([0, 0, 1, 1, 1])
-    # any t in [0.15, 0.25) separates perfectly; on the 0.02 grid those are 0.16 .. 0.24; nearest 0.5: 0.24
-    assert mt.best_threshold(scores, labels) == pytest.approx(0.24)
-    assert mt.best_threshold(scores, np.zeros(5)) == 0.5
-
-
-def test_touch_metrics_best_threshold_comes_from_train() -> None:
+def test_touch_metrics_f1_at_per_region_thresholds() -> None:
     rng = np.random.default_rng(0)
-    y_tr = rng.integers(0, 2, (200, 42))
-    y_te = rng.integers(0, 2, (100, 42))
-    # scores that rank perfectly but sit below 0.5: F1 at 0.5 is 0, at the train-chosen threshold it is 1
-    s_tr, s_te = 0.1 + 0.2 * y_tr, 0.1 + 0.2 * y_te
+    y = rng.integers(0, 2, (100, 42))
+    # scores that rank perfectly but sit below 0.5: F1 at 0.5 is 0; at thresholds 0.2 per region, 1
+    s = 0.1 + 0.2 * y
     names = [f"r{i}" for i in range(42)]
-    out = mt.touch_metrics(s_te, y_te, names, train_scores=s_tr, train_labels=y_tr)
+    out = mt.touch_metrics(s, y, names, thresholds=np.full(42, 0.2))
     assert out["f1_micro_at_0.5"] == 0.0
-    assert 0.1 <= out["best_threshold_from_train"] < 0.3
-    assert out["f1_micro_at_best"] == pytest.approx(1.0)
+    assert out["f1_micro"] == pytest.approx(1.0) and out["f1_macro"] == pytest.approx(1.0)
     assert out["auroc_macro"] == pytest.approx(1.0)
     assert out["auroc_defined_regions"] == 42
+    # one region's threshold above all its scores: that region alone loses its F1
+    t = np.full(42, 0.2)
+    t[5] = 0.9
+    out = mt.touch_metrics(s, y, names, thresholds=t)
+    assert out["per_region"][5]["f1_at_threshold"] == 0.0 and out["per_region"][5]["threshold"] == 0.9
+    assert out["f1_macro"] == pytest.approx(41 / 42)
+
+
+def test_onset_hits_hand_counted() -> None:
+    # one trajectory of 8 records, region 1 (column 0): onsets at records 2 and 6; region 2: at 4
+    actual = np.zeros((8, 42), dtype=int)
+    actual[2:4, 0] = 1
+    actual[6:8, 0] = 1
+    actual[4:6, 1] = 1
+    touched = np.zeros((8, 42), dtype=bool)
+    touched[1, 0] = True  # one record early: a hit
+    touched[7, 1] = True  # three records late: no hit for region 2
+    out = mt.onset_hits(actual, touched, np.zeros(8))
+    assert (out["n_onsets"], out["n_hit"]) == (3, 1)
+    assert out["per_region"] == {1: [2, 1], 2: [1, 0]}
+    assert out["rate"] == pytest.approx(1 / 3) and out["macro"] == pytest.approx(0.25)
+    # a trajectory boundary between records 3 and 4: region 2 touching from a trajectory's first record
+    # has no onset, and region 1's second onset is unchanged
+    traj = np.array([0, 0, 0, 0, 1, 1, 1, 1])
+    out = mt.onset_hits(actual, touched, traj)
+    assert out["per_region"] == {1: [2, 1]}
 
 
 def test_touch_metrics_undefined_regions_are_null_and_left_out_of_macro() -> None:
@@ -114,7 +130,7 @@ def test_touch_metrics_undefined_regions_are_null_and_left_out_of_macro() -> Non
     assert out["auroc_macro"] == 1.0
     assert out["auroc_defined_regions"] == 1
     assert out["per_region"][1]["auroc"] is None and out["per_region"][1]["ap"] is None
-    assert out["best_threshold_from_train"] is None
+    assert out["f1_macro"] is None  # no thresholds given
     json.dumps(out, allow_nan=False)  # every number is finite or null
 
 

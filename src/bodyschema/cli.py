@@ -28,9 +28,14 @@ from typing import Any
 from bodyschema import __version__
 from bodyschema.errors import BodyschemaError
 
-#: Demo scale. The default demo runs the simulator at thesis scale (200 trajectories, ~60 min of robot
-#: time); ``--trajectories`` makes it smaller.
-DEMO_TRAJECTORIES = 200
+#: Demo scale: hours of simulated self-touch (``--hours``; ``--trajectories`` instead for tiny runs). The
+#: default is the least experience at which the ``schema`` model beats every baseline (README).
+DEMO_HOURS = 4.0
+#: The thesis's own experience (h): the thesis recipes and ``fast`` train on this much in the demo.
+THESIS_HOURS = 1.0
+#: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe.
+CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+THESIS_CURVE_MAX_HOURS = 5.0
 #: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
 DEMO_VARIANTS: dict[str, dict[str, str]] = {
     "gaussian": {"joint_target": "gaussian"},
@@ -145,6 +150,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         bias=args.bias,
         joint_target=args.joint_target,
         touch_loss=args.touch_loss,
+        hours=args.hours,
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
@@ -152,111 +158,237 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pairs(values: Sequence[str] | None, what: str) -> dict[str, str]:
+    """``NAME=VALUE`` options as a dict; a malformed one is a :class:`BodyschemaError` naming it."""
+    out = {}
+    for v in values or ():
+        name, sep, value = v.partition("=")
+        if not sep or not name or not value:
+            raise BodyschemaError(f"{what}: expected NAME=VALUE, got {v!r}")
+        out[name] = value
+    return out
+
+
+def _curve(values: Sequence[str] | None) -> dict[str, list[float]]:
+    """``--curve NAME=H,H,...`` options: model name -> hours of training experience."""
+    out = {}
+    for name, hours in _pairs(values, "--curve").items():
+        try:
+            out[name] = [float(h) for h in hours.split(",")]
+        except ValueError:
+            raise BodyschemaError(f"--curve {name}={hours}: expected hours like 0.25,0.5,1") from None
+    return out
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from bodyschema import evaluate
+    from bodyschema.evaluate.report import text_table
 
-    variants = dict(v.split("=", 1) for v in args.variant) if args.variant else None
     metrics = evaluate.evaluate(
         args.model,
         args.dataset,
         args.output,
-        variants=variants,
+        name=args.name,
+        others=_pairs(args.compare, "--compare"),
+        variants=_pairs(args.variant, "--variant") or None,
+        curve=_curve(args.curve) or None,
+        further=_pairs(args.further, "--further") or None,
         baselines=not args.no_baselines,
         render=not args.no_render,
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
+    print(text_table(metrics))
     _say(f"report: {Path(args.output) / 'report.html'}")
-    _print_json({k: metrics[k] for k in ("test_mse", "touch_auroc_macro", "touch_f1_macro") if k in metrics})
     return 0
+
+
+def _demo_curve(hours: float, thesis_hours: float) -> dict[str, list[float]]:
+    """Experience-curve points (h) of the demo: :data:`CURVE_HOURS` below the run's own experience for
+    ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose full-batch epochs
+    grow with the data)."""
+    return {
+        "schema": [h for h in CURVE_HOURS if h < hours],
+        "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS and h != thesis_hours],
+    }
+
+
+def _size_text(size: dict[str, Any]) -> str:
+    return f"{size['hours']:g} h" if "hours" in size else f"{size['trajectories']} trajectories"
+
+
+class _DemoSteps:
+    """The demo's steps, each skipped when its output is whole and was made with the same settings
+    (``out/demo-steps.json`` records what each finished step made, written atomically after each)."""
+
+    def __init__(self, out: Path, progress: bool) -> None:
+        from bodyschema._io import write_json
+
+        self.out, self.progress, self._write = out, progress, write_json
+        self.log = out / "demo-steps.json"
+        try:
+            self.done: dict[str, Any] = json.loads(self.log.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            self.done = {}
+        self.steps: list[tuple[str, str, Path, str, dict[str, Any], Callable[[], Any]]] = []
+
+    def add(
+        self, key: str, what: str, path: Path, kind: str, settings: dict[str, Any], fn: Callable[[], Any]
+    ):
+        self.steps.append((key, what, path, kind, settings, fn))
+
+    def run(self) -> None:
+        from bodyschema._io import is_complete
+
+        t_all = time.perf_counter()
+        n = len(self.steps)
+        for i, (key, what, path, kind, settings, fn) in enumerate(self.steps, 1):
+            sig = json.loads(json.dumps(settings, default=str))
+            if self.done.get(key) == sig and is_complete(path, kind):
+                _say(f"step {i}/{n}: {what}: already done, kept")
+                continue
+            _say(f"step {i}/{n}: {what}")
+            t0 = time.perf_counter()
+            fn()
+            self.done[key] = sig
+            self._write(self.log, self.done)
+            _say(f"step {i}/{n} done in {time.perf_counter() - t0:.1f} s")
+        _say(f"demo finished in {time.perf_counter() - t_all:.1f} s")
 
 
 def run_demo(
     out: Path,
     *,
-    trajectories: int = DEMO_TRAJECTORIES,
+    hours: float | None = None,
+    trajectories: int | None = None,
     workers: int | None = None,
     epochs: int | None = None,
     variants: bool = True,
+    curve: bool = True,
+    further_hours: float | None = None,
     progress: bool = True,
 ) -> Path:
     """Run the whole chain into ``out`` and return the path of the HTML report.
 
-    1. simulate ``trajectories`` double-touch trajectories (default: thesis scale, 200);
+    1. simulate ``hours`` of double touch (default :data:`DEMO_HOURS`; or ``trajectories``), seed 0;
     2. prepare the dataset (every 5th record, the thesis default);
-    3. train the ``thesis`` and ``fast`` recipes (and, with ``variants``, the Gaussian-target and
-       bias variants of the thesis recipe for Figs. 4.3 and 4.5);
-    4. evaluate the thesis model, with the fast model's numbers beside it.
+    3. train the ``thesis`` recipe on the thesis's one hour of experience (:data:`THESIS_HOURS`), and
+       with ``variants`` its Gaussian-target and bias variants (Figs. 4.3, 4.5); ``fast`` on the same hour;
+    4. train ``schema`` on all of the run's experience;
+    5. simulate and prepare a further recording with another seed (``further_hours``, default a tenth of
+       the run, at least 0.25 h), none of whose trajectories any model sees;
+    6. evaluate: every model and baseline scored in one table, the experience curve (``curve``: schema
+       and thesis retrained on less experience, :func:`_demo_curve`), the models on the further recording.
 
+    A rerun resumes: steps whose outputs are whole and were made with the same settings are kept.
     ``epochs`` overrides every recipe's epoch count (for tiny runs).
     """
     from bodyschema import dataset, evaluate, model, sim
+    from bodyschema.evaluate.report import text_table
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if hours is None and trajectories is None:
+        hours = DEMO_HOURS
     workers = workers or min(2, os.cpu_count() or 1)
     recording, data, models = out / "recording", out / "dataset.parquet", out / "models"
-    steps: list[tuple[str, Callable[[], Any]]] = [
-        (
-            f"simulate {trajectories} trajectories with {workers} workers",
-            lambda: sim.simulate(
-                recording, trajectories=trajectories, seed=0, workers=workers, progress=progress
-            ),
-        ),
-        ("prepare the dataset", lambda: dataset.prepare(recording, data, every=5, seed=0, progress=progress)),
-        (
-            "train the thesis recipe",
-            lambda: model.train(data, models / "thesis", recipe="thesis", epochs=epochs, progress=progress),
-        ),
-        (
-            "train the fast recipe",
-            lambda: model.train(data, models / "fast", recipe="fast", epochs=epochs, progress=progress),
-        ),
-    ]
-    if variants:
-        for name, kw in DEMO_VARIANTS.items():
-            steps.append(
-                (
-                    f"train the thesis recipe, variant {name}",
-                    lambda name=name, kw=kw: model.train(
-                        data, models / name, recipe="thesis", epochs=epochs, progress=progress, **kw
-                    ),
-                )
-            )
+    size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
+    steps = _DemoSteps(out, progress)
+    steps.add(
+        "simulate",
+        f"simulate {_size_text(size)} with {workers} workers",
+        recording,
+        "recording",
+        {**size, "seed": 0},
+        lambda: sim.simulate(recording, **size, seed=0, workers=workers, progress=progress),
+    )
+    steps.add(
+        "prepare",
+        "prepare the dataset",
+        data,
+        "dataset",
+        {"every": 5, "seed": 0, "after": size},
+        lambda: dataset.prepare(recording, data, every=5, seed=0, progress=progress),
+    )
+    one_hour = {"recipe": "thesis", "hours": THESIS_HOURS}
+    trainings: dict[str, dict[str, Any]] = {
+        "thesis": one_hour,
+        **({n: {**one_hour, **kw} for n, kw in DEMO_VARIANTS.items()} if variants else {}),
+        "fast": {**one_hour, "recipe": "fast"},
+        "schema": {"recipe": "schema"},
+    }
+    for name, kw in trainings.items():
+        kw = {**kw, "epochs": epochs}
+        steps.add(
+            f"train {name}",
+            f"train {name} ({kw['recipe']} recipe, {_size_text(kw) if 'hours' in kw else 'all'} of it)",
+            models / name,
+            "model",
+            {**kw, "after": size},
+            lambda name=name, kw=kw: model.train(data, models / name, progress=progress, **kw),
+        )
+    total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
+    fh = further_hours if further_hours is not None else max(0.25, round(total_h / 10.0, 2))
+    further_rec, further_data = out / "further" / "recording", out / "further" / "dataset.parquet"
+    steps.add(
+        "further simulate",
+        f"simulate a further {fh:g} h with seed 1 (never trained on)",
+        further_rec,
+        "recording",
+        {"hours": fh, "seed": 1},
+        lambda: sim.simulate(further_rec, hours=fh, seed=1, workers=workers, progress=progress),
+    )
+    steps.add(
+        "further prepare",
+        "prepare the further dataset",
+        further_data,
+        "dataset",
+        {"every": 5, "seed": 1, "after": fh},
+        lambda: dataset.prepare(further_rec, further_data, every=5, seed=1, progress=progress),
+    )
     report_dir = out / "report"
     variant_dirs = {name: models / name for name in DEMO_VARIANTS} if variants else None
-    steps.append(
-        (
-            "evaluate",
-            lambda: evaluate.evaluate(
+    others = {n: models / n for n in ("schema", "fast", *(variant_dirs or {}))}
+    curve_hours = _demo_curve(total_h, THESIS_HOURS) if curve else None
+    result: dict[str, Any] = {}
+    steps.add(
+        "evaluate",
+        "evaluate every model and baseline in one table" + (", with the experience curve" if curve else ""),
+        report_dir,
+        "report",
+        {"curve": curve_hours, "after": [size, trainings, fh, epochs]},
+        lambda: result.update(
+            evaluate.evaluate(
                 models / "thesis",
                 data,
                 report_dir,
+                name="thesis",
                 variants=variant_dirs,
                 train_variants=variants,
-                # scored in the same table: decoded angles show what per-neuron MSE hides
-                others={"fast": models / "fast", **(variant_dirs or {})},
+                others=others,
+                curve=curve_hours,
+                further={f"seed 1, {fh:g} h": further_data},
                 progress=progress,
-            ),
-        )
+            )
+        ),
     )
-    t_all = time.perf_counter()
-    for i, (what, step) in enumerate(steps, 1):
-        _say(f"step {i}/{len(steps)}: {what}")
-        t0 = time.perf_counter()
-        step()
-        _say(f"step {i}/{len(steps)} done in {time.perf_counter() - t0:.1f} s")
-    _say(f"demo finished in {time.perf_counter() - t_all:.1f} s")
+    steps.run()
+    if not result:
+        result.update(evaluate.load_metrics(report_dir / "metrics.json"))
+    print(text_table(result))
     return report_dir / "report.html"
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     report = run_demo(
         args.output,
+        hours=args.hours,
         trajectories=args.trajectories,
         workers=args.workers,
         epochs=args.epochs,
         variants=not args.no_variants,
+        curve=not args.no_curve,
+        further_hours=args.further_hours,
         progress=not args.quiet,
     )
     print(f"report: {report}")
@@ -355,13 +487,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("train", cmd_train, "train the forward model on a dataset")
     sp.add_argument("dataset", type=Path, help="Parquet dataset from 'prepare'")
     sp.add_argument("-o", "--output", type=Path, required=True, help="model directory to write")
-    sp.add_argument("--recipe", choices=("thesis", "thesis-online", "fast"), default="thesis")
-    sp.add_argument("--hidden", type=int, default=50, help="hidden units (thesis: 50)")
+    sp.add_argument("--recipe", choices=("thesis", "thesis-online", "fast", "schema"), default="thesis")
+    sp.add_argument("--hidden", type=int, help="hidden units (default: the recipe's; thesis 50, schema 256)")
     sp.add_argument("--seed", type=int, default=1, help="weight seed (thesis: 1)")
     sp.add_argument("--epochs", type=int, help="epochs (default: the recipe's own)")
-    sp.add_argument("--bias", choices=("input", "both", "none"), default="input", help="bias units")
+    sp.add_argument(
+        "--bias", choices=("input", "both", "none"), help="bias units (default: the recipe's; thesis input)"
+    )
     sp.add_argument("--joint-target", choices=("sigmoid", "gaussian"), default="sigmoid")
-    sp.add_argument("--touch-loss", choices=("mse", "bce"), default="mse", help="loss on touch outputs")
+    sp.add_argument(
+        "--touch-loss", choices=("mse", "bce"), help="loss on touch outputs (default: thesis mse, schema bce)"
+    )
+    sp.add_argument(
+        "--hours", type=float, help="train on the first H hours of the dataset's training experience only"
+    )
 
     sp = add("evaluate", cmd_evaluate, "write metrics.json, figures and report.html for a model")
     sp.add_argument("model", type=Path)
@@ -373,14 +512,35 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=MODEL",
         help="variant model for Figs. 4.3/4.5 (gaussian=, bias_both=, bias_none=); repeatable",
     )
+    sp.add_argument("--name", help="the model's name in the table (default: its recipe)")
+    sp.add_argument(
+        "--compare",
+        action="append",
+        metavar="NAME=MODEL",
+        help="a further model scored beside it; repeatable",
+    )
+    sp.add_argument(
+        "--curve",
+        action="append",
+        metavar="NAME=H,H,...",
+        help="experience curve: retrain model NAME's recipe on the first H hours of training experience",
+    )
+    sp.add_argument(
+        "--further",
+        action="append",
+        metavar="LABEL=DATA",
+        help="a further dataset (e.g. another seed's recording) on whose test pairs every model is scored",
+    )
     sp.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     sp.add_argument("--no-render", action="store_true", help="skip rendered postures")
 
     sp = add("demo", cmd_demo, "run the whole chain (simulate, prepare, train, evaluate)")
     sp.add_argument("-o", "--output", type=Path, default=Path("runs/demo"), help="output folder")
-    sp.add_argument(
-        "--trajectories", type=int, default=DEMO_TRAJECTORIES, help=f"default {DEMO_TRAJECTORIES}"
-    )
+    size = sp.add_mutually_exclusive_group()
+    size.add_argument("--hours", type=float, help=f"hours of simulated experience (default {DEMO_HOURS:g})")
+    size.add_argument("--trajectories", type=int, help="a number of trajectories instead (tiny runs)")
+    sp.add_argument("--further-hours", type=float, help="hours of the further recording (seed 1)")
+    sp.add_argument("--no-curve", action="store_true", help="skip the experience curve")
     sp.add_argument("--workers", type=int, help="simulator workers (default: 2)")
     sp.add_argument("--epochs", type=int, help="override every recipe's epochs (for quick runs)")
     sp.add_argument("--no-variants", action="store_true", help="skip the variant models of Figs. 4.3/4.5")

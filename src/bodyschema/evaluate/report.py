@@ -371,3 +371,32 @@ def _region_table(rows: Sequence[Mapping[str, Any]]) -> str:
         ],
         left=2,
     )
+
+
+def text_table(metrics: Mapping[str, Any]) -> str:
+    """The summary table of ``metrics["predictors"]`` as plain text, for a terminal: one row per
+    predictor, the best marked with ``*``."""
+    cols = (
+        ("next-joint RMSE deg", "joint_rmse_deg_mean", 3),
+        ("AUROC", "touch_auroc_macro", 4),
+        ("AP", "touch_ap_macro", 3),
+        ("F1 @thr", "touch_f1_macro", 3),
+        ("F1 @0.5", "touch_f1_macro_at_0.5", 3),
+        ("onsets", "onset_rate", 3),
+    )
+    preds = metrics.get("predictors") or {}
+    best = metrics.get("best")
+    width = max([len("predictor"), *(len(n) + 2 for n in preds)])
+    lines = ["predictor".ljust(width) + "".join(f"{c[0]:>21}" for c in cols)]
+    for n, e in preds.items():
+        label = f"{n} *" if n == best else n
+        if not e.get("available", True):
+            lines.append(label.ljust(width) + f"  unavailable: {e.get('reason')}")
+            continue
+        cells = []
+        for _h, key, digits in cols:
+            v = _get(e, key)
+            cells.append(f"{'n/a' if v is None else f'{v:.{digits}g}':>21}")
+        lines.append(label.ljust(width) + "".join(cells))
+    lines.append(f"* best: {metrics.get('best_rule', '')}")
+    return "\n".join(lines)
