@@ -6,7 +6,8 @@ the default 200-trajectory run (2 workers), then the same 20-trajectory runs wit
 wall time (s). Peak memory: the largest resident set (MiB) of this process and of the largest of
 its finished worker processes so far (``getrusage``, Linux KiB; a high-water mark over the cases run
 until then, not per case). Also: the share of trajectories that end touching their
-target region or a neighbour, and how many of the 32 palm/forearm regions were targeted.
+target region or a neighbour, and how many of the 32 palm/forearm regions were targeted. A 1,000-trajectory
+run (about 5 h of robot time) goes through ``prepare`` with no line skipped: long runs' stamps hold.
 
 Run as a script to print the records as JSON: ``python benchmarks/bench_sim.py [--quick]``.
 """
@@ -62,6 +63,32 @@ def _case(trajectories: int, workers: int, hands: str = "urdf") -> dict:
     }
 
 
+def _long_case(trajectories: int = 1000, seed: int = 11, workers: int = 2) -> dict:
+    """A long run end to end: ``trajectories`` (seed 11, whose 1,000-trajectory run once had rx stamps
+    that went backwards at a trajectory boundary) simulated, then prepared strictly (no ``skip_bad``)."""
+    from bodyschema import dataset
+
+    with tempfile.TemporaryDirectory(prefix="bench_sim_long_") as tmp:
+        t0 = time.perf_counter()
+        man = simulate(f"{tmp}/rec", trajectories=trajectories, seed=seed, workers=workers, progress=False)
+        sim_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        meta = dataset.prepare(f"{tmp}/rec", f"{tmp}/d.parquet", progress=False)
+        prep_s = time.perf_counter() - t0
+    return {
+        "name": f"simulate {trajectories} trajectories (seed {seed}, {workers} workers), prepare strictly",
+        "trajectories": trajectories,
+        "robot_h": round(man["duration"] / 3600, 2),
+        "simulate_s": round(sim_s, 1),
+        "real_time_factor": round(man["duration"] / sim_s, 1),
+        "prepare_s": round(prep_s, 1),
+        "records": meta["records"],
+        "skipped_lines": meta["skipped_lines"],
+        "target": "prepares with no skipped line",
+        "ok": not any(meta["skipped_lines"].values()),
+    }
+
+
 def run(quick: bool = False) -> list[dict]:
     """Benchmark records: building the model once, then 20 trajectories with 1 and with 2 workers and,
     unless ``quick``, the default 200 with 2 workers (the workers fork from the built model)."""
@@ -73,6 +100,7 @@ def run(quick: bool = False) -> list[dict]:
     cases += [_case(20, 1), _case(20, 2)]
     if not quick:
         cases.append(_case(200, 2))
+        cases.append(_long_case())
     t0 = time.perf_counter()
     get_model(hands="icub_sim")
     cases.append(

@@ -73,6 +73,7 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "touch_loss": "bce",
     "skip": True,
     "stop_on": "loss",
+    "patience": 4,
 }
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
 RIDGE_CLIP = 0.02
