@@ -29,7 +29,8 @@ Measurements (all on one dataset, in one run, BLAS limited to 1 thread for every
   whole fit time (marked ``sklearn_reached: false``). Target <= 1.0.
 * ``predict``: records/s of ``ForwardModel.predict`` (encode + network + decode, thesis decoder) on 100,000
   records, best of 3: the fast model (float32) with the default worker threads and with one thread, and the
-  thesis model (float64). Target >= 200,000.
+  thesis model (float64), and the ``schema`` model (its own ``lsq`` decoder with the default threads and
+  with one, and with the ``thesis`` decoder). Target >= 200,000.
 """
 
 from __future__ import annotations
@@ -146,9 +147,14 @@ def _sklearn(
 
 
 def _throughput(
-    fm: model.ForwardModel, n: int = PREDICT_RECORDS, repeats: int = 3, workers: int | None = None
+    fm: model.ForwardModel,
+    n: int = PREDICT_RECORDS,
+    repeats: int = 3,
+    workers: int | None = None,
+    decoder: str | None = None,
 ) -> float:
-    """Records per second of ``fm.predict`` on ``n`` random postures and actions, best of ``repeats``."""
+    """Records per second of ``fm.predict`` on ``n`` random postures and actions, best of ``repeats``
+    (``decoder`` None: the model's own)."""
     rng = np.random.default_rng(0)
     q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(n, len(body.JOINTS)))  # deg
     a = rng.uniform(-5, 5, size=(n, len(body.JOINTS)))  # deg
@@ -156,7 +162,7 @@ def _throughput(
     best = np.inf
     for _ in range(repeats):
         t = time.perf_counter()
-        fm.predict(q[:, :k], q[:, k:], a[:, :k], a[:, k:], workers=workers)
+        fm.predict(q[:, :k], q[:, k:], a[:, :k], a[:, k:], workers=workers, decoder=decoder)
         best = min(best, time.perf_counter() - t)
     return n / best
 
@@ -167,6 +173,9 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
     fast = model.train(df, work / f"{name}-fast", recipe="fast", progress=False)
     target = thesis["test_mse"]
     fm_fast, fm_thesis = model.load(work / f"{name}-fast"), model.load(work / f"{name}-thesis")
+    # the schema recipe's network (its speed does not depend on how long it trained: 2 epochs)
+    model.train(df, work / f"{name}-schema", recipe="schema", epochs=2, progress=False)
+    fm_schema = model.load(work / f"{name}-schema")
     thesis_s = float(fm_thesis.history["wall_s"].iloc[-1])
     first = _first_reaching(fm_fast.history, target)
     reach = None if first is None else float(first["wall_s"])
@@ -193,6 +202,11 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
         "predict_records_per_s_fast": _throughput(fm_fast),
         "predict_records_per_s_fast_1_thread": _throughput(fm_fast, workers=1),
         "predict_records_per_s_thesis": _throughput(fm_thesis),
+        "predict_records_per_s_schema": _throughput(fm_schema),
+        "predict_records_per_s_schema_1_thread": _throughput(fm_schema, workers=1),
+        "predict_records_per_s_schema_thesis_decoder": _throughput(fm_schema, decoder="thesis"),
+        "schema_decoder": fm_schema.decoder,
+        "schema_layers": fm_schema.network.sizes,
     }
 
 

@@ -164,7 +164,7 @@ def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> Non
         assert (root / "report" / "variants" / name / "model.json").is_file()
 
 
-def test_evaluate_scores_the_no_touch_baseline_by_hand(synthetic_run) -> None:
+def test_evaluate_scores_the_no_change_baseline_by_hand(synthetic_run) -> None:
     root, _, m = synthetic_run
     pairs = dataset.learning_pairs(dataset.load(root / "synthetic.parquet"))
     test = pairs.split == "test"

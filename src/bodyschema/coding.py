@@ -18,6 +18,11 @@ Decoders (``decode(y, method=...)``):
   0.5, and ``x = ln(y_i / (1 - y_i)) / slope + mu_i``. For a Gaussian code the analogue: the most active
   neuron ``i`` and the inverse of eq. 3.8, ``x = mu_i +- sigma * sqrt(-2 ln y_i)``, on the side of the more
   active neighbour.
+* ``"weighted"`` (sigmoidal codes): the neuron at the population-count estimate of x and its two
+  neighbours, each inverted
+  (``logit(y_i) / slope + mu_i``) and averaged with the weights ``(y_i (1 - y_i))^2`` (the information each
+  neuron carries about x), in one pass: as fast as ``"thesis"`` and less sensitive to one neuron's error.
+  Gaussian codes have no such closed form: there it is ``"lsq"``.
 * ``"lsq"``: the least-squares fit ``argmin_x sum_i (y_i - c_i(x))^2`` over ``[lo, hi]``, using all
   neurons: damped Gauss-Newton from the better (smaller residual) of two starts, the ``"thesis"`` estimate
   and a whole-population estimate (the population count for sigmoids, the centroid for Gaussians). It is
@@ -61,10 +66,12 @@ from bodyschema.errors import BodyschemaError
 
 #: Activations are clipped to [EPS, 1 - EPS] before a logarithm (decode never gives inf/NaN).
 EPS = 1e-9
-DECODERS = ("thesis", "lsq")
+DECODERS = ("thesis", "lsq", "weighted")
 #: Encoded activations are floored at exp(-ARG_MIN) (about 4e-31, a Gaussian neuron 6 spacings from x):
 #: subnormal floats (below 1.2e-38 in float32) slow exp and matrix products down about tenfold.
 ARG_MIN = 70.0
+#: Neurons on each side of the one closest to 0.5 that the ``"weighted"`` decoder averages over.
+WEIGHTED_REACH = 1
 #: Gauss-Newton iterations of the ``"lsq"`` decoder.
 LSQ_ITERATIONS = 12
 #: Rows per block in :class:`NetworkCodec` (keeps temporaries small: fresh memory is slow to touch).
@@ -190,7 +197,12 @@ class _PopulationCode:
             return np.clip(self._thesis(ya), self.lo, self.hi)
         if method == "lsq":
             return self._lsq(ya.astype(np.float64, copy=False))
+        if method == "weighted":
+            return np.clip(self._weighted(ya), self.lo, self.hi)
         raise CodingError(f"{self.kind} code: unknown decoder {method!r}; expected one of {DECODERS}")
+
+    def _weighted(self, y: np.ndarray) -> np.ndarray:
+        return self._lsq(y.astype(np.float64, copy=False))  # no closed form for this code: the fit
 
     def _residual(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
         c, _ = self._curve(x[..., None])
@@ -308,6 +320,29 @@ class SigmoidCode(_PopulationCode):
         yi = np.clip(yi, EPS, 1.0 - EPS)
         mu = self.lo + i * self.spacing
         return np.log(yi / (1.0 - yi)) / self.slope + mu
+
+    def _weighted(self, y: np.ndarray) -> np.ndarray:
+        """The neurons around the population's crossing (the neuron nearest the population-count estimate
+        of x, and :data:`WEIGHTED_REACH` on each side), each
+        inverted (``x_i = logit(y_i) / slope + mu_i``, eq. 4.5 for every neuron) and averaged with weights
+        ``w_i = (y_i (1 - y_i))^2``, the information neuron i carries about x (``(dy_i/dx)^2`` up to
+        slope^2). One closed-form pass, where ``"lsq"`` iterates; saturated neurons far from x, whose
+        noise would dominate their inverse, are left out."""
+        # the crossing found from the whole population (its count), not from one neuron near 0.5
+        k = (self._population_estimate(y.astype(np.float64)) - self.lo) / self.spacing
+        i0 = np.clip(np.rint(k), 0, self.n - 1).astype(np.intp)[..., None]
+        idx = np.clip(i0 + np.arange(-WEIGHTED_REACH, WEIGHTED_REACH + 1), 0, self.n - 1)
+        yc = np.clip(np.take_along_axis(y, idx, axis=-1).astype(np.float64), EPS, 1.0 - EPS)
+        mu = np.broadcast_to(self.centres, (*y.shape[:-1], self.n)) if self.centres.ndim > 1 else self.centres
+        mu = np.take_along_axis(np.broadcast_to(mu, y.shape), idx, axis=-1)
+        w = yc * (1.0 - yc)
+        w *= w
+        # a neuron counted twice at the range's ends (clipped index) gets half its weight each time
+        dup = np.zeros(idx.shape, dtype=bool)
+        dup[..., 1:] = idx[..., 1:] == idx[..., :-1]
+        w = np.where(dup, 0.0, w)
+        xi = np.log(yc / (1.0 - yc)) / self.slope + mu
+        return (w * xi).sum(axis=-1) / np.maximum(w.sum(axis=-1), 1e-300)
 
     def _population_estimate(self, y: np.ndarray) -> np.ndarray:
         # sum_i c_i(x) ~ (x - mu_0) / spacing + 1/2 for x inside the range (a smoothed staircase).

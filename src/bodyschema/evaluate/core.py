@@ -337,6 +337,7 @@ def summary(m: Mapping[str, Any]) -> dict[str, Any]:
     keep = (
         "name", "kind", "recipe", "path", "notes", "decoder", "thresholds_chosen_on", "available", "test_mse",
         "joint_rmse_deg_mean", "joint_mae_deg_mean", "joint_rmse_deg_mean_thesis", "joint_rmse_deg_mean_lsq",
+        "joint_rmse_deg_mean_weighted",
         "touch_auroc_macro", "touch_ap_macro", "touch_f1_macro_at_0.5", "touch_f1_micro_at_0.5",
         "touch_f1_macro", "touch_f1_micro", "onset_rate", "anticipation_ms_median", "fit_s", "predict_s",
     )  # fmt: skip

@@ -8,7 +8,7 @@ are fitted on the training pairs when they are made; so are their thresholds
 (:func:`bodyschema.model.thresholds.choose_thresholds`, on training pairs only, as a model's are).
 
 * :class:`ModelPredictor`: a trained :class:`bodyschema.model.ForwardModel` (its own decoder and stored
-  thresholds; the ``thesis`` and ``lsq`` decodings beside).
+  thresholds; every decoding of :data:`bodyschema.coding.DECODERS` beside).
 * :class:`NoChange`: ``q_next = q`` ("no change"; ``q + action`` would be exact, the action being
   ``q_next - q``, eq. 4.1) and no touch.
 * :class:`KNearest`: k-nearest neighbours on standardised (q, action), deg.
@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from bodyschema import body
+from bodyschema.coding import DECODERS
 from bodyschema.evaluate.metrics import EvaluateError
 
 KINDS = ("model", "baseline", "oracle")
@@ -102,7 +103,7 @@ class ModelPredictor(Predictor):
         (lq, rq), (la, ra) = _split(q), _split(action)
         p = self.fm.predict(lq, rq, la, ra)
         raw = np.asarray(p.raw, dtype=np.float64)
-        decodings = {d: self.fm.codec.decode_joints(raw, d) for d in ("thesis", "lsq")}
+        decodings = {d: self.fm.codec.decode_joints(raw, d) for d in DECODERS}
         return Outputs(
             q_next=np.asarray(p.q_next, dtype=np.float64),
             touch=np.asarray(p.touch, dtype=np.float64),
@@ -216,7 +217,7 @@ class SklearnMLP(Predictor):
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
         raw = self._raw(self.codec.encode_inputs(q, action, np.float32))
         touch = self.codec.touch(raw)
-        decodings = {d: self.codec.decode_joints(raw, d) for d in ("thesis", "lsq")}
+        decodings = {d: self.codec.decode_joints(raw, d) for d in DECODERS}
         return Outputs(
             q_next=decodings["thesis"], touch=touch, touched=self._decide(touch), raw=raw, decodings=decodings
         )

@@ -77,6 +77,7 @@ _COLUMNS: tuple[tuple[str, str, int, bool | None], ...] = (
     ("next-joint RMSE (deg)", "joint_rmse_deg_mean", 3, False),
     ("RMSE thesis dec.", "joint_rmse_deg_mean_thesis", 3, False),
     ("RMSE lsq dec.", "joint_rmse_deg_mean_lsq", 3, False),
+    ("RMSE weighted dec.", "joint_rmse_deg_mean_weighted", 3, False),
     ("AUROC macro", "touch_auroc_macro", 4, True),
     ("AP macro", "touch_ap_macro", 3, True),
     ("F1 macro @0.5", "touch_f1_macro_at_0.5", 3, True),
@@ -246,8 +247,7 @@ def write_report(
     ]
     # joints
     dec = m.get("joint_errors_by_decoder") or {}
-    th, lq = dec.get("thesis") or {}, dec.get("lsq") or {}
-    names = list((th.get("rmse_deg") or {}).keys())
+    names = list(((dec.get("thesis") or {}).get("rmse_deg") or {}).keys())
 
     def _je(e: Mapping[str, Any], kind: str, n: str) -> Any:
         return e.get(f"{kind}_mean") if n == "mean" else (e.get(f"{kind}_deg") or {}).get(n)
@@ -255,11 +255,8 @@ def write_report(
     parts += [
         "<h2>Decoded next joint state: error per joint (deg, test pairs)</h2>",
         _table(
-            ["joint", "MAE thesis", "RMSE thesis", "MAE lsq", "RMSE lsq"],
-            [
-                [n, _je(th, "mae", n), _je(th, "rmse", n), _je(lq, "mae", n), _je(lq, "rmse", n)]
-                for n in [*names, "mean"]
-            ],
+            ["joint", *(f"{k} {d}" for d in dec for k in ("MAE", "RMSE"))],
+            [[n, *(_je(dec[d], k, n) for d in dec for k in ("mae", "rmse"))] for n in [*names, "mean"]],
         ),
     ]
     # figures

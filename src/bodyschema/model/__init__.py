@@ -196,7 +196,7 @@ def train(
         fit_kw["touch_loss"] = touch_loss
     fit = FITTERS[recipe](enc, **fit_kw, **kw)
     train_s = time.perf_counter() - t0 - encode_s
-    decoder = "lsq" if recipe == "schema" else "thesis"
+    decoder = "weighted" if recipe == "schema" else "thesis"
     rows = np.arange(len(enc.X_train)) if fit.held_out is None else np.flatnonzero(fit.held_out)
     fm = ForwardModel(fit.network, codec, history=fit.history, decoder=decoder)
     thresholds, th_info = choose_thresholds(

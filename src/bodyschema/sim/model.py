@@ -30,6 +30,7 @@ import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -590,18 +591,39 @@ def _add_urdf_hand(
         **bits,
     )
     names.append((f"{p}_hand_back", arm, 0, int(part)))
-    for ph in hand.phalanges(arm, hand.DEFAULT_HAND_DEG):
+    _add_fingers(
+        hb, arm, hand.phalanges(arm, hand.DEFAULT_HAND_DEG), mujoco.mjtGeom.mjGEOM_CAPSULE,
+        hand.FINGER_RADIUS, pos0, rot, names,
+    )  # fmt: skip
+
+
+def _add_fingers(
+    hb: mujoco.MjsBody,
+    arm: str,
+    segments: Any,
+    geom_type: Any,
+    radius: float,
+    pos0: np.ndarray,
+    rot: np.ndarray,
+    names: list[tuple[str, str, int, int]],
+) -> None:
+    """One geom of ``geom_type`` (capsule or cylinder, ``radius`` m) per finger segment on the hand body
+    ``hb``; appends (geom, arm, region, part): a fingertip's region (Table B.1), 0 for the other segments."""
+    p = ARM_PREFIX[arm]
+    first = REGION_OFFSET[arm] + 1
+    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+    for ph in segments:
         gname = f"{p}_{ph.finger}_{ph.index}"
         centre, quat, half = _capsule_pose(pos0, rot, ph)
         hb.add_geom(
             name=gname,
-            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-            size=[hand.FINGER_RADIUS, half, 0.0],
+            type=geom_type,
+            size=[radius, half, 0.0],
             pos=centre,
             quat=quat,
             rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
             group=2,
-            **bits,
+            **_collision_bits(arm),
         )
         region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
         names.append((gname, arm, region, int(part)))
@@ -634,7 +656,6 @@ def _add_icub_sim_hand(
     :mod:`.skin`) and the finger cylinders (:func:`.hand.icub_sim_segments`); appends
     (geom, arm, region, part), region 0 for the palm box and the segments that are not fingertips."""
     p = ARM_PREFIX[arm]
-    first = REGION_OFFSET[arm] + 1
     bits = _collision_bits(arm)
     part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
     hb.add_geom(
@@ -648,21 +669,10 @@ def _add_icub_sim_hand(
         **bits,
     )
     names.append((f"{p}_simpalm", arm, 0, int(part)))
-    for ph in hand.icub_sim_segments(arm, hand.DEFAULT_HAND_DEG):
-        gname = f"{p}_{ph.finger}_{ph.index}"
-        centre, quat, half = _capsule_pose(pos0, rot, ph)
-        hb.add_geom(
-            name=gname,
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[hand.ICUB_SIM_FINGER_RADIUS, half, 0.0],
-            pos=centre,
-            quat=quat,
-            rgba=[0.9, 0.3, 0.2, 1.0] if ph.tip else [0.8, 0.8, 0.8, 1.0],
-            group=2,
-            **bits,
-        )
-        region = first + hand.FINGER_ORDER.index(ph.finger) if ph.tip else 0
-        names.append((gname, arm, region, int(part)))
+    _add_fingers(
+        hb, arm, hand.icub_sim_segments(arm, hand.DEFAULT_HAND_DEG), mujoco.mjtGeom.mjGEOM_CYLINDER,
+        hand.ICUB_SIM_FINGER_RADIUS, pos0, rot, names,
+    )  # fmt: skip
 
 
 def _frame_from_z(z: np.ndarray) -> np.ndarray:
