@@ -235,7 +235,10 @@ def test_vector_blocks_read_as_the_whole_file(
     data = "\n".join(lines).encode() + (b"" if cut else b"\n")
     with tempfile.TemporaryDirectory() as tmp:
         (Path(tmp) / "data.log").write_bytes(data)
-        # expected_size settles the stamp count (a block read guesses it from its first block)
+        # the info.log's Stamp line settles the stamp count: without it a line of the wrong count can
+        # also read as a line of the other stamp layout, and a whole read settles that by the majority of
+        # the file, a block read by its first block (the same for files under a block, 8 MiB)
+        (Path(tmp) / "info.log").write_text("Type: Bottle;\nStamp: tx+rx;\n", encoding="utf-8")
         whole = _outcome(yarp.read_vector_dump, tmp, skip_bad=skip_bad, expected_size=3)
         blocks = _outcome(
             lambda: yarp._concat_vectors(

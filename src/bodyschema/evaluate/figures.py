@@ -433,7 +433,11 @@ def fig_experience_curve(
             colour, style = _REF_STYLE.get(ref, ("0.5", "--"))
             ax.axhline(float(v), color=colour, ls=style, lw=1.2, label=ref.replace("_", " "))
         ax.set_xscale("log")
+        ticks = sorted({round(float(h), 2) for h in df["hours"].dropna()}) if len(df) else []
+        if ticks:
+            ax.set_xticks(ticks)
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
         if log:
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
@@ -441,6 +445,10 @@ def fig_experience_curve(
         ax.set_xlabel("training experience (h of robot time, log scale)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=8, loc="best")
+    handles: dict[str, object] = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(lab, h)
+    axes[0][-1].legend(list(handles.values()), list(handles), fontsize=8, loc="lower right")
     fig.suptitle("Experience curve: the same held-out test trajectories at every point", fontsize=12)
     return _save(fig, path)

@@ -90,6 +90,9 @@ _COLUMNS: tuple[tuple[str, str, int, bool | None], ...] = (
 
 
 def _get(e: Mapping[str, Any], key: str) -> Any:
+    """``e[key]``, or for a dotted key with no such entry (``test_mse.all``) the nested value."""
+    if key in e:
+        return e[key]
     for part in key.split("."):
         e = e.get(part) if isinstance(e, Mapping) else None
         if e is None:

@@ -333,6 +333,7 @@ def fit_fast(
     skip: bool = False,
     activation: str = "logistic",
     stop_on: str = "mse",
+    weight_decay: float = 0.0,
     callback: Callback | None = None,
 ) -> Fit:
     """Minibatch Adam with early stopping, float32 numpy; see the module docstring."""
@@ -441,6 +442,8 @@ def fit_fast(
                 uflat += eps * np.sqrt(c2)
                 np.divide(mflat, uflat, out=uflat)
                 uflat *= -a_t
+                if weight_decay:
+                    theta *= 1.0 - lr * weight_decay  # decoupled decay (AdamW, Loshchilov and Hutter)
                 theta += uflat
             val_mse = validate(net) if len(validate.X) else sq / Yf.size
             extra = {}
@@ -482,6 +485,7 @@ def fit_fast(
             "skip": bool(skip),
             "activation": activation,
             "stop_on": stop_on,
+            "weight_decay": weight_decay,
             "dtype": "float32",
         },
         {
@@ -532,6 +536,7 @@ RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
         "skip",
         "activation",
         "stop_on",
+        "weight_decay",
         "callback",
     ),
 }
