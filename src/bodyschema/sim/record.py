@@ -21,6 +21,7 @@ import multiprocessing as mp
 import multiprocessing.pool
 import numbers
 import os
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,9 +110,28 @@ def run_trajectory(
     )  # fmt: skip
 
 
-def _worker(args: tuple[int, int, int, str, str]) -> TrajectoryRecord:
+#: One trajectory's job: ``(index, seed, target, model, hands)``, the arguments of :func:`run_trajectory`.
+Job = tuple[int, int, int, str, str]
+#: How a run's jobs are carried out: jobs in, their records out in the same order (lazily, so that
+#: progress is shown per trajectory). A process pool's ``imap``, or Ray tasks (:mod:`.cluster`).
+Executor = Callable[[list[Job]], Iterable[TrajectoryRecord]]
+
+
+def _worker(args: Job) -> TrajectoryRecord:
     """:func:`run_trajectory` on one ``(index, seed, target, model, hands)`` job (picklable for the pool)."""
     return run_trajectory(*args)
+
+
+def run_chunk(jobs: list[Job]) -> list[TrajectoryRecord]:
+    """:func:`run_trajectory` on each job of a chunk, in order."""
+    return [run_trajectory(*job) for job in jobs]
+
+
+def pool_executor(pool: multiprocessing.pool.Pool | None) -> Executor:
+    """The :data:`Executor` of a process pool (chunks of :data:`CHUNKSIZE`), or of this process (None)."""
+    if pool is None:
+        return lambda jobs: map(_worker, jobs)
+    return lambda jobs: pool.imap(_worker, jobs, chunksize=CHUNKSIZE)
 
 
 def receive_stamps(tx: np.ndarray, latency: np.ndarray) -> np.ndarray:
@@ -203,14 +223,14 @@ def _run_jobs(
     hands: str,
     hours: float | None,
     trajectories: int,
-    pool: multiprocessing.pool.Pool | None,
+    execute: Executor,
     bar: Any,
 ) -> list[TrajectoryRecord]:
     """Trajectories 0, 1, ... of a run, in order: ``trajectories`` of them, or with ``hours`` the fewest
     whose durations add up to at least ``hours`` h of robot time (simulated in batches sized by
     :data:`MEAN_TRAJECTORY_S`; a batch that overshoots is cut to that prefix). Trajectory ``i`` depends
     on ``(seed, i)`` only and the target schedule of ``n`` is a prefix of that of ``m > n``, so the result
-    is the same whatever the pool."""
+    is the same whatever the executor (``execute``: :data:`Executor`)."""
     goal_s = None if hours is None else hours * 3600.0
     records: list[TrajectoryRecord] = []
     total_s = 0.0
@@ -218,8 +238,7 @@ def _run_jobs(
     while True:
         targets = behaviour.schedule(n, seed)
         jobs = [(i, seed, targets[i], model, hands) for i in range(len(records), n)]
-        it = map(_worker, jobs) if pool is None else pool.imap(_worker, jobs, chunksize=CHUNKSIZE)
-        for rec in it:
+        for rec in execute(jobs):
             records.append(rec)
             total_s += rec.plan.duration
             bar.update()
@@ -246,6 +265,7 @@ def simulate(
     progress: bool = True,
     float_style: str = "yarp3",
     hands: str = hand.DEFAULT_HANDS,
+    executor: Executor | None = None,
 ) -> dict:
     """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -262,7 +282,8 @@ def simulate(
     output is identical for a seed whatever ``workers`` (processes; 1 runs in this process).
     ``hands``: the hands' collision geometry (:data:`.hand.HANDS`): ``"urdf"`` (default, the real
     robot's) or ``"icub_sim"`` (iCub_SIM's boxes and cylinders, placed by iCub_SIM's arm kinematics);
-    the manifest records it as ``"hands"``.
+    the manifest records it as ``"hands"``. ``executor``: runs the trajectories instead of ``workers``
+    processes (:data:`Executor`; e.g. :func:`.cluster.ray_executor`), with the same output.
     """
     if trajectories is not None and hours is not None:
         raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
@@ -288,8 +309,10 @@ def simulate(
     # fork (where there is one) shares the compiled model and needs no import guard in __main__
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     try:
-        with mp.get_context(method).Pool(workers) if workers > 1 else contextlib.nullcontext() as pool:
-            records = _run_jobs(seed, model, hands, hours, trajectories, pool, bar)
+        use_pool = workers > 1 and executor is None
+        with mp.get_context(method).Pool(workers) if use_pool else contextlib.nullcontext() as pool:
+            execute = pool_executor(pool) if executor is None else executor
+            records = _run_jobs(seed, model, hands, hours, trajectories, execute, bar)
             bar.close()
             entries = _write(out, records, float_style, pool)
     finally:
