@@ -1,0 +1,53 @@
+"""Trajectories as Ray tasks (``simulate --ray``): the :data:`.record.Executor` of a Ray cluster.
+
+The jobs go out in chunks of :data:`RAY_CHUNK` trajectories, one Ray task each; each task returns its
+chunk's :class:`.record.TrajectoryRecord` objects through Ray's object store, and the driver writes
+the recording, so the workers need no shared filesystem. Chunks are collected in job order, so the
+records, and the dumps written from them, are the same bytes as with ``workers`` processes: trajectory
+``i`` depends on ``(seed, i)`` only (:mod:`.record`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from typing import Any
+
+from bodyschema import _ray
+from bodyschema.sim import record
+from bodyschema.sim.errors import SimError
+
+#: Trajectories per Ray task: small enough for progress per trajectory and for balance over the
+#: workers, large enough that a task's overhead (about 1 ms) is nothing beside its ~0.1-0.5 s of work.
+RAY_CHUNK = 2
+
+
+def ray_executor(ray: Any, chunk: int = RAY_CHUNK) -> record.Executor:
+    """The executor that runs ``chunk`` jobs per Ray task on the connected cluster (``ray.init`` done).
+    Every chunk is submitted at once (Ray schedules them on the free CPUs, one CPU each); records come
+    back in job order as their chunks finish."""
+    if not isinstance(chunk, int) or chunk < 1:
+        raise SimError(f"chunk: expected an integer >= 1 trajectories per task, got {chunk!r}")
+    task = ray.remote(num_cpus=1, max_retries=3)(record.run_chunk)
+
+    def execute(jobs: list[record.Job]) -> Iterator[record.TrajectoryRecord]:
+        refs = [task.remote(jobs[i : i + chunk]) for i in range(0, len(jobs), chunk)]
+        for ref in refs:
+            yield from ray.get(ref)
+
+    return execute
+
+
+def simulate_on_ray(address: str | None, out: str | os.PathLike[str], **kw: Any) -> dict:
+    """:func:`bodyschema.sim.simulate` into ``out`` (its keyword arguments but ``workers``) with its
+    trajectories run as Ray tasks: on the cluster at ``address`` (``"auto"``: this node's), or on an
+    embedded local Ray (None), shut down after."""
+    ray = _ray.require(SimError, "simulate --ray")
+    from bodyschema import sim
+
+    started = _ray.connect(ray, address, SimError)
+    try:
+        return sim.simulate(out, executor=ray_executor(ray), **kw)
+    finally:
+        if started:
+            ray.shutdown()
