@@ -1,5 +1,5 @@
 """The pipeline flows one way: no stage imports a later one (body -> yarp -> sim -> dataset -> coding ->
-model -> evaluate -> cli)."""
+model -> evaluate -> sweep -> cli)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "bodyschema"
-STAGES = ["body", "yarp", "sim", "dataset", "coding", "model", "evaluate", "cli"]
+STAGES = ["body", "yarp", "sim", "dataset", "coding", "model", "evaluate", "sweep", "cli"]
 
 
 def _stage_of(module: str) -> str | None:
