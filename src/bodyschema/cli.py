@@ -8,6 +8,7 @@ Each sub-command is a thin wrapper over one stage's Python API::
     bodyschema inspect PATH               -> bodyschema.dataset.inspect_path
     bodyschema train DATA -o MODEL        -> bodyschema.model.train
     bodyschema evaluate MODEL DATA -o DIR -> bodyschema.evaluate.evaluate
+    bodyschema sweep SPEC -o DIR          -> bodyschema.sweep.sweep (Ray Tune)
     bodyschema demo [-o runs/demo]        -> all of the above, in order
 
 Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised on purpose by a stage
@@ -17,6 +18,7 @@ Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -64,7 +66,15 @@ def _say(msg: str) -> None:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from bodyschema import sim
 
-    manifest = sim.simulate(
+    run: Callable[..., dict] = sim.simulate
+    if args.ray is not None:
+        if args.workers != 1:
+            raise sim.SimError("give --ray or --workers, not both (Ray runs one task per free CPU)")
+        from bodyschema.sim import cluster
+
+        run = functools.partial(cluster.simulate_on_ray, args.ray or None)
+
+    manifest = run(
         args.output,
         trajectories=args.trajectories,
         hours=args.hours,
@@ -168,6 +178,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     _say(f"report: {Path(args.output) / 'report.html'}")
     _print_json({k: metrics[k] for k in ("test_mse", "touch_auroc_macro", "touch_f1_macro") if k in metrics})
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from bodyschema import sweep
+
+    result = sweep.sweep(
+        args.spec, args.output, address=args.ray, max_concurrent=args.max_concurrent, progress=not args.quiet
+    )
+    done = f"{result['ran']} run, {result['skipped']} already done"
+    _say(f"{result['trials']} trials ({done}): results in {result['results']}")
     return 0
 
 
@@ -303,6 +324,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--hands", choices=("urdf", "icub_sim"), default="urdf", help="hand geometry (default: urdf)"
     )
+    sp.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="run the trajectories as Ray tasks: on the cluster at ADDRESS ('auto': this node's), or without "
+        "ADDRESS on an embedded local Ray; same output as --workers (needs the extra bodyschema[ray])",
+    )
 
     sp = add(
         "validate",
@@ -375,6 +404,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     sp.add_argument("--no-render", action="store_true", help="skip rendered postures")
+
+    sp = add("sweep", cmd_sweep, "run a sweep of simulate-prepare-train-evaluate trials (Ray Tune)")
+    sp.add_argument("spec", type=Path, help="sweep spec (TOML: [fixed], [grid], [random], samples)")
+    sp.add_argument("-o", "--output", type=Path, required=True, help="sweep folder (rerun to resume)")
+    sp.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        help="Ray cluster to run on ('auto': this node's; default: an embedded local Ray)",
+    )
+    sp.add_argument("--max-concurrent", type=int, help="trials at a time (default: one per free CPU)")
 
     sp = add("demo", cmd_demo, "run the whole chain (simulate, prepare, train, evaluate)")
     sp.add_argument("-o", "--output", type=Path, default=Path("runs/demo"), help="output folder")
