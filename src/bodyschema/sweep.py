@@ -464,7 +464,9 @@ def _run_on_ray(
         tuner = tune.Tuner(
             trainable,
             param_space={"trial": tune.grid_search(pending)},
-            tune_config=tune.TuneConfig(num_samples=1, max_concurrent_trials=max_concurrent),
+            tune_config=tune.TuneConfig(
+                num_samples=1, max_concurrent_trials=max_concurrent, reuse_actors=True
+            ),
             run_config=tune.RunConfig(
                 name=f"sweep-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}",
                 storage_path=str((root / "tune").resolve()),
