@@ -171,3 +171,14 @@ def test_without_ray_one_line_names_the_extra(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'bodyschema[ray]'" in err[0], err
     assert not (tmp_path / "rec").exists() and not (tmp_path / "out").exists()
+
+
+def test_readme_spec_example_loads(tmp_path: Path) -> None:
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Running on a cluster", 1)[1]
+    example = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    spec = tmp_path / "experience.toml"
+    spec.write_text(example)
+    s = sweep.load_spec(spec)
+    assert len(s.trials) == 4 * 3 * 3 * 2  # hours x hidden x seed x samples
+    assert s.swept == ["hours", "hidden", "seed", "lr"] and s.max_failures == 2
