@@ -1,0 +1,167 @@
+"""Benchmark of Ray: ``simulate --ray`` against ``--workers 2``, and sweeps on a local Ray.
+
+Records (all on this machine's 2 cores, in one run):
+
+1. Simulator throughput (trajectories/s, seed 0, :data:`SIM_TRAJECTORIES` trajectories): ``workers=2``
+   (a process pool), then on Ray: *cold*, as ``bodyschema simulate --ray`` runs (starting an embedded
+   local Ray of 2 CPUs and shutting it down: all of its start-up counted), and *warm*, on a local Ray
+   that is already running and whose workers have simulated before (as on a cluster that is up). Target:
+   Ray ÷ pool >= 0.8, on the cold run. ``driver_write_s``: the part of the warm run after the last
+   record came back (the driver writing the dumps alone).
+2. A sweep of 8 small trials (the ``fast`` recipe for 20 epochs on 40 trajectories, hidden 8/16/24/32 x
+   seed 1/2) on a local Ray of 2 CPUs, against the same 8 trials run one after another in one process
+   (:func:`bodyschema.sweep.run_trial`, no Ray at all). Both start from the same recording and dataset,
+   made beforehand (the trials' shared input; a sweep makes it once). The sweep's wall time includes
+   starting and stopping Ray. Target: sweep ÷ sequential <= 0.6.
+3. The same sweep command again, every trial finished: wall time ÷ the first run's. Target <= 0.1.
+
+Run as a script to print the records as JSON: ``python benchmarks/bench_ray.py``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+SIM_TRAJECTORIES = 200
+SWEEP_SPEC = """\
+[fixed]
+recipe = "fast"
+epochs = 20
+trajectories = 40
+
+[grid]
+hidden = [8, 16, 24, 32]
+seed = [1, 2]
+"""
+
+
+def _sim(base: Path) -> list[dict]:
+    import ray
+
+    from bodyschema import sim
+    from bodyschema.sim import cluster
+
+    n = SIM_TRAJECTORIES
+    t0 = time.perf_counter()
+    sim.simulate(base / "pool", trajectories=n, seed=0, workers=2, progress=False)
+    pool_s = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    cluster.simulate_on_ray(None, base / "ray", trajectories=n, seed=0, progress=False)
+    ray.shutdown()
+    cold_s = time.perf_counter() - t0
+    identical = all(
+        (base / "ray" / p.relative_to(base / "pool")).read_bytes() == p.read_bytes()
+        for p in (base / "pool").rglob("*")
+        if p.is_file()
+    )
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
+    received: list[float] = []
+    on_ray = cluster.ray_executor(ray)
+
+    def execute(jobs: list) -> Iterator:
+        yield from on_ray(jobs)
+        received.append(time.perf_counter())  # every record is back: the rest is the driver's write
+
+    t0 = time.perf_counter()
+    sim.simulate(base / "ray_warm", trajectories=n, seed=0, progress=False, executor=execute)
+    warm_s = time.perf_counter() - t0
+    write_s = t0 + warm_s - received[-1]
+    ray.shutdown()
+    pool_tps = n / pool_s
+    return [
+        {
+            "name": f"simulate {n} trajectories: --ray (local, cold) / --workers 2",
+            "workers2_traj_per_s": round(pool_tps, 2),
+            "ray_cold_traj_per_s": round(n / cold_s, 2),
+            "ratio": round((n / cold_s) / pool_tps, 3),
+            "target": ">= 0.8",
+            "byte_identical": identical,
+            "workers2_wall_s": round(pool_s, 2),
+            "ray_cold_wall_s": round(cold_s, 2),
+        },
+        {
+            "name": f"simulate {n} trajectories: --ray (local Ray already up, warm workers) / --workers 2",
+            "ray_warm_traj_per_s": round(n / warm_s, 2),
+            "ratio": round((n / warm_s) / pool_tps, 3),
+            "target": ">= 0.8",
+            "ray_warm_wall_s": round(warm_s, 2),
+            "driver_write_s": round(write_s, 2),
+        },
+    ]
+
+
+def _sweep(base: Path) -> list[dict]:
+    import ray
+
+    from bodyschema import sweep
+
+    base.mkdir(parents=True, exist_ok=True)
+    spec = base / "spec.toml"
+    spec.write_text(SWEEP_SPEC)
+    s = sweep.load_spec(spec)
+    seed_dir = base / "inputs"
+    sweep.shared_inputs(seed_dir, s.trials[0]["settings"])  # the shared recording and dataset, made once
+
+    def fresh(name: str) -> Path:
+        d = base / name
+        for sub in ("recordings", "datasets"):
+            shutil.copytree(seed_dir / sub, d / sub)
+        return d
+
+    seq = fresh("sequential")
+    t0 = time.perf_counter()
+    for t in s.trials:
+        sweep.run_trial(t, seq)
+    seq_s = time.perf_counter() - t0
+
+    par = fresh("sweep")
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    res = sweep.sweep(spec, par, progress=False)
+    ray.shutdown()
+    sweep_s = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    again = sweep.sweep(spec, par, progress=False)  # no Ray is started: nothing is left to run
+    rerun_s = time.perf_counter() - t0
+    return [
+        {
+            "name": f"sweep of {len(s.trials)} small trials on local Ray (2 CPUs) / one after another",
+            "sequential_s": round(seq_s, 2),
+            "sweep_s": round(sweep_s, 2),
+            "ratio": round(sweep_s / seq_s, 3),
+            "target": "<= 0.6",
+            "ran": res["ran"],
+        },
+        {
+            "name": "rerun of the finished sweep (every trial skipped) / first run",
+            "rerun_s": round(rerun_s, 2),
+            "first_s": round(sweep_s, 2),
+            "ratio": round(rerun_s / sweep_s, 3),
+            "target": "<= 0.1",
+            "ran": again["ran"],
+            "skipped": again["skipped"],
+        },
+    ]
+
+
+def run() -> list[dict]:
+    # stdout carries the JSON records only: whatever Ray prints goes to stderr
+    with tempfile.TemporaryDirectory(prefix="bench_ray_") as tmp, contextlib.redirect_stdout(sys.stderr):
+        base = Path(tmp)
+        return _sim(base / "sim") + _sweep(base / "sweep")
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
