@@ -560,7 +560,8 @@ def sweep(
     nothing is left to run. ``max_concurrent``: trials at a time (None: as many as there are CPUs).
     ``on_start(trial_id)``: called where each trial runs, before its work. Returns ``{"trials", "ran",
     "skipped", "failed", "results", "figures"}``; raises :class:`SweepError` after writing the results
-    of the others when a trial failed more than the spec's ``max_failures`` times.
+    of the others when a trial did not finish (it failed more than the spec's ``max_failures`` times, or
+    the sweep was interrupted: Ray Tune stops on Ctrl-C).
     """
     _ray.require(SweepError, "sweep")  # before anything is read or written
     s = load_spec(spec)
@@ -595,7 +596,8 @@ def sweep(
     }
     if failed:
         raise SweepError(
-            f"{len(failed)} of {len(s.trials)} trials failed after {s.max_failures} retries: {failed}; "
-            f"the others' results are in {root / 'results.parquet'}; rerun the command to retry them"
+            f"{len(failed)} of {len(s.trials)} trials did not finish (failed {s.max_failures + 1} times, or "
+            f"the sweep was interrupted): {failed}; the others' results are in {root / 'results.parquet'}; "
+            "rerun the command to run them"
         )
     return result
