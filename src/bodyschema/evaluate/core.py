@@ -9,7 +9,7 @@ the best predictor marked (:func:`best_predictor`). The steps of :func:`evaluate
 
 1. :func:`load_inputs`: the main model and the dataset's pairs;
 2. :func:`make_predictors`: the main model, further models, baselines (fitted on the training pairs);
-3. :func:`score` of each; :func:`best_predictor`;
+3. :func:`score_all`: :func:`score` of each; :func:`best_predictor`;
 4. :func:`main_details`: what only the main model gets (train MSE, touch from posture alone);
 5. :func:`variant_histories`: the learning curves of Figs. 4.3 and 4.5;
 6. :func:`bodyschema.evaluate.curve.experience_curve`: models retrained on less experience, if asked;
@@ -235,16 +235,32 @@ def make_predictors(
         tr = data.train
         hidden = recipe_config(fm)["hidden"]
         hidden = int(hidden if np.isscalar(hidden) else hidden[0])
+        q, a, qn, t = data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr]
         out.append(pr.NoChange())
-        out.append(pr.KNearest(data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr]))
+        out.append(_safely("knn", lambda: pr.KNearest(q, a, qn, t), unavailable))
         out.append(
-            pr.SklearnMLP(
-                fm.codec, data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr],
-                hidden=hidden, max_iter=mlp_max_iter,
+            _safely(
+                "sklearn_mlp",
+                lambda: pr.SklearnMLP(fm.codec, q, a, qn, t, hidden=hidden, max_iter=mlp_max_iter),
+                unavailable,
             )
-        )  # fmt: skip
-        out.append(_safely("oracle", pr.Oracle, unavailable))
+        )
+        out.append(pr.Oracle())
     return [p for p in out if p is not None]
+
+
+def score_all(
+    predictors: Sequence[pr.Predictor], data: Data, codec: Any, unavailable: dict[str, str]
+) -> list[Scored]:
+    """:func:`score` of each predictor; the first (the main model) must score, any other that fails
+    (the oracle without a simulator, say) is recorded in ``unavailable`` with its reason."""
+    out = [score(predictors[0], data, codec)]
+    for p in predictors[1:]:
+        try:
+            out.append(score(p, data, codec))
+        except Exception as exc:  # an optional predictor is reported, not fatal
+            unavailable[p.name] = f"{type(exc).__name__}: {exc}"
+    return out
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -598,12 +614,11 @@ def evaluate(
             mlp_max_iter=mlp_max_iter,
             unavailable=unavailable,
         )
-        scored: list[Scored] = run("score", lambda: [score(p, data, fm.codec) for p in preds])
+        scored: list[Scored] = run("score", score_all, preds, data, fm.codec, unavailable)
         entries = {s.predictor.name: s.metrics for s in scored}
-        for missing in [n for n in others if n not in entries]:
-            entries[missing] = unavailable_entry(missing, unavailable.pop(missing))
-        if baselines and "oracle" not in entries:
-            entries["oracle"] = unavailable_entry("oracle", unavailable.pop("oracle", "not scored"))
+        expected = [*others, *(("no_change", "knn", "sklearn_mlp", "oracle") if baselines else ())]
+        for missing in [n for n in expected if n not in entries]:
+            entries[missing] = unavailable_entry(missing, unavailable.pop(missing, "not scored"))
         main = scored[0]
         details = run("main", main_details, fm, data, main)
         histories, variant_info = run(
