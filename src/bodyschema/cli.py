@@ -37,7 +37,7 @@ DEMO_HOURS = 5.0
 THESIS_HOURS = 1.0
 #: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe.
 CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
-THESIS_CURVE_MAX_HOURS = 5.0
+THESIS_CURVE_MAX_HOURS = 2.0
 #: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
 DEMO_VARIANTS: dict[str, dict[str, str]] = {
     "gaussian": {"joint_target": "gaussian"},

@@ -66,6 +66,9 @@ FAST_DEFAULTS: dict[str, Any] = {
     "warm_start": "ridge",
     "ridge": 1e-3,
 }
+#: Most test pairs whose MSE a recipe logs per epoch (:func:`history_rows`): the history of a model trained
+#: on a little experience and scored on a long run's test trajectories costs no more than its training.
+HISTORY_TEST_PAIRS = 8000
 #: ``schema`` defaults: what the measurements on simulated experience support (README, "The model").
 SCHEMA_DEFAULTS: dict[str, Any] = {
     "hidden": 256,
@@ -121,6 +124,14 @@ def objective(out: np.ndarray, target: np.ndarray, n_joint: int, touch_loss: str
 def mse(out: np.ndarray, target: np.ndarray) -> float:
     """MSE per output neuron (eq. 4.2, ``1/n sum_i (y_i - d_i)^2``), averaged over the rows."""
     return squared_error_sum(out, target) / max(out.size, 1)
+
+
+def history_rows(n: int, most: int | None = None) -> np.ndarray:
+    """Rows (of ``n`` test pairs) whose MSE the per-epoch history logs: all of them up to
+    :data:`HISTORY_TEST_PAIRS`, else that many, evenly spaced. The history only monitors training (the
+    weights never see the test pairs); a model's final test MSE is always over every test pair."""
+    most = HISTORY_TEST_PAIRS if most is None else most
+    return np.arange(n) if n <= most else np.linspace(0, n - 1, most).round().astype(np.intp)
 
 
 class _Evaluator:
@@ -185,7 +196,8 @@ def _delta_rule(
     buffers = [np.empty((batch, k)) for k in sizes[1:]]
     scratch = [np.empty((batch, k)) for k in sizes[1:-1]]
     grads = [np.zeros_like(w) for w in net.weights]
-    return net, X, Y, buffers, scratch, grads, _Evaluator(enc.X_test, enc.Y_test, np.float64)
+    rows = history_rows(len(enc.X_test))
+    return net, X, Y, buffers, scratch, grads, _Evaluator(enc.X_test[rows], enc.Y_test[rows], np.float64)
 
 
 def fit_thesis(
@@ -370,7 +382,8 @@ def fit_fast(
     net = Network(views(theta), init.biases, init.skip, init.hidden_activation)
     grads = views(gflat)
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
-    test = _Evaluator(enc.X_test, enc.Y_test, f32)
+    rows = history_rows(len(enc.X_test))
+    test = _Evaluator(enc.X_test[rows], enc.Y_test[rows], f32)
     n, n_out = len(Xf), sizes[-1]
     n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
     if batch_size is None:
