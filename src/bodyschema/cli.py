@@ -35,6 +35,9 @@ from bodyschema.errors import BodyschemaError
 DEMO_HOURS = 5.0
 #: The thesis's own experience (h): the thesis recipes and ``fast`` train on this much in the demo.
 THESIS_HOURS = 1.0
+#: Epochs of the demo's thesis variants (Figs. 4.3, 4.5): the first third of the thesis's 301, as
+#: ``evaluate`` trains them itself; they show where each variant's curve is headed, at a third of the cost.
+VARIANT_EPOCHS = 100
 #: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe.
 CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 THESIS_CURVE_MAX_HOURS = 2.0
@@ -294,7 +297,8 @@ def run_demo(
     1. simulate ``hours`` of double touch (default :data:`DEMO_HOURS`; or ``trajectories``), seed 0;
     2. prepare the dataset (every 5th record, the thesis default);
     3. train the ``thesis`` recipe on the thesis's one hour of experience (:data:`THESIS_HOURS`), and
-       with ``variants`` its Gaussian-target and bias variants (Figs. 4.3, 4.5); ``fast`` on the same hour;
+       with ``variants`` its Gaussian-target and bias variants (Figs. 4.3, 4.5; :data:`VARIANT_EPOCHS`
+       epochs); ``fast`` on the same hour;
     4. train ``schema`` on all of the run's experience;
     5. simulate and prepare a further recording with another seed (``further_hours``, default a tenth of
        the run, at least 0.25 h), none of whose trajectories any model sees;
@@ -334,12 +338,16 @@ def run_demo(
     one_hour = {"recipe": "thesis", "hours": THESIS_HOURS}
     trainings: dict[str, dict[str, Any]] = {
         "thesis": one_hour,
-        **({n: {**one_hour, **kw} for n, kw in DEMO_VARIANTS.items()} if variants else {}),
+        **(
+            {n: {**one_hour, **kw, "epochs": VARIANT_EPOCHS} for n, kw in DEMO_VARIANTS.items()}
+            if variants
+            else {}
+        ),
         "fast": {**one_hour, "recipe": "fast"},
         "schema": {"recipe": "schema"},
     }
     for name, kw in trainings.items():
-        kw = {**kw, "epochs": epochs}
+        kw = {**kw, "epochs": epochs if epochs is not None else kw.get("epochs")}
         steps.add(
             f"train {name}",
             f"train {name} ({kw['recipe']} recipe, {_size_text(kw) if 'hours' in kw else 'all'} of it)",
