@@ -37,6 +37,7 @@ across blocks. :func:`read_vector_dump` and :func:`read_skin_dump` join the bloc
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import re
@@ -536,6 +537,31 @@ def _blocks(path: Path, block_bytes: int) -> Iterator[tuple[bytes, bool]]:
     yield (held or b"") + pending, True
 
 
+@contextlib.contextmanager
+def _line_blocks(
+    path: Path, block_bytes: int, progress: bool
+) -> Iterator[Iterator[tuple[bytes, int, bool, bool]]]:
+    """:func:`_blocks` of ``path`` as ``(bytes, end, truncated, is_last)``, ``bytes[:end]`` its whole
+    lines (a last line without a newline is ``truncated``), behind a progress bar; a file with no text is
+    an error."""
+    bar = _progress(path, path.stat().st_size, progress)
+
+    def gen() -> Iterator[tuple[bytes, int, bool, bool]]:
+        seen_text = False
+        for raw, last in _blocks(path, block_bytes):
+            bar.update(len(raw))
+            seen_text = seen_text or _not_empty(raw)
+            if last and not seen_text:
+                raise _empty_error(path)
+            end, truncated = _complete_lines(raw) if last else (len(raw), False)
+            yield raw, end, truncated, last
+
+    try:
+        yield gen()
+    finally:
+        bar.close()
+
+
 def _not_empty(raw: bytes) -> bool:
     return bool(raw) and not raw.isspace()
 
@@ -605,7 +631,6 @@ def iter_vector_dump(
     """
     path = _data_path(folder_or_data_path)
     info = _info_for(path)
-    bar = _progress(path, path.stat().st_size, progress)
     base = 0  # lines before the current block
     nf: int | None = None  # fields per line, once settled
     ns = 0
@@ -613,14 +638,8 @@ def iter_vector_dump(
     all_bad = False
     runmax = -np.inf
     prev: tuple[float, ...] | None = None
-    seen_text = False
-    try:
-        for raw, last in _blocks(path, block_bytes):
-            bar.update(len(raw))
-            seen_text = seen_text or _not_empty(raw)
-            if last and not seen_text:
-                raise _empty_error(path)
-            end, truncated = _complete_lines(raw) if last else (len(raw), False)
+    with _line_blocks(path, block_bytes, progress) as blocks:
+        for raw, end, truncated, last in blocks:
             n_lines = raw.count(b"\n", 0, end)
             skipped: list[int] = [base + n_lines + 1] if truncated else []
             mat = _fast_matrix(raw[:end])
@@ -688,8 +707,6 @@ def iter_vector_dump(
                 line_numbers=line_numbers,
                 info=info,
             )
-    finally:
-        bar.close()
 
 
 def read_vector_dump(
@@ -1140,19 +1157,12 @@ def iter_skin_dump(
     """
     path = _data_path(folder_or_data_path)
     info = _info_for(path)
-    bar = _progress(path, path.stat().st_size, progress)
     ns_expected = len(info.stamps) if info is not None and info.stamps is not None else None
     base = 0
     runmax = -np.inf
     prev: tuple[float, ...] | None = None
-    seen_text = False
-    try:
-        for raw, last in _blocks(path, block_bytes):
-            bar.update(len(raw))
-            seen_text = seen_text or _not_empty(raw)
-            if last and not seen_text:
-                raise _empty_error(path)
-            end, truncated = _complete_lines(raw) if last else (len(raw), False)
+    with _line_blocks(path, block_bytes, progress) as blocks:
+        for raw, end, truncated, last in blocks:
             lines = raw[:end].decode("utf-8", errors="replace").split("\n")[:-1]
             skipped: list[int] = [base + len(lines) + 1] if truncated else []
             last_no = base + len(lines) if last else None
@@ -1163,8 +1173,6 @@ def iter_skin_dump(
                 path, info, parts, skipped, stamp, skip_bad, ns_expected, runmax, prev
             )
             yield d
-    finally:
-        bar.close()
 
 
 def read_skin_dump(
