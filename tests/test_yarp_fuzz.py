@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from bodyschema import yarp
@@ -204,31 +204,39 @@ def _same_outcome(blocks: tuple, whole: tuple) -> None:
 
 
 GOOD = "{i} {t:.6f} {r:.6f} 1.5 -2.0 3.25"
-VECTOR_LINES = st.lists(
-    st.sampled_from(
-        [
-            GOOD,
-            "{i} {t:.6f} {r:.6f}  1.5 -2.0 3.25",  # irregular spacing: the line path
-            "{i} {t:.6f} {r:.6f} 1.5 -2.0",  # a wrong count
-            "{i} {t:.6f} {r:.6f} 1.5 x 3.25",  # non-numeric
-            "",
-            "{i} 1.000000 1.000100 1.5 -2.0 3.25",  # backwards after the first lines
-        ]
-    ),
-    min_size=1,
-    max_size=30,
-)
+OTHER_SHAPES = [
+    "{i} {t:.6f} {r:.6f}  1.5 -2.0 3.25",  # irregular spacing: the line path
+    "{i} {t:.6f} {r:.6f} 1.5 -2.0",  # a wrong count
+    "{i} {t:.6f} {r:.6f} 1.5 x 3.25",  # non-numeric
+    "",
+    "{i} 1.000000 1.000100 1.5 -2.0 3.25",  # backwards after the first lines
+]
+
+
+@st.composite
+def vector_lines(draw: st.DrawFn) -> list[str]:
+    """Line shapes of a vector dump whose first line, and a strict majority, have the right layout.
+
+    The majority is built in, not filtered for: ``n_other`` other shapes take ``n_other`` places among
+    ``2 * n_other + 1 + extra`` lines, the rest are good, and the first line is always good.
+    """
+    others = draw(st.lists(st.sampled_from(OTHER_SHAPES), max_size=14))
+    n = 2 * len(others) + 1 + draw(st.integers(0, 8))
+    places = draw(st.permutations(range(1, n)))[: len(others)]
+    shapes = [GOOD] * n
+    for place, shape in zip(places, others, strict=True):
+        shapes[place] = shape
+    return shapes
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(VECTOR_LINES, st.integers(1, 300), st.booleans(), st.booleans(), st.booleans())
+@given(vector_lines(), st.integers(1, 300), st.booleans(), st.booleans(), st.booleans())
 def test_vector_blocks_read_as_the_whole_file(
     shapes: list[str], block: int, skip_bad: bool, dup: bool, cut: bool
 ) -> None:
     # the first line, and most lines, have the right layout: the whole read settles the field count by
     # the majority of the lines, a block read by its first block
-    shapes = [GOOD, *shapes]
-    assume(2 * sum(s == GOOD for s in shapes) > len(shapes))
+    assert shapes[0] == GOOD and 2 * sum(s == GOOD for s in shapes) > len(shapes)
     lines = [s.format(i=i, t=2.0 + 0.02 * i, r=2.0005 + 0.02 * i) for i, s in enumerate(shapes)]
     if dup and lines:
         lines.insert(len(lines) // 2, lines[len(lines) // 2])
