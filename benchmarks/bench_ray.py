@@ -8,11 +8,13 @@ Records (all on this machine's 2 cores, in one run):
    that is already running and whose workers have simulated before (as on a cluster that is up). Target:
    Ray ÷ pool >= 0.8, on the cold run. ``driver_write_s``: the part of the warm run after the last
    record came back (the driver writing the dumps alone).
-2. A sweep of 8 small trials (the ``fast`` recipe for 20 epochs on 40 trajectories, hidden 8/16/24/32 x
-   seed 1/2) on a local Ray of 2 CPUs, against the same 8 trials run one after another in one process
-   (:func:`bodyschema.sweep.run_trial`, no Ray at all). Both start from the same recording and dataset,
-   made beforehand (the trials' shared input; a sweep makes it once). The sweep's wall time includes
-   starting and stopping Ray. Target: sweep ÷ sequential <= 0.6.
+2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 200 trajectories,
+   the thesis's 1 h, hidden 16/32/48/64 x seed 1/2; about 10 s each, most of it training, as a sweep's
+   trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
+   one process (:func:`bodyschema.sweep.run_trial`, no Ray at all). Both start from the same recording
+   and dataset, made beforehand (the trials' shared input; a sweep makes it once). The sweep's wall time
+   includes starting and stopping Ray (about 8 s in all: the reason the trials are not smaller).
+   Target: sweep ÷ sequential <= 0.6.
 3. The same sweep command again, every trial finished: wall time ÷ the first run's. Target <= 0.1.
 
 Run as a script to print the records as JSON: ``python benchmarks/bench_ray.py``.
@@ -33,11 +35,10 @@ SIM_TRAJECTORIES = 200
 SWEEP_SPEC = """\
 [fixed]
 recipe = "fast"
-epochs = 20
-trajectories = 40
+trajectories = 200
 
 [grid]
-hidden = [8, 16, 24, 32]
+hidden = [16, 32, 48, 64]
 seed = [1, 2]
 """
 

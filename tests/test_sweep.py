@@ -5,6 +5,7 @@ The Ray tests share one local Ray (``num_cpus=2``) started here; trials are tiny
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -94,6 +95,13 @@ def test_sweep_gives_a_row_per_trial(swept: dict) -> None:
     assert len([p for p in (out / "recordings").iterdir() if not p.name.startswith(".")]) == 1
     assert len(list((out / "datasets").glob("*.parquet"))) == 1
     assert {p.name for p in (out / "figures").iterdir()} == {f"{m}.png" for m in sweep.METRICS}
+    # a trial's own report has its metrics and no figures: the sweep draws them, across trials
+    for trial in (out / "trials").iterdir():
+        report = trial / "report"
+        assert not list(report.glob("*.png"))
+        metrics = json.loads((report / "metrics.json").read_text())
+        assert "figures switched off" in metrics["unavailable"]["figures"]
+        assert (report / "report.html").stat().st_size > 0
 
 
 def test_sweep_retries_a_trial_whose_worker_died(swept: dict) -> None:

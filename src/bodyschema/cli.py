@@ -208,6 +208,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         further=_pairs(args.further, "--further") or None,
         baselines=not args.no_baselines,
         render=not args.no_render,
+        figures=not args.no_figures,
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
@@ -570,6 +571,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     sp.add_argument("--no-render", action="store_true", help="skip rendered postures")
+    sp.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and tables only)")
 
     sp = add("sweep", cmd_sweep, "run a sweep of simulate-prepare-train-evaluate trials (Ray Tune)")
     sp.add_argument("spec", type=Path, help="sweep spec (TOML: [fixed], [grid], [random], samples)")

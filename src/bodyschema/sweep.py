@@ -394,8 +394,8 @@ def run_trial(
     tdir = root / "trials" / tid
     summary = model.train(data, tdir / "model", progress=False, overwrite=True, **train_kw)
     metrics = evaluate.evaluate(
-        tdir / "model", data, tdir / "report", baselines=False, render=False, train_variants=False,
-        progress=False, overwrite=True,
+        tdir / "model", data, tdir / "report", baselines=False, render=False, figures=False,
+        train_variants=False, progress=False, overwrite=True,
     )  # fmt: skip
     return {
         "trial": tid,

@@ -557,6 +557,7 @@ def evaluate(
     variants: Mapping[str, str | os.PathLike[str]] | None = None,
     baselines: bool = True,
     render: bool = True,
+    figures: bool = True,
     progress: bool = True,
     others: Mapping[str, str | os.PathLike[str]] | None = None,
     train_variants: bool = True,
@@ -577,9 +578,11 @@ def evaluate(
     name (main or other) -> hours of training experience at which to retrain its recipe for the experience
     curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience).
     ``further``: label -> dataset on whose test pairs every model is scored too. ``render``: render
-    touching test postures with the simulator. What another stage cannot provide (the simulator, a model
-    that cannot be loaded, a figure that cannot be drawn) is recorded as unavailable with its reason;
-    errors of the main model and dataset are raised as :class:`EvaluateError`.
+    touching test postures with the simulator. ``figures``: draw the figures (off: the report has the
+    tables and metrics only, as for a sweep's trials, whose figures are the sweep's own). What another
+    stage cannot provide (the simulator, a model that cannot be loaded, a figure that cannot be drawn) is
+    recorded as unavailable with its reason; errors of the main model and dataset are raised as
+    :class:`EvaluateError`.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -639,19 +642,23 @@ def evaluate(
             models = {s.predictor.name: s for s in scored if s.predictor.kind == "model"}
             curve_rows = run("curve", experience_curve, models, curve, data, dataset_path, out, progress)
         further_scores = run("further", generalisation, scored, further or {}, fm.codec) if further else {}
-        figs = run(
-            "figures",
-            _figures,
-            out,
-            fm,
-            data,
-            main.outputs,
-            details,
-            histories,
-            unavailable,
-            curve_rows,
-            entries,
-        )
+        figs: dict[str, str | None] = {}
+        if figures:
+            figs = run(
+                "figures",
+                _figures,
+                out,
+                fm,
+                data,
+                main.outputs,
+                details,
+                histories,
+                unavailable,
+                curve_rows,
+                entries,
+            )
+        else:
+            unavailable["figures"] = "figures switched off (figures=False)"
         renders: list[dict[str, Any]] = []
         if render:
             renders = run("renders", _renders, out, data, unavailable)
