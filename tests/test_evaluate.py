@@ -275,8 +275,17 @@ def test_evaluate_on_simulated_data_the_oracle_is_the_upper_bound(tmp_path: Path
         assert m["renders"] == [] and "sim.render failed" in m["unavailable"]["renders"]
     else:
         assert m["renders"], m["unavailable"].get("renders")
+        # each posture is drawn with both hand geometries, the dataset's own (the default, urdf) first
+        pairs = sorted({r["pair"] for r in m["renders"]})
+        assert [(r["pair"], r["hands"]) for r in m["renders"]] == [
+            (p, h) for p in pairs for h in ("urdf", "icub_sim")
+        ]
+        assert [r["dataset_hands"] for r in m["renders"][:2]] == [True, False]
+        html = (tmp_path / "out" / "report.html").read_text()
+        assert "icub_sim hands:" in html and "urdf hands (the dataset" in html
     for r in m["renders"]:
         assert (tmp_path / "out" / r["file"]).read_bytes()[:4] == b"\x89PNG"
+    assert oracle["notes"].endswith("urdf hands: touch only")  # the recording's, from its manifest
 
 
 def test_evaluate_wraps_bad_model_and_dataset_files(tmp_path: Path, synthetic_run) -> None:

@@ -610,6 +610,8 @@ def prepare(
         "format": "bodyschema dataset 1",
         "bodyschema_version": bodyschema.__version__,
         "recording": str(rec),
+        # the simulator's hand geometry for a simulated recording (its manifest), None for a real one
+        "hands": manifest.get("hands") if manifest is not None else None,
         "sources": {k: _source(rec / names[k]) for k in ("left", "right", "skin")}
         | ({"torso": _source(torso_dir)} if torso is not None else {}),
         "stamps": {k: s.stamp for k, s in streams.items()},

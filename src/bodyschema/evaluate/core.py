@@ -166,6 +166,10 @@ class Data:
         self.split = np.asarray(p.split).astype(str)
         self.trajectory = np.asarray(p.trajectory)
         self.time = np.asarray(p.time, dtype=np.float64)
+        meta = df.attrs.get("bodyschema") or {}
+        #: The simulator's hand geometry that labelled a simulated dataset (``sim.HANDS``); None for a
+        #: real recording (and datasets prepared before it was recorded).
+        self.hands: str | None = meta.get("hands") if isinstance(meta, dict) else None
         self.train = np.flatnonzero(self.split == "train")
         self.test = np.flatnonzero(self.split == "test")
         for name, idx in (("test", self.test), ("training", self.train)):
@@ -245,7 +249,7 @@ def make_predictors(
                 unavailable,
             )
         )
-        out.append(pr.Oracle())
+        out.append(pr.Oracle(data.hands))
     return [p for p in out if p is not None]
 
 
@@ -974,7 +978,8 @@ def _figures(
 
 
 def _renders(out: Path, data: Data, unavailable: dict[str, str]) -> list[dict[str, Any]]:
-    """Render up to :data:`N_RENDERS` touching test postures (different trajectories) with ``sim.render``."""
+    """Render up to :data:`N_RENDERS` touching test postures (different trajectories) with ``sim.render``,
+    each with every hand geometry (``sim.HANDS``; the dataset's own first): ``render_{i}_{hands}.png``."""
     te = data.test
     touching = data.touch_now[te].max(axis=1) > 0.5
     mids = _touch_run_middles(touching, data.trajectory[te])
@@ -994,25 +999,30 @@ def _renders(out: Path, data: Data, unavailable: dict[str, str]) -> list[dict[st
     except Exception as exc:
         unavailable["renders"] = f"simulator unavailable: {type(exc).__name__}: {exc}"
         return []
+    own = data.hands if data.hands in sim.HANDS else sim.DEFAULT_HANDS
+    hand_models = [own, *(h for h in sim.HANDS if h != own)]
     done = []
     for i, m in enumerate(picks):
         q = data.q[te][m]
-        path = out / f"render_{i + 1}.png"
         regions = [body.REGION_NAMES[j] for j in np.flatnonzero(data.touch_now[te][m] > 0.5)]
-        try:
-            sim.render(q[:7], q[7:], path, width=480, height=360)
-        except Exception as exc:  # no renderer: recorded, not raised
-            unavailable["renders"] = f"sim.render failed: {type(exc).__name__}: {exc}"
-            break
-        done.append(
-            {
-                "file": path.name,
-                "pair": int(te[m]),
-                "trajectory": str(data.trajectory[te][m]),
-                "touching_regions": regions,
-                "q_deg": [round(float(v), 2) for v in q],
-            }
-        )
+        for hands in hand_models:
+            path = out / f"render_{i + 1}_{hands}.png"
+            try:
+                sim.render(q[:7], q[7:], path, width=480, height=360, hands=hands)
+            except Exception as exc:  # no renderer: recorded, not raised
+                unavailable["renders"] = f"sim.render failed: {type(exc).__name__}: {exc}"
+                return done
+            done.append(
+                {
+                    "file": path.name,
+                    "pair": int(te[m]),
+                    "trajectory": str(data.trajectory[te][m]),
+                    "hands": hands,
+                    "dataset_hands": hands == own,
+                    "touching_regions": regions,
+                    "q_deg": [round(float(v), 2) for v in q],
+                }
+            )
     return done
 
 

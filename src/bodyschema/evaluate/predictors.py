@@ -224,18 +224,26 @@ class SklearnMLP(Predictor):
 
 
 class Oracle(Predictor):
-    """The simulator's touch on the true next posture: ``sim.touch_matrix(q + action)``."""
+    """The simulator's touch on the true next posture: ``sim.touch_matrix(q + action, hands=hands)``.
+
+    ``hands``: the hand geometry of the simulator that made the dataset (``Data.hands``); None (a real
+    recording): the default, the URDF's hands."""
 
     kind = "oracle"
 
-    def __init__(self) -> None:
-        super().__init__("oracle", "sim.touch_matrix on the true next posture (q + action): touch only")
+    def __init__(self, hands: str | None = None) -> None:
+        self.hands = hands
+        super().__init__(
+            "oracle",
+            f"sim.touch_matrix on the true next posture (q + action), {hands or 'default'} hands: touch only",
+        )
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
         from bodyschema import sim
 
         q_next = np.asarray(q, dtype=np.float64) + np.asarray(action, dtype=np.float64)
-        touch = np.asarray(sim.touch_matrix(q_next), dtype=np.float64)
+        kw = {"hands": self.hands} if self.hands else {}
+        touch = np.asarray(sim.touch_matrix(q_next, **kw), dtype=np.float64)
         if touch.shape != (len(q), body.N_REGIONS):
             raise EvaluateError(
                 f"the oracle returned shape {touch.shape}; expected {(len(q), body.N_REGIONS)}"

@@ -283,16 +283,29 @@ def write_report(
     parts.append("<h2>Touch postures rendered by the simulator</h2>")
     renders = m.get("renders") or []
     if renders:
-        parts.append('<div class="renders">')
+        parts.append(
+            "<p>One touching test posture per row, drawn with each hand geometry of the simulator: "
+            "<code>urdf</code> (the icub-models hands) and <code>icub_sim</code> (iCub_SIM's boxes and "
+            "cylinders). The touching regions are the dataset's labels.</p>"
+        )
+        by_pair: dict[int, list[Mapping[str, Any]]] = {}
         for r in renders:
-            f = out / r["file"]
-            if f.is_file():
-                cap = (
-                    f"test pair {r['pair']} (trajectory {r['trajectory']}): "
-                    f"{', '.join(r.get('touching_regions') or []) or 'no region'}"
-                )
-                parts.append(f"<figure>{_img(f, cap)}<figcaption>{html.escape(cap)}</figcaption></figure>")
-        parts.append("</div>")
+            by_pair.setdefault(int(r["pair"]), []).append(r)
+        for row in by_pair.values():
+            parts.append('<div class="renders">')
+            for r in row:
+                f = out / r["file"]
+                if f.is_file():
+                    hands = r.get("hands", "urdf")
+                    own = " (the dataset's)" if r.get("dataset_hands") else ""
+                    cap = (
+                        f"test pair {r['pair']} (trajectory {r['trajectory']}), {hands} hands{own}: "
+                        f"{', '.join(r.get('touching_regions') or []) or 'no region'}"
+                    )
+                    parts.append(
+                        f"<figure>{_img(f, cap)}<figcaption>{html.escape(cap)}</figcaption></figure>"
+                    )
+            parts.append("</div>")
     else:
         parts.append(
             f'<p class="na">not available ({html.escape(str(unavailable.get("renders", "none")))})</p>'
