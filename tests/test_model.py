@@ -234,6 +234,30 @@ def test_fast_options_layers_bias_bce(tmp_path: Path, frame: pd.DataFrame) -> No
     assert fm.config["recipe"]["touch_loss"] == "bce"
 
 
+def test_fast_recipe_can_stop_on_validation_ap(tmp_path: Path, frame: pd.DataFrame) -> None:
+    summary = model.train(
+        frame, tmp_path / "ap", recipe="fast", epochs=40, patience=3, touch_loss="bce", stop_on="ap",
+        lr=1e-2, batch_size=32, progress=False,
+    )  # fmt: skip
+    h = model.load(tmp_path / "ap").history
+    # the kept epoch is the one of the best validation AP (macro over the regions touched there), and the
+    # run ended `patience` epochs after it or at the epoch cap
+    best = int(h["epoch"][h["val_ap"].idxmax()])
+    assert summary["best_epoch"] == best and summary["best_val_ap"] == pytest.approx(h["val_ap"].max())
+    assert int(h["epoch"].iloc[-1]) in (best + 3, 40)
+    assert ((h["val_ap"] >= 0) & (h["val_ap"] <= 1)).all()
+    recipe = model.load(tmp_path / "ap").config["recipe"]
+    assert recipe["hyperparameters"]["stop_on"] == recipe["train_kwargs"]["stop_on"] == "ap"
+    assert summary["stopped_on"] == "ap"
+    # no touch anywhere: AP is undefined, and the stop falls back to the recipe's loss
+    untouched = frame.copy()
+    untouched[list(body.REGION_COLUMNS)] = 0
+    summary = model.train(
+        untouched, tmp_path / "ap0", recipe="fast", epochs=5, touch_loss="bce", stop_on="ap", progress=False
+    )
+    assert summary["stopped_on"] == "loss" and "val_loss" in model.load(tmp_path / "ap0").history
+
+
 def test_validation_split_by_trajectory_or_time() -> None:
     traj = np.repeat(np.arange(10), 5)
     mask = recipes.validation_mask(traj, np.arange(50.0), 0.2, seed=1)
@@ -251,6 +275,7 @@ def test_bad_settings_raise_model_error(tmp_path: Path, frame: pd.DataFrame) -> 
         ({"momentun": 0.9}, "unknown setting"),
         ({"joint_target": "cosine"}, "joint target"),
         ({"epochs": 0}, "epochs >= 1"),
+        ({"recipe": "fast", "stop_on": "auroc"}, "unknown stop_on"),
     ]:
         with pytest.raises(model.ModelError, match=msg):
             model.train(frame, tmp_path / "bad", progress=False, **kw)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bodyschema import body, dataset, model
-from bodyschema.model.thresholds import GRID, choose_thresholds, f1_over_grid
+from bodyschema.model.thresholds import GRID, choose_thresholds, f1_over_grid, macro_average_precision
 from test_evaluate import synthetic_dataset
 
 
@@ -20,6 +20,15 @@ def test_each_region_gets_the_threshold_that_separates_it() -> None:
     t, info = choose_thresholds(s, y)
     np.testing.assert_allclose(t, np.minimum(0.5, 0.30 + r / 100.0))
     assert info["fallback_regions"] == []
+
+
+def test_macro_average_precision_leaves_out_regions_without_positives() -> None:
+    # region 0: positives at ranks 2 and 4 of 4, AP = 1/2 * 1/2 + 1/2 * 2/4; region 1 ranked perfectly,
+    # AP = 1; region 2: no positive, left out of the mean
+    s = np.array([[0.9, 0.9, 0.5], [0.8, 0.8, 0.4], [0.7, 0.1, 0.3], [0.6, 0.2, 0.2]])
+    y = np.array([[0, 1, 0], [1, 1, 0], [0, 0, 0], [1, 0, 0]])
+    assert macro_average_precision(s, y) == pytest.approx((0.25 + 0.25 + 1.0) / 2)
+    assert np.isnan(macro_average_precision(s, np.zeros_like(y)))
 
 
 def test_a_region_without_positives_takes_the_pooled_threshold() -> None:

@@ -19,6 +19,7 @@ from scipy.stats import rankdata
 
 from bodyschema._io import json_safe
 from bodyschema.errors import BodyschemaError
+from bodyschema.model import thresholds as _thresholds
 
 
 class EvaluateError(BodyschemaError):
@@ -114,26 +115,12 @@ def auroc(scores: np.ndarray, labels: np.ndarray) -> float | None:
 
 
 def average_precision(scores: np.ndarray, labels: np.ndarray) -> float | None:
-    """Average precision of one region: ``AP = sum_k (R_k - R_{k-1}) P_k`` over the distinct score
-    thresholds from high to low (precision P_k and recall R_k of "score >= threshold k"), the step
-    definition that scikit-learn uses. ``None`` when there are no positives."""
+    """Average precision of one region (:func:`bodyschema.model.thresholds.average_precision`: the step
+    definition ``AP = sum_k (R_k - R_{k-1}) P_k`` that scikit-learn uses); ``None`` without positives."""
     s = np.asarray(scores, dtype=np.float64).ravel()
-    y = (np.asarray(labels).ravel() > 0.5).astype(np.float64)
+    y = np.asarray(labels).ravel()
     _check_same_shape(s, y, "average_precision")
-    n_pos = y.sum()
-    if n_pos == 0:
-        return None
-    order = np.argsort(-s, kind="mergesort")
-    s, y = s[order], y[order]
-    tp = np.cumsum(y)
-    fp = np.cumsum(1.0 - y)
-    # the last index of each run of equal scores is where a threshold takes effect
-    last = np.r_[np.nonzero(np.diff(s))[0], s.size - 1]
-    tp, fp = tp[last], fp[last]
-    precision = tp / (tp + fp)
-    recall = tp / n_pos
-    d_recall = np.diff(np.r_[0.0, recall])
-    return finite_or_none(np.sum(d_recall * precision))
+    return finite_or_none(_thresholds.average_precision(s, y))
 
 
 def _f1(tp: np.ndarray | float, fp: np.ndarray | float, fn: np.ndarray | float) -> np.ndarray:

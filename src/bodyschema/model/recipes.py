@@ -25,7 +25,9 @@ test evaluations. A tqdm bar on stderr shows progress unless ``progress=False``.
   42 touch outputs, the joint outputs keeping the squared error), early stopping on a validation split
   carved from the training pairs (whole trajectories when there are at least two, else the last
   ``val_fraction`` = 15 % of the training rows in time): training stops after ``patience`` = 10 epochs
-  without a better validation MSE, at most 200 epochs, and keeps the best weights. ``train_mse`` is the
+  without a better validation MSE (``stop_on="mse"``; or its own loss, ``"loss"``, or a better validation
+  touch AP, ``"ap"``, macro over the regions touched there), at most 200 epochs, and keeps the best
+  weights. ``train_mse`` is the
   mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
   history starts with epoch 0: the initial (warm-started) network, before any update.
 """
@@ -45,11 +47,14 @@ from tqdm import tqdm
 from bodyschema import body
 from bodyschema.model.data import Encoded
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
+from bodyschema.model.thresholds import macro_average_precision
 
 RECIPES = ("thesis", "thesis-online", "fast", "schema")
 TOUCH_LOSSES = ("mse", "bce")
-#: What ``fast`` early-stops on: the validation MSE of all outputs, or its own loss (:func:`objective`).
-STOP_ON = ("mse", "loss")
+#: What ``fast`` early-stops on: the validation MSE of all outputs, its own loss (:func:`objective`), or
+#: the validation touch AP (macro over the regions touched there, :func:`.thresholds.macro_average_precision`;
+#: higher is better, the stop criterion is its negative).
+STOP_ON = ("mse", "loss", "ap")
 #: Thesis recipe: epochs and learning rate (§4.2.2).
 THESIS_EPOCHS = 301
 THESIS_ALPHA = 0.001
@@ -75,7 +80,7 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "bias": "both",
     "touch_loss": "bce",
     "skip": True,
-    "stop_on": "loss",
+    "stop_on": "ap",
     "patience": 4,
 }
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
@@ -402,16 +407,30 @@ def fit_fast(
     # epoch 0: the network as initialised (after the warm start), before any update
     fit_eval = _Evaluator(Xf, Yf, f32)
     val0 = validate(net) if len(validate.X) else fit_eval(net)
-    crit0 = (
-        objective(validate.out, validate.Y, n_joint, touch_loss)
-        if stop_on == "loss" and len(validate.X)
-        else val0
-    )
+
+    # without validation pairs (val_fraction 0) every criterion falls back to the training MSE; without
+    # a touch among them (AP undefined), "ap" falls back to the loss
+    stopped_on = stop_on if len(validate.X) else "mse"
+    if stopped_on == "ap" and not np.any(validate.Y[:, n_joint:] > 0.5):
+        stopped_on = "loss"
+
+    def criterion() -> tuple[float, dict[str, float]]:
+        """The stop criterion (lower is better) on the validation outputs just computed, and what the
+        history logs of it."""
+        if stopped_on == "loss":
+            loss = objective(validate.out, validate.Y, n_joint, touch_loss)
+            return loss, {"val_loss": loss}
+        ap = macro_average_precision(validate.out[:, n_joint:], validate.Y[:, n_joint:] > 0.5)
+        return -ap, {"val_ap": ap}
+
+    on_val = stopped_on != "mse"
+    crit0, extra0 = criterion() if on_val else (val0, {})
     rows: list[dict[str, float]] = [
         {
             "epoch": 0,
             "train_mse": fit_eval(net),
             "val_mse": val0,
+            **extra0,
             "test_mse": test(net),
             "wall_s": time.perf_counter() - t0,
         }
@@ -456,10 +475,7 @@ def fit_fast(
                 uflat *= -a_t
                 theta += uflat
             val_mse = validate(net) if len(validate.X) else sq / Yf.size
-            extra = {}
-            crit = val_mse
-            if stop_on == "loss" and len(validate.X):
-                crit = extra["val_loss"] = objective(validate.out, validate.Y, n_joint, touch_loss)
+            crit, extra = criterion() if on_val else (val_mse, {})
             _log_epoch(
                 rows,
                 bar,
@@ -499,7 +515,12 @@ def fit_fast(
         },
         {
             "best_epoch": best[1],
-            "best_val_mse" if stop_on == "mse" else "best_val_loss": float(best[0]),
+            **(
+                {"best_val_ap": -float(best[0])}
+                if stopped_on == "ap"
+                else {"best_val_mse" if stopped_on == "mse" else "best_val_loss": float(best[0])}
+            ),
+            "stopped_on": stopped_on,
             "stopped_early": len(rows) - 1 < max_epochs,
             "n_fit": int(n),
             "n_val": int(val.sum()),

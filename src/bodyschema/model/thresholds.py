@@ -43,6 +43,38 @@ def f1_over_grid(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray = GRID
         return np.where(den > 0, 2.0 * tp / np.where(den > 0, den, 1.0), np.nan)
 
 
+def average_precision(scores: np.ndarray, labels: np.ndarray) -> float | None:
+    """Average precision of one region: ``AP = sum_k (R_k - R_{k-1}) P_k`` over the distinct score
+    thresholds from high to low (precision P_k and recall R_k of "score >= threshold k"), the step
+    definition that scikit-learn uses. ``None`` when there are no positives."""
+    s = np.asarray(scores, dtype=np.float64).ravel()
+    y = (np.asarray(labels).ravel() > 0.5).astype(np.float64)
+    if s.shape != y.shape:
+        raise ModelError(f"scores {s.shape} and labels {y.shape} differ in size")
+    n_pos = y.sum()
+    if n_pos == 0:
+        return None
+    order = np.argsort(-s, kind="mergesort")
+    s, y = s[order], y[order]
+    tp = np.cumsum(y)
+    fp = np.cumsum(1.0 - y)
+    # the last index of each run of equal scores is where a threshold takes effect
+    last = np.r_[np.nonzero(np.diff(s))[0], s.size - 1]
+    tp, fp = tp[last], fp[last]
+    precision = tp / (tp + fp)
+    d_recall = np.diff(np.r_[0.0, tp / n_pos])
+    ap = float(np.sum(d_recall * precision))
+    return ap if np.isfinite(ap) else None
+
+
+def macro_average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Mean :func:`average_precision` over the columns (regions) of ``scores``/``labels`` (N, R) that
+    have a positive label; NaN when none has."""
+    aps = [average_precision(scores[:, r], labels[:, r]) for r in range(np.shape(scores)[1])]
+    defined = [a for a in aps if a is not None]
+    return float(np.mean(defined)) if defined else float("nan")
+
+
 def _best(f1: np.ndarray, grid: np.ndarray) -> float:
     f = np.nan_to_num(f1, nan=-1.0)
     best = np.flatnonzero(f == f.max())
