@@ -38,9 +38,11 @@ THESIS_HOURS = 1.0
 #: Epochs of the demo's thesis variants (Figs. 4.3, 4.5): the first third of the thesis's 301, as
 #: ``evaluate`` trains them itself; they show where each variant's curve is headed, at a third of the cost.
 VARIANT_EPOCHS = 100
-#: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe.
+#: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe: one
+#: point below its hour (it gains nothing from more: AP 0.14, 0.13, 0.08 at 0.25, 0.5, 1 h in the reference
+#: run), since each costs 301 full-batch epochs (the 0.5 h one took 36 s of a 10 min demo).
 CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
-THESIS_CURVE_MAX_HOURS = 2.0
+THESIS_CURVE_MAX_HOURS = 0.25
 #: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
 DEMO_VARIANTS: dict[str, dict[str, str]] = {
     "gaussian": {"joint_target": "gaussian"},

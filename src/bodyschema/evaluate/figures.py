@@ -441,7 +441,10 @@ def fig_experience_curve(
         if log:
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if str(v)[0] in "25" else ""))
+            # label the minor ticks at 2 and 5 times a power of ten (0.2, 0.5, 2, 5, ...)
+            ax.yaxis.set_minor_formatter(
+                FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "25" else "")
+            )
         ax.set_xlabel("training experience (h of robot time, log scale)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
