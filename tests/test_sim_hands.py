@@ -210,3 +210,24 @@ def test_segments_dispatch_on_hands():
     assert len(segments("left", hand.DEFAULT_HAND_DEG, "urdf")) == len(
         hand.phalanges("left", hand.DEFAULT_HAND_DEG)
     )
+
+
+@pytest.mark.parametrize("hands", hand.HANDS)
+def test_hand_postures_set_from_the_cache_match_a_fresh_computation(hands: str) -> None:
+    sm = get_model(hands=hands)
+    geoms = [g for arm in ("left", "right") for g in sm.finger_geoms[arm]]
+
+    def finger_geometry() -> tuple[np.ndarray, ...]:
+        m = sm.model
+        return tuple(np.array(a[geoms]) for a in (m.geom_pos, m.geom_quat, m.geom_size, m.geom_rbound))
+
+    sm.set_hands("left")
+    sm.set_hands("right")
+    sm.set_hands("left")  # the left pointing posture again, now from the cache
+    cached = finger_geometry()
+    sm.finger_poses.clear()
+    sm.hand_deg.clear()  # force a fresh computation of every segment
+    sm.set_hands("left")
+    for a, b in zip(cached, finger_geometry(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert len(sm.finger_poses) == 2  # one posture per hand: the left points, the right is open

@@ -49,6 +49,8 @@ ARM_PREFIX = {"left": "l", "right": "r"}
 REGION_OFFSET = {"left": 0, "right": 21}
 N_FINGERTIPS = 5
 N_PALM_TILES = 5
+#: Most hand postures whose finger-segment poses a model keeps (:meth:`SimModel.set_hand`).
+FINGER_POSE_CACHE = 64
 ARM_LINKS = ("shoulder_1", "shoulder_2", "shoulder_3", "upper_arm", "elbow_1", "forearm", "wrist_1", "hand")
 TRUNK_BODIES = ("world", "root_link", "torso_1", "torso_2", "chest", "neck_1", "neck_2", "head")
 ARM_BIT = {"left": 1, "right": 2}
@@ -273,6 +275,11 @@ class SimModel:
     sim_qadr: dict[str, np.ndarray | slice] = field(default_factory=dict)
     sim_dofadr: dict[str, np.ndarray] = field(default_factory=dict)
     sim_bodies: dict[str, frozenset[int]] = field(default_factory=dict)
+    # (arm, hand angles) -> each finger segment's (centre, quat, half length): a posture's hands take one
+    # of a few hand postures, and recomputing their segments was most of the oracle's time
+    finger_poses: dict[tuple[str, bytes], list[tuple[np.ndarray, np.ndarray, float]]] = field(
+        default_factory=dict
+    )
 
     def hand_body(self, arm: str) -> str:
         """Name of the body that carries ``arm``'s hand geoms: the URDF's ``{l,r}_hand``, or for the
@@ -297,12 +304,18 @@ class SimModel:
         old = self.hand_deg.get(arm)
         if old is not None and np.array_equal(old, hand_deg):
             return
-        pos0, rot = self.dh_frame[arm]
+        key = (arm, hand_deg.tobytes())
+        poses = self.finger_poses.get(key)
+        if poses is None:
+            pos0, rot = self.dh_frame[arm]
+            poses = [_capsule_pose(pos0, rot, ph) for ph in segments(arm, hand_deg, self.hands)]
+            if len(self.finger_poses) >= FINGER_POSE_CACHE:
+                self.finger_poses.clear()
+            self.finger_poses[key] = poses
         m = self.model
         r = finger_radius(self.hands)
         cap = r if self.hands == "urdf" else 0.0  # capsules reach one radius past their ends
-        for gid, ph in zip(self.finger_geoms[arm], segments(arm, hand_deg, self.hands), strict=True):
-            centre, quat, half = _capsule_pose(pos0, rot, ph)
+        for gid, (centre, quat, half) in zip(self.finger_geoms[arm], poses, strict=True):
             m.geom_sameframe[gid] = 0  # the segment is offset from the hand frame
             m.geom_pos[gid] = centre
             m.geom_quat[gid] = quat
