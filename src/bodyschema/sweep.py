@@ -24,7 +24,7 @@ is a hash of its settings, so a rerun of the same spec finds its finished trials
 result.json``) and skips them; only the rest go to Ray. Each trial simulates its recording, or reuses
 the one of the same simulator settings (``DIR/recordings/KEY``, KEY a hash of those settings), likewise
 its dataset (``DIR/datasets/KEY.parquet``), then trains into ``DIR/trials/ID/model`` and evaluates into
-``DIR/trials/ID/report`` (no baselines, no renders). Results: ``DIR/results.parquet`` and
+``DIR/trials/ID/report`` (no baselines, renders or figures). Results: ``DIR/results.parquet`` and
 ``DIR/results.csv``, one row per trial (its settings, :data:`METRICS`, ``train_hours``, ``wall_s``), and
 ``DIR/figures/``: each metric against each swept setting, and the experience curve (each metric against
 the hours of training experience) when ``hours`` or ``trajectories`` is swept.
