@@ -156,8 +156,8 @@ def finger_angles(hand_deg: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def _dh(theta: float, a: float, d: float, alpha: float) -> np.ndarray:
-    """Standard DH transform Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
+def dh_transform(theta: float, a: float, d: float, alpha: float) -> np.ndarray:
+    """Standard DH transform Rz(theta) Tz(d) Tx(a) Rx(alpha) (4x4; theta, alpha rad; a, d m)."""
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     return np.array(
         [
@@ -188,7 +188,7 @@ def finger_points(arm: str, hand_deg: np.ndarray) -> dict[str, np.ndarray]:
         t = _h0(arm, finger)
         pts = [t[:3, 3].copy()]
         for (a, d, alpha, off), th in zip(_dh_rows(arm, finger), angles[finger], strict=True):
-            t = t @ _dh(th + off, a, d, alpha)
+            t = t @ dh_transform(th + off, a, d, alpha)
             pts.append(t[:3, 3].copy())
         out[finger] = np.array(pts)
     return out

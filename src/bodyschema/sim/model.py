@@ -199,23 +199,11 @@ _IKIN_H0 = np.array(
 _N_TORSO = 3
 
 
-def _dh_fixed(a: float, d: float, alpha: float, offset: float) -> np.ndarray:
-    """The joint-independent part of a standard DH link, Rz(offset) Tz(d) Tx(a) Rx(alpha) (4x4)."""
-    co, so, ca, sa = np.cos(offset), np.sin(offset), np.cos(alpha), np.sin(alpha)
-    return np.array(
-        [
-            [co, -so * ca, so * sa, a * co],
-            [so, co * ca, -co * sa, a * so],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
-
-
 @functools.cache
 def _ikin_chain(arm: str) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """The base (H0 and the torso links at 0 rad) and the 7 arm links' fixed parts of iCub_SIM's arm."""
-    rows = [_dh_fixed(*r) for r in _IKIN_ARM_DH[arm]]
+    """The base (H0 and the torso links at 0 rad) and the 7 arm links' fixed parts of iCub_SIM's arm: each
+    a standard DH link at its joint's 0, Rz(offset) Tz(d) Tx(a) Rx(alpha)."""
+    rows = [hand.dh_transform(offset, a, d, alpha) for a, d, alpha, offset in _IKIN_ARM_DH[arm]]
     base = _IKIN_H0.copy()
     for t in rows[:_N_TORSO]:
         base = base @ t
@@ -567,6 +555,38 @@ def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
     return sm
 
 
+def _hand_part(arm: str) -> body.SkinPart:
+    """The skin part of ``arm``'s hand."""
+    return body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+
+
+def _add_hand_box(
+    hb: mujoco.MjsBody,
+    arm: str,
+    name: str,
+    half_size: Any,
+    centre: np.ndarray,
+    pos0: np.ndarray,
+    rot: np.ndarray,
+    rgba: list[float],
+    region: int,
+    names: list[tuple[str, str, int, int]],
+) -> None:
+    """A box geom of half sizes ``half_size`` (m, DH-frame axes) centred at ``centre`` (m, in the hand's
+    DH frame ``pos0``, ``rot``) on the hand body ``hb``; appends (geom, arm, region, part)."""
+    hb.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(half_size),
+        pos=pos0 + rot @ centre,
+        quat=_quat(rot),
+        rgba=rgba,
+        group=2,
+        **_collision_bits(arm),
+    )
+    names.append((name, arm, region, int(_hand_part(arm))))
+
+
 def _add_urdf_hand(
     hb: mujoco.MjsBody, arm: str, pos0: np.ndarray, rot: np.ndarray, names: list[tuple[str, str, int, int]]
 ) -> None:
@@ -575,35 +595,15 @@ def _add_urdf_hand(
     p = ARM_PREFIX[arm]
     zsign = palm_sign(arm)
     first = REGION_OFFSET[arm] + 1
-    bits = _collision_bits(arm)
-    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
     for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
         c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
-        gname = f"{p}_palm_{i + 1}"
-        hb.add_geom(
-            name=gname,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2],
-            pos=pos0 + rot @ c,
-            quat=_quat(rot),
-            rgba=[0.2, 0.5, 0.9, 1.0],
-            group=2,
-            **bits,
-        )
-        names.append((gname, arm, first + N_FINGERTIPS + i, int(part)))
+        half = [(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2]
+        region = first + N_FINGERTIPS + i
+        _add_hand_box(hb, arm, f"{p}_palm_{i + 1}", half, c, pos0, rot, [0.2, 0.5, 0.9, 1.0], region, names)
     zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
     c = np.array([*HAND_BACK_CENTRE_XY, zsign * (zb0 + zb1) / 2])
-    hb.add_geom(
-        name=f"{p}_hand_back",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[*HAND_BACK_HALF_XY, (zb1 - zb0) / 2],
-        pos=pos0 + rot @ c,
-        quat=_quat(rot),
-        rgba=[0.6, 0.6, 0.6, 1.0],
-        group=2,
-        **bits,
-    )
-    names.append((f"{p}_hand_back", arm, 0, int(part)))
+    half = [*HAND_BACK_HALF_XY, (zb1 - zb0) / 2]
+    _add_hand_box(hb, arm, f"{p}_hand_back", half, c, pos0, rot, [0.6, 0.6, 0.6, 1.0], 0, names)
     _add_fingers(
         hb, arm, hand.phalanges(arm, hand.DEFAULT_HAND_DEG), mujoco.mjtGeom.mjGEOM_CAPSULE,
         hand.FINGER_RADIUS, pos0, rot, names,
@@ -624,7 +624,7 @@ def _add_fingers(
     ``hb``; appends (geom, arm, region, part): a fingertip's region (Table B.1), 0 for the other segments."""
     p = ARM_PREFIX[arm]
     first = REGION_OFFSET[arm] + 1
-    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
+    part = _hand_part(arm)
     for ph in segments:
         gname = f"{p}_{ph.finger}_{ph.index}"
         centre, quat, half = _capsule_pose(pos0, rot, ph)
@@ -668,20 +668,10 @@ def _add_icub_sim_hand(
     at :func:`.hand.icub_sim_palm_centre`; its regions follow from where a contact falls, see
     :mod:`.skin`) and the finger cylinders (:func:`.hand.icub_sim_segments`); appends
     (geom, arm, region, part), region 0 for the palm box and the segments that are not fingertips."""
-    p = ARM_PREFIX[arm]
-    bits = _collision_bits(arm)
-    part = body.SkinPart.LEFT_HAND if arm == "left" else body.SkinPart.RIGHT_HAND
-    hb.add_geom(
-        name=f"{p}_simpalm",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[s / 2 for s in hand.ICUB_SIM_PALM_SIZE],
-        pos=pos0 + rot @ hand.icub_sim_palm_centre(),
-        quat=_quat(rot),
-        rgba=[0.2, 0.5, 0.9, 1.0],
-        group=2,
-        **bits,
-    )
-    names.append((f"{p}_simpalm", arm, 0, int(part)))
+    half = [s / 2 for s in hand.ICUB_SIM_PALM_SIZE]
+    centre = hand.icub_sim_palm_centre()
+    name = f"{ARM_PREFIX[arm]}_simpalm"
+    _add_hand_box(hb, arm, name, half, centre, pos0, rot, [0.2, 0.5, 0.9, 1.0], 0, names)
     _add_fingers(
         hb, arm, hand.icub_sim_segments(arm, hand.DEFAULT_HAND_DEG), mujoco.mjtGeom.mjGEOM_CYLINDER,
         hand.ICUB_SIM_FINGER_RADIUS, pos0, rot, names,
