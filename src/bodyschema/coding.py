@@ -333,11 +333,10 @@ class SigmoidCode(_PopulationCode):
         i0 = np.clip(np.rint(k), 0, self.n - 1).astype(np.intp)[..., None]
         idx = np.clip(i0 + np.arange(-WEIGHTED_REACH, WEIGHTED_REACH + 1), 0, self.n - 1)
         yc = np.clip(np.take_along_axis(y, idx, axis=-1).astype(np.float64), EPS, 1.0 - EPS)
-        mu = np.broadcast_to(self.centres, (*y.shape[:-1], self.n)) if self.centres.ndim > 1 else self.centres
-        mu = np.take_along_axis(np.broadcast_to(mu, y.shape), idx, axis=-1)
+        mu = np.take_along_axis(np.broadcast_to(self.centres, y.shape), idx, axis=-1)
         w = yc * (1.0 - yc)
         w *= w
-        # a neuron counted twice at the range's ends (clipped index) gets half its weight each time
+        # a neuron taken twice at the range's ends (clipped index) counts once: its repeat weighs 0
         dup = np.zeros(idx.shape, dtype=bool)
         dup[..., 1:] = idx[..., 1:] == idx[..., :-1]
         w = np.where(dup, 0.0, w)

@@ -258,6 +258,8 @@ _ICUB_SIM_Y = {"index": -0.025, "middle": -0.010, "ring": 0.008, "little": 0.024
 #: Abduction hinges (about the palm normal) at this x offset from the palm centre (m): initLeftHandJoints,
 #: ``... - 0.034``; the ring and little fingers share one hinge on their common body's line.
 _ICUB_SIM_ABDUCTION_X = 0.034
+#: DH y (m) of the common body of the ring and little fingers, whose abduction hinge they share
+#: (initLeftHandOn: the ring-and-little bodies at -0.016125 ODE z).
 _ICUB_SIM_PAIR_Y = 0.016125
 # Flexion hinges (m from the palm centre, about the axis across the palm): initLeftHandJoints, joints
 # 10-12 at 0.046, 14-16 at 0.072 / 0.074 / 0.070, 18-20 at 0.094 / 0.098 / 0.0905 (ring and little
@@ -272,6 +274,7 @@ _ICUB_SIM_FLEX_X = {
 # (setPosition), so ends at these DH y (m); hinges at -0.032 (universal, joint 22), -0.058 (joint 23)
 # and -0.080 (joint 24).
 _ICUB_SIM_THUMB_Y = (-0.032, -0.058, -0.080, -0.096)
+#: How far (m) below the wrist the thumb's bodies sit along the hand (setPosition: 0.045 m).
 _ICUB_SIM_THUMB_BELOW_WRIST = 0.045
 # The thumb's universal joint (22): first axis (0, 1, -0.5) on the left hand and (0, 1.5, -0.5) on the
 # right (ODE), i.e. (-1, 0.5, 0) and (-1.5, 0.5, 0) in the DH frame; second axis the palm normal.

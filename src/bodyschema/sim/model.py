@@ -281,11 +281,6 @@ class SimModel:
             return self.sim_dofadr[arm]
         return self.arm_dofadr[arm]
 
-    @property
-    def key(self) -> tuple[str, str]:
-        """``(name, hands)``: what :func:`get_model` builds this model from."""
-        return self.name, self.hands
-
     def set_hand(self, arm: str, hand_deg: np.ndarray) -> None:
         """Pose the finger segments of ``arm`` for its 9 hand joints (deg); a no-op when unchanged."""
         hand_deg = np.asarray(hand_deg, dtype=float)
@@ -302,7 +297,7 @@ class SimModel:
             self.finger_poses[key] = poses
         m = self.model
         r = finger_radius(self.hands)
-        cap = r if self.hands == "urdf" else 0.0  # capsules reach one radius past their ends
+        cap = tip_cap(self.hands)  # capsules reach one radius past their ends
         for gid, (centre, quat, half) in zip(self.finger_geoms[arm], poses, strict=True):
             m.geom_sameframe[gid] = 0  # the segment is offset from the hand frame
             m.geom_pos[gid] = centre
@@ -655,7 +650,7 @@ def _add_icub_sim_arm(spec: mujoco.MjSpec, arm: str) -> tuple[mujoco.MjsBody, np
     for kind, fixed in zip(body.ARM_JOINT_KINDS, rows, strict=True):
         child = parent.add_body(name=f"{p}_simarm_{kind}", pos=pose[:3, 3], quat=_quat(pose[:3, :3]))
         child.explicitinertial = True  # kinematics only: a token mass so that the model compiles
-        child.mass, child.inertia = 1e-3, [1e-6, 1e-6, 1e-6]
+        child.mass, child.inertia = 1e-3, [1e-6, 1e-6, 1e-6]  # kg, kg m^2
         child.add_joint(name=f"{p}_sim_{kind}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, 0.0, 1.0])
         parent, pose = child, fixed
     return parent, pose

@@ -139,14 +139,13 @@ def hand_contact_agreement(
     pred = dist < 0 if tolerance == 0 else dist <= tolerance
     if y.all() or not y.any():
         raise SimError(f"{root}: the recording needs lines with and without hand-hand contact")
-    tpr = float((pred & y).sum() / y.sum())
-    tnr = float((~pred & ~y).sum() / (~y).sum())
+    rates = _rates(pred, y)
     out = {
-        "balanced_accuracy": (tpr + tnr) / 2,
-        "tpr": tpr,
-        "tnr": tnr,
+        "balanced_accuracy": rates["balanced_accuracy"],
+        "tpr": rates["tpr"],
+        "tnr": rates["tnr"],
         "n": int(keep.sum()),
-        "positives": int(y.sum()),
+        "positives": rates["positives"],
         "tolerance": tolerance,
         "hands": hands,
     }
