@@ -56,7 +56,12 @@ import numpy as np
 import pandas as pd
 
 from bodyschema import _io, _ray
+from bodyschema.coding import JOINT_TARGETS
+from bodyschema.dataset import TOUCH_TARGETS
 from bodyschema.errors import BodyschemaError
+from bodyschema.model import CODEC_SETTINGS
+from bodyschema.model.network import BIAS_MODES
+from bodyschema.model.recipes import RECIPES, TOUCH_LOSSES
 
 
 class SweepError(BodyschemaError):
@@ -101,15 +106,15 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], str | None]]] = {
     "hands": ("simulate", _one_of("urdf", "icub_sim")),
     "every": ("prepare", _int(1)),
     "split_seed": ("prepare", _int(0)),
-    "touch_target": ("prepare", _one_of("next", "current")),
-    "recipe": ("train", _one_of("thesis", "thesis-online", "fast", "schema")),
+    "touch_target": ("prepare", _one_of(*TOUCH_TARGETS)),
+    "recipe": ("train", _one_of(*RECIPES)),
     "hidden": ("train", _hidden),
     "seed": ("train", _int(0)),
     "epochs": ("train", _int(1)),
     "hours": ("train", _pos),
-    "bias": ("train", _one_of("input", "both", "none")),
-    "joint_target": ("train", _one_of("sigmoid", "gaussian")),
-    "touch_loss": ("train", _one_of("mse", "bce")),
+    "bias": ("train", _one_of(*BIAS_MODES)),
+    "joint_target": ("train", _one_of(*JOINT_TARGETS)),
+    "touch_loss": ("train", _one_of(*TOUCH_LOSSES)),
     "lr": ("train", _pos),
     "batch_size": ("train", _int(1)),
     "patience": ("train", _int(1)),
@@ -278,7 +283,7 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
             settings = {**tables["fixed"], **dict(zip(grid, point, strict=True)), **draw}
             recipe = settings.get("recipe", "thesis")
             for k in settings:
-                own = SETTINGS[k][0] == "train" and k not in _TRAIN_ARGS and k not in _CODEC
+                own = SETTINGS[k][0] == "train" and k not in _TRAIN_ARGS and k not in CODEC_SETTINGS
                 if own and k not in RECIPE_SETTINGS[recipe]:
                     sec = next(s for s in ("fixed", "grid", "random") if k in tables[s])
                     takes = sorted(set(RECIPE_SETTINGS[recipe]) - {"callback"})
@@ -296,15 +301,10 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
 
 #: ``model.train``'s own keyword arguments among :data:`SETTINGS` (the rest go to the recipe or codec).
 _TRAIN_ARGS = ("recipe", "hidden", "seed", "epochs", "hours", "bias", "joint_target", "touch_loss")
-_CODEC = ("joint_neurons", "action_neurons", "action_range", "slope")
 
 
 # ---------------------------------------------------------------------------------------------------
 # one trial (runs in a Ray worker)
-
-
-def _key(settings: Mapping[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(dict(settings), sort_keys=True).encode()).hexdigest()[:12]
 
 
 @contextmanager
@@ -331,14 +331,14 @@ def shared_inputs(root: Path, settings: Mapping[str, Any]) -> tuple[Path, Path]:
 
     sim_kw = _stage(settings, "simulate", SIM_DEFAULTS)
     prep_kw = _stage(settings, "prepare", PREPARE_DEFAULTS)
-    rec = root / "recordings" / _key(sim_kw)
+    rec = root / "recordings" / trial_id(sim_kw)  # the same hash, of the simulator settings
     with _locked(root / "recordings" / f".{rec.name}.lock"):
         if not _io.is_complete(rec, "recording"):
             sim.simulate(
                 rec, trajectories=sim_kw["trajectories"], seed=sim_kw["sim_seed"], hands=sim_kw["hands"],
                 progress=False, overwrite=True,
             )  # fmt: skip
-    data = root / "datasets" / f"{_key({**sim_kw, **prep_kw})}.parquet"
+    data = root / "datasets" / f"{trial_id({**sim_kw, **prep_kw})}.parquet"
     with _locked(root / "datasets" / f".{data.name}.lock"):
         if not _io.is_complete(data, "dataset"):
             dataset.prepare(

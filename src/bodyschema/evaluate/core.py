@@ -41,7 +41,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -56,6 +56,8 @@ from bodyschema.evaluate import predictors as pr
 from bodyschema.evaluate.metrics import EvaluateError
 from bodyschema.evaluate.report import write_report
 from bodyschema.model import recipe_config
+
+T = TypeVar("T")
 
 METRICS_FORMAT = "bodyschema-metrics"
 METRICS_VERSION = 2
@@ -205,8 +207,9 @@ def load_inputs(model_path: str | os.PathLike[str], dataset_path: str | os.PathL
 # 2. the predictors
 
 
-def _safely(name: str, make: Callable[[], pr.Predictor], unavailable: dict[str, str]) -> pr.Predictor | None:
-    """``make()``, or None with the reason recorded under ``name`` when another stage cannot provide it."""
+def _safely(name: str, make: Callable[[], T], unavailable: dict[str, str]) -> T | None:
+    """``make()``, or None with the reason recorded under ``name`` when another stage cannot provide it
+    (an optional predictor, or its scores)."""
     try:
         return make()
     except Exception as exc:  # an optional predictor (simulator, further model) is reported, not fatal
@@ -260,10 +263,9 @@ def score_all(
     (the oracle without a simulator, say) is recorded in ``unavailable`` with its reason."""
     out = [score(predictors[0], data, codec)]
     for p in predictors[1:]:
-        try:
-            out.append(score(p, data, codec))
-        except Exception as exc:  # an optional predictor is reported, not fatal
-            unavailable[p.name] = f"{type(exc).__name__}: {exc}"
+        s = _safely(p.name, lambda p=p: score(p, data, codec), unavailable)
+        if s is not None:
+            out.append(s)
     return out
 
 
@@ -376,12 +378,14 @@ def main_details(fm: Any, data: Data, scored: Scored) -> dict[str, Any]:
     = 0) at every touching test posture, against that posture's own touch (thesis Fig. 5.5, measured;
     at the model's thresholds)."""
     tr, te = data.train, data.test
-    p_train = scored.predictor.predict(data.q[tr], data.action[tr])
+    main = scored.predictor
+    assert isinstance(main, pr.ModelPredictor)  # make_predictors puts the main model first
+    p_train = main.predict(data.q[tr], data.action[tr], decodings=False)  # its raw code and touch only
     y_train = fm.codec.encode_targets(data.q_next[tr], data.touch[tr])
     idx = te[data.touch_now[te].max(axis=1) > 0.5]
     zero_touch = np.zeros((0, body.N_REGIONS))
     if idx.size:
-        zero_touch = scored.predictor.predict(data.q[idx], np.zeros_like(data.action[idx])).touch
+        zero_touch = main.predict(data.q[idx], np.zeros_like(data.action[idx]), decodings=False).touch
     return {
         "train_mse": mt.output_mse(p_train.raw, y_train, fm.codec.n_joint_out),
         "train_touch": p_train.touch,

@@ -29,7 +29,6 @@ from bodyschema import body
 from bodyschema.coding import DECODERS
 from bodyschema.evaluate.metrics import EvaluateError
 
-KINDS = ("model", "baseline", "oracle")
 #: Neighbours of the k-NN baseline.
 KNN_K = 10
 #: Epoch cap of the scikit-learn MLP baseline (Adam, minibatch 200), and the most training pairs it
@@ -99,17 +98,24 @@ class ModelPredictor(Predictor):
         self.codec = fm.codec
         self.thresholds = np.asarray(fm.thresholds, dtype=np.float64)
 
-    def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
+    def predict(self, q: np.ndarray, action: np.ndarray, decodings: bool = True) -> Outputs:
+        """The model's outputs; ``decodings``: also the joints by every decoder (``coding.DECODERS``; the
+        model's own is ``q_next``, not decoded again)."""
         (lq, rq), (la, ra) = _split(q), _split(action)
         p = self.fm.predict(lq, rq, la, ra)
         raw = np.asarray(p.raw, dtype=np.float64)
-        decodings = {d: self.fm.codec.decode_joints(raw, d) for d in DECODERS}
+        q_next = np.asarray(p.q_next, dtype=np.float64)
+        by_decoder = (
+            {d: q_next if d == self.fm.decoder else self.fm.codec.decode_joints(raw, d) for d in DECODERS}
+            if decodings
+            else {}
+        )
         return Outputs(
-            q_next=np.asarray(p.q_next, dtype=np.float64),
+            q_next=q_next,
             touch=np.asarray(p.touch, dtype=np.float64),
             touched=np.asarray(p.touched, dtype=bool),
             raw=raw,
-            decodings=decodings,
+            decodings=by_decoder,
         )
 
     def describe(self) -> dict[str, Any]:
