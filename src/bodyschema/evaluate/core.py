@@ -49,6 +49,7 @@ from tqdm.auto import tqdm
 
 from bodyschema import __version__, body
 from bodyschema._io import write_json
+from bodyschema.coding import DECODERS
 from bodyschema.errors import BodyschemaError
 from bodyschema.evaluate import figures as fg
 from bodyschema.evaluate import metrics as mt
@@ -358,8 +359,7 @@ def summary(m: Mapping[str, Any]) -> dict[str, Any]:
         return dict(m)
     keep = (
         "name", "kind", "recipe", "path", "notes", "decoder", "thresholds_chosen_on", "available", "test_mse",
-        "joint_rmse_deg_mean", "joint_mae_deg_mean", "joint_rmse_deg_mean_thesis", "joint_rmse_deg_mean_lsq",
-        "joint_rmse_deg_mean_weighted",
+        "joint_rmse_deg_mean", "joint_mae_deg_mean", *(f"joint_rmse_deg_mean_{d}" for d in DECODERS),
         "touch_auroc_macro", "touch_ap_macro", "touch_f1_macro_at_0.5", "touch_f1_micro_at_0.5",
         "touch_f1_macro", "touch_f1_micro", "onset_rate", "anticipation_ms_median", "fit_s", "predict_s",
     )  # fmt: skip

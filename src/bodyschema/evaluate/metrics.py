@@ -123,14 +123,6 @@ def average_precision(scores: np.ndarray, labels: np.ndarray) -> float | None:
     return finite_or_none(_thresholds.average_precision(s, y))
 
 
-def _f1(tp: np.ndarray | float, fp: np.ndarray | float, fn: np.ndarray | float) -> np.ndarray:
-    """``F1 = 2 TP / (2 TP + FP + FN)``; NaN where the denominator is 0."""
-    tp, fp, fn = (np.asarray(v, dtype=np.float64) for v in (tp, fp, fn))
-    den = 2 * tp + fp + fn
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, 2 * tp / np.where(den > 0, den, 1.0), np.nan)
-
-
 def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: Any = 0.5) -> dict[str, Any]:
     """F1 of "score > threshold" against the labels, per region (columns) and pooled; ``threshold`` is
     one number, or one per region (column).
@@ -148,11 +140,11 @@ def f1_scores(scores: np.ndarray, labels: np.ndarray, threshold: Any = 0.5) -> d
     tp = (p & y).sum(axis=0)
     fp = (p & ~y).sum(axis=0)
     fn = (~p & y).sum(axis=0)
-    per = _f1(tp, fp, fn)
+    per = _thresholds.f1_from_counts(tp, fp, fn)
     defined = y.sum(axis=0) > 0
     per_list = [finite_or_none(v) if d else None for v, d in zip(per, defined, strict=True)]
     macro = finite_or_none(np.mean(per[defined])) if defined.any() else None
-    micro = finite_or_none(_f1(tp.sum(), fp.sum(), fn.sum()))
+    micro = finite_or_none(_thresholds.f1_from_counts(tp.sum(), fp.sum(), fn.sum()))
     t = np.asarray(threshold, dtype=np.float64)
     return {
         "threshold": float(t) if t.ndim == 0 else [float(v) for v in t],

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from bodyschema._io import atomic_open
+from bodyschema.coding import DECODERS
 
 _CSS = """
 body { font-family: system-ui, sans-serif; margin: 24px auto; max-width: 1320px; color: #222; }
@@ -75,9 +76,7 @@ def _table(
 _COLUMNS: tuple[tuple[str, str, int, bool | None], ...] = (
     ("MSE all", "test_mse.all", 3, False),
     ("next-joint RMSE (deg)", "joint_rmse_deg_mean", 3, False),
-    ("RMSE thesis dec.", "joint_rmse_deg_mean_thesis", 3, False),
-    ("RMSE lsq dec.", "joint_rmse_deg_mean_lsq", 3, False),
-    ("RMSE weighted dec.", "joint_rmse_deg_mean_weighted", 3, False),
+    *((f"RMSE {d} dec.", f"joint_rmse_deg_mean_{d}", 3, False) for d in DECODERS),
     ("AUROC macro", "touch_auroc_macro", 4, True),
     ("AP macro", "touch_ap_macro", 3, True),
     ("F1 macro @0.5", "touch_f1_macro_at_0.5", 3, True),

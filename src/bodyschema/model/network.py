@@ -97,10 +97,12 @@ class Network:
             raise ModelError(f"expected one bias flag per weight layer; got {len(weights)} and {len(biases)}")
         self.weights = [np.ascontiguousarray(w) for w in weights]
         self.biases = tuple(bool(b) for b in biases)
-        self.skip = bool(skip) and len(self.weights) > 1
         if skip and len(self.weights) == 1:
             raise ModelError("a skip path needs at least one hidden layer")
+        self.skip = bool(skip)
         n_in = self.weights[0].shape[0] - self.biases[0]
+        #: Rows of the output layer's weights fed by the skip path (0 without one).
+        self.n_skip = n_in if self.skip else 0
         for li, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if w.ndim != 2:
                 raise ModelError(f"weight layer {li} is not a matrix (shape {w.shape})")
@@ -116,11 +118,6 @@ class Network:
     def sizes(self) -> list[int]:
         """Units per layer, input to output (bias units not counted), e.g. ``[490, 50, 322]``."""
         return [self.weights[0].shape[0] - self.biases[0]] + [w.shape[1] for w in self.weights]
-
-    @property
-    def n_skip(self) -> int:
-        """Rows of the output layer's weights fed by the skip path (0 without one)."""
-        return self.sizes[0] if self.skip else 0
 
     @classmethod
     def uniform(

@@ -131,11 +131,11 @@ def mse(out: np.ndarray, target: np.ndarray) -> float:
     return squared_error_sum(out, target) / max(out.size, 1)
 
 
-def history_rows(n: int, most: int | None = None) -> np.ndarray:
+def history_rows(n: int) -> np.ndarray:
     """Rows (of ``n`` test pairs) whose MSE the per-epoch history logs: all of them up to
     :data:`HISTORY_TEST_PAIRS`, else that many, evenly spaced. The history only monitors training (the
     weights never see the test pairs); a model's final test MSE is always over every test pair."""
-    most = HISTORY_TEST_PAIRS if most is None else most
+    most = HISTORY_TEST_PAIRS
     return np.arange(n) if n <= most else np.linspace(0, n - 1, most).round().astype(np.intp)
 
 
@@ -387,8 +387,8 @@ def fit_fast(
     net = Network(views(theta), init.biases, init.skip, init.hidden_activation)
     grads = views(gflat)
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
-    rows = history_rows(len(enc.X_test))
-    test = _Evaluator(enc.X_test[rows], enc.Y_test[rows], f32)
+    logged = history_rows(len(enc.X_test))
+    test = _Evaluator(enc.X_test[logged], enc.Y_test[logged], f32)
     n, n_out = len(Xf), sizes[-1]
     n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
     if batch_size is None:
@@ -410,8 +410,9 @@ def fit_fast(
 
     # without validation pairs (val_fraction 0) every criterion falls back to the training MSE; without
     # a touch among them (AP undefined), "ap" falls back to the loss
+    val_touched = validate.Y[:, n_joint:] > 0.5  # the validation touch labels, for the AP
     stopped_on = stop_on if len(validate.X) else "mse"
-    if stopped_on == "ap" and not np.any(validate.Y[:, n_joint:] > 0.5):
+    if stopped_on == "ap" and not val_touched.any():
         stopped_on = "loss"
 
     def criterion() -> tuple[float, dict[str, float]]:
@@ -420,7 +421,7 @@ def fit_fast(
         if stopped_on == "loss":
             loss = objective(validate.out, validate.Y, n_joint, touch_loss)
             return loss, {"val_loss": loss}
-        ap = macro_average_precision(validate.out[:, n_joint:], validate.Y[:, n_joint:] > 0.5)
+        ap = macro_average_precision(validate.out[:, n_joint:], val_touched)
         return -ap, {"val_ap": ap}
 
     on_val = stopped_on != "mse"

@@ -37,7 +37,12 @@ def f1_over_grid(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray = GRID
     every = np.sort(s)
     n_pred = every.size - np.searchsorted(every, grid, side="right")
     tp = pos.size - np.searchsorted(pos, grid, side="right")
-    fp, fn = n_pred - tp, pos.size - tp
+    return f1_from_counts(tp, n_pred - tp, pos.size - tp)
+
+
+def f1_from_counts(tp: Any, fp: Any, fn: Any) -> np.ndarray:
+    """``F1 = 2 TP / (2 TP + FP + FN)`` of counts (arrays or numbers); NaN where the denominator is 0."""
+    tp, fp, fn = (np.asarray(v, dtype=np.float64) for v in (tp, fp, fn))
     den = 2.0 * tp + fp + fn
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(den > 0, 2.0 * tp / np.where(den > 0, den, 1.0), np.nan)
