@@ -43,6 +43,8 @@ VARIANT_EPOCHS = 100
 #: run), since each costs 301 full-batch epochs (the 0.5 h one took 36 s of a 10 min demo).
 CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 THESIS_CURVE_MAX_HOURS = 0.25
+#: Every how many skin events the demo's datasets keep one (``prepare --every``).
+DEMO_EVERY = 5
 #: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
 DEMO_VARIANTS: dict[str, dict[str, str]] = {
     "gaussian": {"joint_target": "gaussian"},
@@ -219,13 +221,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo_curve(hours: float, thesis_hours: float) -> dict[str, list[float]]:
+def _demo_curve(hours: float) -> dict[str, list[float]]:
     """Experience-curve points (h) of the demo: :data:`CURVE_HOURS` below the run's own experience for
     ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose full-batch epochs
     grow with the data)."""
     return {
         "schema": [h for h in CURVE_HOURS if h < hours],
-        "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS and h != thesis_hours],
+        "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS],
     }
 
 
@@ -322,22 +324,29 @@ def run_demo(
     recording, data, models = out / "recording", out / "dataset.parquet", out / "models"
     size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
     steps = _DemoSteps(out, progress)
-    steps.add(
-        "simulate",
-        f"simulate {_size_text(size)} with {workers} workers",
-        recording,
-        "recording",
-        {**size, "seed": 0},
-        lambda: sim.simulate(recording, **size, seed=0, workers=workers, progress=progress),
-    )
-    steps.add(
-        "prepare",
-        "prepare the dataset",
-        data,
-        "dataset",
-        {"every": 5, "seed": 0, "after": size},
-        lambda: dataset.prepare(recording, data, every=5, seed=0, progress=progress),
-    )
+
+    def add_recording(
+        prefix: str, what: str, rec: Path, prepared: Path, sim_kw: dict[str, Any], seed: int, after: Any
+    ) -> None:
+        """The steps that simulate ``rec`` (``sim_kw``, ``seed``) and prepare it into ``prepared``."""
+        steps.add(
+            f"{prefix}simulate",
+            what,
+            rec,
+            "recording",
+            {**sim_kw, "seed": seed},
+            lambda: sim.simulate(rec, **sim_kw, seed=seed, workers=workers, progress=progress),
+        )
+        steps.add(
+            f"{prefix}prepare",
+            f"prepare the {prefix}dataset",
+            prepared,
+            "dataset",
+            {"every": DEMO_EVERY, "seed": seed, "after": after},
+            lambda: dataset.prepare(rec, prepared, every=DEMO_EVERY, seed=seed, progress=progress),
+        )
+
+    add_recording("", f"simulate {_size_text(size)} with {workers} workers", recording, data, size, 0, size)
     one_hour = {"recipe": "thesis", "hours": THESIS_HOURS}
     trainings: dict[str, dict[str, Any]] = {
         "thesis": one_hour,
@@ -362,26 +371,12 @@ def run_demo(
     total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
     fh = further_hours if further_hours is not None else max(0.25, round(total_h / 10.0, 2))
     further_rec, further_data = out / "further" / "recording", out / "further" / "dataset.parquet"
-    steps.add(
-        "further simulate",
-        f"simulate a further {fh:g} h with seed 1 (never trained on)",
-        further_rec,
-        "recording",
-        {"hours": fh, "seed": 1},
-        lambda: sim.simulate(further_rec, hours=fh, seed=1, workers=workers, progress=progress),
-    )
-    steps.add(
-        "further prepare",
-        "prepare the further dataset",
-        further_data,
-        "dataset",
-        {"every": 5, "seed": 1, "after": fh},
-        lambda: dataset.prepare(further_rec, further_data, every=5, seed=1, progress=progress),
-    )
+    what = f"simulate a further {fh:g} h with seed 1 (never trained on)"
+    add_recording("further ", what, further_rec, further_data, {"hours": fh}, 1, fh)
     report_dir = out / "report"
     variant_dirs = {name: models / name for name in DEMO_VARIANTS} if variants else None
     others = {n: models / n for n in ("schema", "fast", *(variant_dirs or {}))}
-    curve_hours = _demo_curve(total_h, THESIS_HOURS) if curve else None
+    curve_hours = _demo_curve(total_h) if curve else None
     result: dict[str, Any] = {}
     steps.add(
         "evaluate",
