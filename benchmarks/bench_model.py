@@ -29,7 +29,7 @@ Measurements (all on one dataset, in one run, BLAS limited to 1 thread for every
   whole fit time (marked ``sklearn_reached: false``). Target <= 1.0.
 * ``predict``: records/s of ``ForwardModel.predict`` (encode + network + decode, thesis decoder) on 100,000
   records, best of 3: the fast model (float32) with the default worker threads and with one thread, and the
-  thesis model (float64), and the ``schema`` model (its own ``lsq`` decoder with the default threads and
+  thesis model (float64), and the ``schema`` model (its own ``weighted`` decoder with the default threads and
   with one, and with the ``thesis`` decoder). Target >= 200,000.
 """
 

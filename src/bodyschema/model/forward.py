@@ -69,7 +69,7 @@ class ForwardModel:
         self.history: pd.DataFrame = history if history is not None else pd.DataFrame()
         if decoder not in DECODERS:
             raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")
-        #: The joint decoder :meth:`predict` uses unless told otherwise (``thesis`` or ``lsq``).
+        #: The joint decoder :meth:`predict` uses unless told otherwise (one of ``coding.DECODERS``).
         self.decoder = decoder
         #: Per-region touch thresholds (42,) in [0, 1]; 0.5 for a model stored without them.
         self.thresholds = np.full(body.N_REGIONS, 0.5) if thresholds is None else np.asarray(thresholds)
@@ -127,9 +127,10 @@ class ForwardModel:
 
         ``left_q``/``right_q``: current angles in :data:`bodyschema.body.JOINT_NAMES` order within each arm;
         ``left_action``/``right_action``: joint-angle changes (next - current, eq. 4.1). ``decoder`` is
-        ``"thesis"`` (§4.2.3) or ``"lsq"``; None: the model's own (:attr:`decoder`). Records go through
-        encode, network and decode in blocks of :data:`CHUNK`, spread over ``workers`` threads (default:
-        :data:`PREDICT_WORKERS`, at most one per block); the result does not depend on ``workers``.
+        ``"thesis"`` (§4.2.3), ``"lsq"`` or ``"weighted"`` (``coding.DECODERS``); None: the model's own
+        (:attr:`decoder`). Records go through encode, network and decode in blocks of :data:`CHUNK`,
+        spread over ``workers`` threads (default: :data:`PREDICT_WORKERS`, at most one per block); the
+        result does not depend on ``workers``.
         """
         decoder = self.decoder if decoder is None else decoder
         if decoder not in DECODERS:
