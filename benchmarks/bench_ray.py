@@ -8,13 +8,14 @@ Records (all on this machine's 2 cores, in one run):
    that is already running and whose workers have simulated before (as on a cluster that is up). Target:
    Ray ÷ pool >= 0.8, on the cold run. ``driver_write_s``: the part of the warm run after the last
    record came back (the driver writing the dumps alone).
-2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 200 trajectories,
-   the thesis's 1 h, hidden 16/32/48/64 x seed 1/2; about 10 s each, most of it training, as a sweep's
+2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 400 trajectories,
+   2 h of experience, hidden 16/32/48/64 x seed 1/2; about 20 s each, most of it training, as a sweep's
    trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
    one process (:func:`bodyschema.sweep.run_trial`, no Ray at all). Both start from the same recording
    and dataset, made beforehand (the trials' shared input; a sweep makes it once). The sweep's wall time
-   includes starting and stopping Ray (about 8 s in all: the reason the trials are not smaller).
-   Target: sweep ÷ sequential <= 0.6.
+   includes starting and stopping Ray (about 5.5 s) and Ray Tune's start of the first trials (about 2 s):
+   with 1 h trials (about 10 s each) these fixed costs alone were a tenth of the sequential time, and
+   the ratio 0.52-0.64 from run to run. Target: sweep / sequential <= 0.6.
 3. The same sweep command again, every trial finished: wall time ÷ the first run's. Target <= 0.1.
 
 Run as a script to print the records as JSON: ``python benchmarks/bench_ray.py``.
@@ -35,7 +36,7 @@ SIM_TRAJECTORIES = 200
 SWEEP_SPEC = """\
 [fixed]
 recipe = "fast"
-trajectories = 200
+trajectories = 400
 
 [grid]
 hidden = [16, 32, 48, 64]

@@ -26,6 +26,19 @@ def test_auroc_hand_computed() -> None:
     assert mt.auroc([0.9, 0.2], [0, 1]) == 0.0
 
 
+def test_average_ranks_hand_computed() -> None:
+    # 0.3 is rank 1; the two 0.5s span ranks 2-3 (2.5 each); 0.9 is rank 4
+    assert mt.average_ranks(np.array([0.5, 0.3, 0.9, 0.5])).tolist() == [2.5, 1.0, 4.0, 2.5]
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.sampled_from([-1.0, 0.0, 0.1, 0.5, 2.0]), min_size=1, max_size=50))
+def test_average_ranks_match_scipy(values: list[float]) -> None:
+    from scipy.stats import rankdata
+
+    np.testing.assert_array_equal(mt.average_ranks(np.array(values)), rankdata(values))
+
+
 def test_auroc_undefined_without_both_classes() -> None:
     assert mt.auroc([0.1, 0.2, 0.3], [0, 0, 0]) is None
     assert mt.auroc([0.1, 0.2], [1, 1]) is None

@@ -495,26 +495,33 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
     """``figures/<metric>.png``: each metric against each swept setting (points: trials; line: the mean
     per value); ``figures/experience_curve.png`` when ``hours`` or ``trajectories`` is swept: each metric
     against the trial's hours of training experience (h). Returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # the object API on the Agg canvas: no pyplot state, and no GUI backend to import
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     out = root / "figures"
     out.mkdir(parents=True, exist_ok=True)
     written = []
 
+    def panels(n: int, width: float) -> tuple[Any, Any]:
+        fig = Figure(figsize=(width * n, 3.2))
+        FigureCanvasAgg(fig)
+        # fixed margins (in figure fractions of one panel): measuring text for a tight layout costs more
+        # than drawing the figure
+        fig.subplots_adjust(left=0.75 / (width * n), right=1 - 0.35 / (width * n), bottom=0.16, top=0.88,
+                            wspace=0.45)  # fmt: skip
+        return fig, fig.subplots(1, n, squeeze=False)
+
     def save(fig: Any, name: str) -> None:
         with _io.atomic_path(out / name) as tmp:
             fig.savefig(tmp, format="png", dpi=90)
-        plt.close(fig)
         written.append(out / name)
 
     axes_of = [k for k in swept if k in df.columns]
     for col in METRICS:
         if not axes_of:
             break
-        fig, axs = plt.subplots(1, len(axes_of), figsize=(3.6 * len(axes_of), 3.2), squeeze=False)
+        fig, axs = panels(len(axes_of), 3.6)
         for ax, k in zip(axs[0], axes_of, strict=True):
             values = sorted(df[k].dropna().unique(), key=lambda v: (isinstance(v, str), v))
             numeric = all(isinstance(v, numbers.Real) for v in values)
@@ -528,10 +535,9 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
             ax.set_xlabel(k)
             ax.set_ylabel(col)
         axs[0][0].legend(fontsize=7)
-        fig.tight_layout()
         save(fig, f"{col}.png")
     if any(k in swept for k in ("hours", "trajectories")):
-        fig, axs = plt.subplots(1, len(METRICS), figsize=(3.4 * len(METRICS), 3.2), squeeze=False)
+        fig, axs = panels(len(METRICS), 3.4)
         for ax, col in zip(axs[0], METRICS, strict=True):
             ax.plot(df["train_hours"], df[col], "o", alpha=0.6)
             means = df.groupby("train_hours")[col].mean()
@@ -539,7 +545,6 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
             ax.set_xlabel("training experience (h)")
             ax.set_ylabel(col)
         fig.suptitle("experience curve")
-        fig.tight_layout()
         save(fig, "experience_curve.png")
     return written
 

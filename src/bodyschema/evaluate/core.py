@@ -51,7 +51,6 @@ from bodyschema import __version__, body
 from bodyschema._io import write_json
 from bodyschema.coding import DECODERS
 from bodyschema.errors import BodyschemaError
-from bodyschema.evaluate import figures as fg
 from bodyschema.evaluate import metrics as mt
 from bodyschema.evaluate import predictors as pr
 from bodyschema.evaluate.metrics import EvaluateError
@@ -798,6 +797,8 @@ def _figures(
     """Draw every figure of :data:`FIGURES` into ``out`` from the main model's test ``outputs`` and
     ``details`` (:func:`main_details`); the example test pair of Figs. 5.1/5.2 is a touching one in the
     middle of its touch. A figure that fails is None, its reason kept in ``unavailable``."""
+    from bodyschema.evaluate import figures as fg  # matplotlib: imported only when figures are drawn
+
     te, tr = data.test, data.train
     codec = fm.codec
     figs: dict[str, str | None] = {}

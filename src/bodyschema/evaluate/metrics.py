@@ -15,7 +15,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import rankdata
 
 from bodyschema._io import json_safe
 from bodyschema.errors import BodyschemaError
@@ -95,6 +94,14 @@ def joint_errors(q_pred: np.ndarray, q_true: np.ndarray, names: Sequence[str]) -
 # touch as a classification
 
 
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """The 1-based ranks of the values of a 1-D array, ties given the mean of the ranks they span (the
+    "average" ranks of the Mann-Whitney statistic): a value ``v`` whose group of ``c`` equal values
+    ends at rank ``r`` gets ``r - (c - 1) / 2``."""
+    _, group, counts = np.unique(np.asarray(x, dtype=np.float64), return_inverse=True, return_counts=True)
+    return (np.cumsum(counts) - (counts - 1) / 2.0)[group.ravel()]
+
+
 def auroc(scores: np.ndarray, labels: np.ndarray) -> float | None:
     """Area under the ROC curve of one region, by the Mann-Whitney U statistic.
 
@@ -109,7 +116,7 @@ def auroc(scores: np.ndarray, labels: np.ndarray) -> float | None:
     n_neg = y.size - n_pos
     if n_pos == 0 or n_neg == 0:
         return None
-    ranks = rankdata(s)
+    ranks = average_ranks(s)
     u = ranks[y].sum() - n_pos * (n_pos + 1) / 2.0
     return finite_or_none(u / (n_pos * n_neg))
 

@@ -397,7 +397,8 @@ def fit_fast(
     if batch_size < 1:
         raise ModelError(f"fast recipe: expected batch_size >= 1; got {batch_size}")
     b = min(batch_size, n)
-    Xs, Ys = np.empty_like(Xf), np.empty_like(Yf)
+    # one minibatch gathered at a time (into buffers that stay in cache), not the whole shuffled epoch
+    xb, yb = np.empty((b, Xf.shape[1]), dtype=f32), np.empty((b, Yf.shape[1]), dtype=f32)
     buffers = [np.empty((b, k), dtype=f32) for k in sizes[1:]]
     scratch = [np.empty((b, k), dtype=f32) for k in sizes[1:-1]]
     delta = np.empty((b, n_out), dtype=f32)
@@ -441,15 +442,15 @@ def fit_fast(
     with _bar(max_epochs, "fast", progress) as bar:
         for epoch in range(1, max_epochs + 1):
             perm = rng.permutation(n)
-            np.take(Xf, perm, axis=0, out=Xs)
-            np.take(Yf, perm, axis=0, out=Ys)
             sq = 0.0
             for s in range(0, n, b):
                 e = min(s + b, n)
                 k = e - s
-                acts = net.forward_all(Xs[s:e], buffers)
+                x = np.take(Xf, perm[s:e], axis=0, out=xb[:k])
+                target = np.take(Yf, perm[s:e], axis=0, out=yb[:k])
+                acts = net.forward_all(x, buffers)
                 y = acts[-1]
-                d = np.subtract(y, Ys[s:e], out=delta[:k])  # y - d: the gradient direction of the loss
+                d = np.subtract(y, target, out=delta[:k])  # y - d: the gradient direction of the loss
                 sq += float(np.vdot(d, d))
                 t = np.subtract(1.0, y, out=tmp[:k])
                 t *= y
