@@ -7,7 +7,8 @@ Records (all on this machine's 2 cores, in one run):
    local Ray of 2 CPUs and shutting it down: all of its start-up counted), and *warm*, on a local Ray
    that is already running and whose workers have simulated before (as on a cluster that is up). Target:
    Ray ÷ pool >= 0.8, on the cold run. ``driver_write_s``: the part of the warm run after the last
-   record came back (the driver writing the dumps alone).
+   record came back (the driver writing the dumps: the arm dumps in two forked processes, as the pool
+   writes them, beside the skin dump).
 2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 400 trajectories,
    2 h of experience, hidden 16/32/48/64 x seed 1/2; about 20 s each, most of it training, as a sweep's
    trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import multiprocessing as mp
 import shutil
 import sys
 import tempfile
@@ -48,7 +50,7 @@ def _sim(base: Path) -> list[dict]:
     import ray
 
     from bodyschema import sim
-    from bodyschema.sim import cluster
+    from bodyschema.sim import cluster, record
 
     n = SIM_TRAJECTORIES
     t0 = time.perf_counter()
@@ -66,6 +68,8 @@ def _sim(base: Path) -> list[dict]:
         if p.is_file()
     )
 
+    # as simulate_on_ray does: the processes that write the arm dumps are forked before Ray is joined
+    writers = mp.get_context("fork").Pool(record.WRITE_PROCESSES)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
     received: list[float] = []
@@ -76,10 +80,11 @@ def _sim(base: Path) -> list[dict]:
         received.append(time.perf_counter())  # every record is back: the rest is the driver's write
 
     t0 = time.perf_counter()
-    sim.simulate(base / "ray_warm", trajectories=n, seed=0, progress=False, executor=execute)
+    sim.simulate(base / "ray_warm", trajectories=n, seed=0, progress=False, executor=execute, writers=writers)
     warm_s = time.perf_counter() - t0
     write_s = t0 + warm_s - received[-1]
     ray.shutdown()
+    writers.terminate()
     pool_tps = n / pool_s
     return [
         {

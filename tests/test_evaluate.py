@@ -363,6 +363,32 @@ def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tm
     assert (tmp_path / "out" / FIGURES["experience"][0]).read_bytes()[:4] == b"\x89PNG"
 
 
+def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthetic_run, tmp_path: Path):
+    """A model trained on current touch is scored on a further dataset's current touch too, whatever that
+    dataset's own metadata says ("next" here)."""
+    from bodyschema.evaluate import core
+    from bodyschema.evaluate.predictors import ModelPredictor
+
+    root, _, _ = synthetic_run
+    data = root / "synthetic.parquet"
+    model.train(data, tmp_path / "cur", recipe="fast", epochs=3, touch_target="current", progress=False)
+    fm = model.load(tmp_path / "cur")
+    assert model.recipe_config(fm)["touch_target"] == "current"
+    p = ModelPredictor("cur", fm)
+    main = core.score(p, core.Data.load(data, "current"), fm.codec)
+    metric = "touch_auroc_macro"
+    # the two targets give different scores on this data, so the check below can tell them apart
+    nxt = core.summary(core.score(p, core.Data.load(data, "next"), fm.codec).metrics)[metric]
+    assert nxt != core.summary(main.metrics)[metric]
+    m = evaluate(
+        tmp_path / "cur", data, tmp_path / "out", further={"again": data}, baselines=False,
+        train_variants=False, render=False, figures=False, progress=False,
+    )  # fmt: skip
+    name = m["model"]["name"]
+    assert m["further"]["again"]["predictors"][name][metric] == core.summary(main.metrics)[metric]
+    assert m["further"]["again"]["predictors"][name][metric] == m["predictors"][name][metric]
+
+
 def test_best_predictor_is_the_best_mean_rank() -> None:
     from bodyschema.evaluate.core import best_predictor
 

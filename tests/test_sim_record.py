@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bodyschema import yarp
-from bodyschema.sim import SimError, simulate
+from bodyschema.sim import SimError, record, simulate
 from bodyschema.sim.record import ARM_DT, LATENCY, SKIN_DT, _write, receive_stamps, run_trajectory
 
 latencies = st.floats(min_value=LATENCY[0], max_value=LATENCY[1])
@@ -109,3 +109,20 @@ def test_hours_gives_the_fewest_trajectories_that_reach_it(tmp_path):
 def test_simulate_rejects_bad_hours(tmp_path, kw, word):
     with pytest.raises(SimError, match=word):
         simulate(tmp_path / "x", progress=False, **kw)
+
+
+def test_records_run_elsewhere_are_written_by_the_given_writers_as_by_a_pool(tmp_path):
+    """An executor's records, written with the arm dumps in ``writers``' processes or all here, give the
+    same bytes as a ``workers`` pool."""
+    import multiprocessing as mp
+
+    kw = {"trajectories": 3, "seed": 5, "progress": False}
+    record.simulate(tmp_path / "pool", workers=2, **kw)
+    with mp.get_context("fork").Pool(record.WRITE_PROCESSES) as writers:
+        record.simulate(tmp_path / "w", executor=record.pool_executor(None), writers=writers, **kw)
+    record.simulate(tmp_path / "here", executor=record.pool_executor(None), **kw)
+    files = sorted(p.relative_to(tmp_path / "pool") for p in (tmp_path / "pool").rglob("*") if p.is_file())
+    assert len(files) >= 7
+    for f in files:
+        assert (tmp_path / "w" / f).read_bytes() == (tmp_path / "pool" / f).read_bytes(), f
+        assert (tmp_path / "here" / f).read_bytes() == (tmp_path / "pool" / f).read_bytes(), f

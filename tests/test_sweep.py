@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -50,6 +51,22 @@ def test_simulate_ray_is_byte_identical_to_workers(local_ray: object, tmp_path: 
     on_ray, pooled = _files(tmp_path / "ray"), _files(tmp_path / "pool")
     assert set(on_ray) >= {"manifest.json", "skin_events/data.log", "joints_leftArm/data.log"}
     assert on_ray.keys() == pooled.keys()
+    for name in pooled:
+        assert on_ray[name] == pooled[name], name
+
+
+def test_simulate_on_an_embedded_ray_is_byte_identical_to_workers(tmp_path: Path) -> None:
+    """The command as a user runs it: a fresh process that starts its own Ray (and forks the processes
+    that write the arm dumps before it does)."""
+    pytest.importorskip("ray")
+    args = ["simulate", "--trajectories", "6", "--seed", "3", "-q"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    cmd = [sys.executable, "-m", "bodyschema", *args, "-o", str(tmp_path / "ray"), "--ray"]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert main([*args, "-o", str(tmp_path / "pool"), "--workers", "2"]) == 0
+    on_ray, pooled = _files(tmp_path / "ray"), _files(tmp_path / "pool")
+    assert on_ray.keys() == pooled.keys() and "joints_rightArm/data.log" in on_ray
     for name in pooled:
         assert on_ray[name] == pooled[name], name
 

@@ -492,14 +492,18 @@ def _train_variant(
 
 
 def generalisation(
-    scored: Sequence[Scored], datasets: Mapping[str, str | os.PathLike[str]], codec: Any
+    scored: Sequence[Scored],
+    datasets: Mapping[str, str | os.PathLike[str]],
+    codec: Any,
+    touch_target: str | None = None,
 ) -> dict[str, Any]:
     """Each model of ``scored`` through :func:`score` on each further dataset's test pairs (label -> path;
-    e.g. a recording simulated with another seed, none of whose trajectories any model saw)."""
+    e.g. a recording simulated with another seed, none of whose trajectories any model saw), labelled
+    with ``touch_target`` (the main model's, as the main dataset is; None: each dataset's own)."""
     out: dict[str, Any] = {}
     models = [s.predictor for s in scored if s.predictor.kind == "model"]
     for label, path in datasets.items():
-        d = Data.load(path)
+        d = Data.load(path, touch_target)
         out[label] = {
             "path": str(path),
             "test_pairs": int(d.test.size),
@@ -648,7 +652,11 @@ def evaluate(
 
             models = {s.predictor.name: s for s in scored if s.predictor.kind == "model"}
             curve_rows = run("curve", experience_curve, models, curve, data, dataset_path, out, progress)
-        further_scores = run("further", generalisation, scored, further or {}, fm.codec) if further else {}
+        further_scores = (
+            run("further", generalisation, scored, further or {}, fm.codec, recipe_config(fm)["touch_target"])
+            if further
+            else {}
+        )
         figs: dict[str, str | None] = {}
         if figures:
             figs = run(

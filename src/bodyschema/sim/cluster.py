@@ -2,13 +2,16 @@
 
 The jobs go out in chunks of :data:`RAY_CHUNK` trajectories, one Ray task each; each task returns its
 chunk's :class:`.record.TrajectoryRecord` objects through Ray's object store, and the driver writes
-the recording, so the workers need no shared filesystem. Chunks are collected in job order, so the
-records, and the dumps written from them, are the same bytes as with ``workers`` processes: trajectory
-``i`` depends on ``(seed, i)`` only (:mod:`.record`).
+the recording (the two arm dumps in :data:`.record.WRITE_PROCESSES` processes of its own, as a
+``--workers`` pool writes them), so the workers need no shared filesystem. Chunks are collected in
+job order, so the records, and the dumps written from them, are the same bytes as with ``workers``
+processes: trajectory ``i`` depends on ``(seed, i)`` only (:mod:`.record`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing as mp
 import os
 from collections.abc import Iterator
 from typing import Any
@@ -45,9 +48,13 @@ def simulate_on_ray(address: str | None, out: str | os.PathLike[str], **kw: Any)
     ray = _ray.require(SimError, "simulate --ray")
     from bodyschema import sim
 
-    started = _ray.connect(ray, address, SimError)
-    try:
-        return sim.simulate(out, executor=ray_executor(ray), **kw)
-    finally:
-        if started:
-            ray.shutdown()
+    # the processes that write the arm dumps (as a --workers pool does), forked before this process
+    # joins Ray: a fork after would copy Ray's threads. In a process already on Ray, the driver writes all.
+    fork = "fork" in mp.get_all_start_methods() and not ray.is_initialized()
+    with mp.get_context("fork").Pool(record.WRITE_PROCESSES) if fork else contextlib.nullcontext() as writers:
+        started = _ray.connect(ray, address, SimError)
+        try:
+            return sim.simulate(out, executor=ray_executor(ray), writers=writers, **kw)
+        finally:
+            if started:
+                ray.shutdown()

@@ -45,8 +45,7 @@ LATENCY = (0.0002, 0.003)
 #: Trajectories a worker process takes at a time.
 CHUNKSIZE = 2
 #: Processes that write the two arm dumps, beside the skin dump written by the calling process, when the
-#: trajectories run elsewhere (an ``executor``, e.g. Ray's tasks): as the ``workers`` pool does otherwise.
-#: They are spawned, not forked: the caller may hold threads (Ray's) that a fork would copy.
+#: trajectories run elsewhere (``simulate --ray``): as the ``workers`` pool does otherwise.
 WRITE_PROCESSES = 2
 #: Mean trajectory duration (s) of the behaviour, measured on 1,000 trajectories; ``simulate(hours=H)``
 #: sizes its first batch by it (the run itself stops on the measured durations, not on this estimate).
@@ -270,6 +269,7 @@ def simulate(
     float_style: str = "yarp3",
     hands: str = hand.DEFAULT_HANDS,
     executor: Executor | None = None,
+    writers: multiprocessing.pool.Pool | None = None,
 ) -> dict:
     """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -288,8 +288,8 @@ def simulate(
     robot's) or ``"icub_sim"`` (iCub_SIM's boxes and cylinders, placed by iCub_SIM's arm kinematics);
     the manifest records it as ``"hands"``. ``executor``: runs the trajectories instead of ``workers``
     processes (:data:`Executor`; e.g. :func:`.cluster.ray_executor`), with the same output; its records
-    come back to this process, which writes the dumps, the arm dumps in :data:`WRITE_PROCESSES` spawned
-    processes (so a script that passes one needs the ``if __name__ == "__main__":`` guard of spawn).
+    come back to this process, which writes the dumps: the two arm dumps in ``writers``' processes when
+    given (as a ``workers`` pool does; e.g. :data:`WRITE_PROCESSES` of them), all three here otherwise.
     """
     if trajectories is not None and hours is not None:
         raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
@@ -315,17 +315,12 @@ def simulate(
     # fork (where there is one) shares the compiled model and needs no import guard in __main__
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     try:
-        if executor is not None:  # the records come back here: spawned processes write the arm dumps
-            processes = mp.get_context("spawn").Pool(WRITE_PROCESSES)
-        elif workers > 1:  # the pool runs the trajectories, then writes the arm dumps
-            processes = mp.get_context(method).Pool(workers)
-        else:
-            processes = contextlib.nullcontext()
-        with processes as pool:
+        use_pool = workers > 1 and executor is None
+        with mp.get_context(method).Pool(workers) if use_pool else contextlib.nullcontext() as pool:
             execute = pool_executor(pool) if executor is None else executor
             records = _run_jobs(seed, model, hands, hours, trajectories, execute, bar)
             bar.close()
-            entries = _write(out, records, float_style, pool)
+            entries = _write(out, records, float_style, pool if executor is None else writers)
     finally:
         bar.close()
         tqdm.monitor_interval = monitor_interval
