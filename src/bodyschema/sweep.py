@@ -506,8 +506,8 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
     def panels(n: int, width: float) -> tuple[Any, Any]:
         fig = Figure(figsize=(width * n, 3.2))
         FigureCanvasAgg(fig)
-        # fixed margins (in figure fractions of one panel): measuring text for a tight layout costs more
-        # than drawing the figure
+        # fixed margins (0.75 in left, 0.35 in right, as figure fractions): measuring the text for a tight
+        # layout costs more than drawing the figure
         fig.subplots_adjust(left=0.75 / (width * n), right=1 - 0.35 / (width * n), bottom=0.16, top=0.88,
                             wspace=0.45)  # fmt: skip
         return fig, fig.subplots(1, n, squeeze=False)
