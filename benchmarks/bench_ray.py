@@ -69,22 +69,23 @@ def _sim(base: Path) -> list[dict]:
     )
 
     # as simulate_on_ray does: the processes that write the arm dumps are forked before Ray is joined
-    writers = mp.get_context("fork").Pool(record.WRITE_PROCESSES)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-    cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
-    received: list[float] = []
-    on_ray = cluster.ray_executor(ray)
+    with mp.get_context("fork").Pool(record.WRITE_PROCESSES) as writers:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
+        received: list[float] = []
+        on_ray = cluster.ray_executor(ray)
 
-    def execute(jobs: list) -> Iterator:
-        yield from on_ray(jobs)
-        received.append(time.perf_counter())  # every record is back: the rest is the driver's write
+        def execute(jobs: list) -> Iterator:
+            yield from on_ray(jobs)
+            received.append(time.perf_counter())  # every record is back: the rest is the driver's write
 
-    t0 = time.perf_counter()
-    sim.simulate(base / "ray_warm", trajectories=n, seed=0, progress=False, executor=execute, writers=writers)
-    warm_s = time.perf_counter() - t0
-    write_s = t0 + warm_s - received[-1]
-    ray.shutdown()
-    writers.terminate()
+        t0 = time.perf_counter()
+        sim.simulate(
+            base / "ray_warm", trajectories=n, seed=0, progress=False, executor=execute, writers=writers
+        )
+        warm_s = time.perf_counter() - t0
+        write_s = t0 + warm_s - received[-1]
+        ray.shutdown()
     pool_tps = n / pool_s
     return [
         {

@@ -62,6 +62,7 @@ from bodyschema.errors import BodyschemaError
 from bodyschema.model import CODEC_SETTINGS
 from bodyschema.model.network import BIAS_MODES
 from bodyschema.model.recipes import RECIPES, TOUCH_LOSSES
+from bodyschema.sim.hand import HANDS
 
 
 class SweepError(BodyschemaError):
@@ -103,7 +104,7 @@ def _hidden(v: Any) -> str | None:
 SETTINGS: dict[str, tuple[str, Callable[[Any], str | None]]] = {
     "trajectories": ("simulate", _int(1)),
     "sim_seed": ("simulate", _int(0)),
-    "hands": ("simulate", _one_of("urdf", "icub_sim")),
+    "hands": ("simulate", _one_of(*HANDS)),
     "every": ("prepare", _int(1)),
     "split_seed": ("prepare", _int(0)),
     "touch_target": ("prepare", _one_of(*TOUCH_TARGETS)),

@@ -106,7 +106,7 @@ class Network:
         for li, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             if w.ndim != 2:
                 raise ModelError(f"weight layer {li} is not a matrix (shape {w.shape})")
-            fed = self.weights[li - 1].shape[1] + (n_in if self.skip and li == len(self.weights) - 1 else 0)
+            fed = self.weights[li - 1].shape[1] + (self.n_skip if li == len(self.weights) - 1 else 0)
             if li and w.shape[0] - b != fed:
                 raise ModelError(
                     f"weight layer {li} has {w.shape[0] - b} inputs but layer {li - 1} (and the skip path) "

@@ -135,8 +135,9 @@ def history_rows(n: int) -> np.ndarray:
     """Rows (of ``n`` test pairs) whose MSE the per-epoch history logs: all of them up to
     :data:`HISTORY_TEST_PAIRS`, else that many, evenly spaced. The history only monitors training (the
     weights never see the test pairs); a model's final test MSE is always over every test pair."""
-    most = HISTORY_TEST_PAIRS
-    return np.arange(n) if n <= most else np.linspace(0, n - 1, most).round().astype(np.intp)
+    if n <= HISTORY_TEST_PAIRS:
+        return np.arange(n)
+    return np.linspace(0, n - 1, HISTORY_TEST_PAIRS).round().astype(np.intp)
 
 
 class _Evaluator:
@@ -446,8 +447,9 @@ def fit_fast(
             for s in range(0, n, b):
                 e = min(s + b, n)
                 k = e - s
-                x = np.take(Xf, perm[s:e], axis=0, out=xb[:k])
-                target = np.take(Yf, perm[s:e], axis=0, out=yb[:k])
+                picked = perm[s:e]  # this minibatch's rows of the fit set
+                x = np.take(Xf, picked, axis=0, out=xb[:k])
+                target = np.take(Yf, picked, axis=0, out=yb[:k])
                 acts = net.forward_all(x, buffers)
                 y = acts[-1]
                 d = np.subtract(y, target, out=delta[:k])  # y - d: the gradient direction of the loss
