@@ -2,13 +2,18 @@
 
 Records (all on this machine's 2 cores, in one run):
 
-1. Simulator throughput (trajectories/s, seed 0, :data:`SIM_TRAJECTORIES` trajectories): ``workers=2``
-   (a process pool), then on Ray: *cold*, as ``bodyschema simulate --ray`` runs (starting an embedded
-   local Ray of 2 CPUs and shutting it down: all of its start-up counted), and *warm*, on a local Ray
-   that is already running and whose workers have simulated before (as on a cluster that is up). Target:
-   Ray ÷ pool >= 0.8, on the cold run. ``driver_write_s``: the part of the warm run after the last
-   record came back (the driver writing the dumps: the arm dumps in two forked processes, as the pool
-   writes them, beside the skin dump).
+1. Simulator throughput (trajectories/s, seed 0, :data:`SIM_TRAJECTORIES` trajectories, 2 h of robot
+   time): ``workers=2`` (a process pool), then on Ray: *cold*, as ``bodyschema simulate --ray`` runs
+   (forking its two writer processes, starting an embedded local Ray of this machine's CPUs and shutting
+   it down: all of its start-up counted), and *warm*, on a local Ray that is already running and whose
+   workers have simulated before (as on a cluster that is up). Pool and cold runs alternate,
+   :data:`SIM_REPEATS` times each, and the best of each is compared, so that a slow spell of a shared
+   host does not fall on one peer only (single runs of 200 trajectories scattered from 0.72 to 0.95).
+   Target: Ray ÷ pool >= 0.8, on the cold runs. ``ray_fixed_s``: cold minus warm, what starting and
+   stopping Ray and its workers' first set-up cost (about 6 s: a fifth of a 1 h run, a tenth of this
+   one). ``driver_write_s``: the part of the warm run after the last record came back (the driver
+   writing the dumps: the arm dumps in two forked processes, as the pool writes them, beside the skin
+   dump).
 2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 400 trajectories,
    2 h of experience, hidden 16/32/48/64 x seed 1/2; about 20 s each, most of it training, as a sweep's
    trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
@@ -34,7 +39,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-SIM_TRAJECTORIES = 200
+SIM_TRAJECTORIES = 400
+SIM_REPEATS = 2
 SWEEP_SPEC = """\
 [fixed]
 recipe = "fast"
@@ -46,6 +52,11 @@ seed = [1, 2]
 """
 
 
+def _same_bytes(a: Path, b: Path) -> bool:
+    """Whether every file under ``a`` has the same bytes under ``b``."""
+    return all((b / p.relative_to(a)).read_bytes() == p.read_bytes() for p in a.rglob("*") if p.is_file())
+
+
 def _sim(base: Path) -> list[dict]:
     import ray
 
@@ -53,30 +64,34 @@ def _sim(base: Path) -> list[dict]:
     from bodyschema.sim import cluster, record
 
     n = SIM_TRAJECTORIES
-    t0 = time.perf_counter()
-    sim.simulate(base / "pool", trajectories=n, seed=0, workers=2, progress=False)
-    pool_s = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-    cluster.simulate_on_ray(None, base / "ray", trajectories=n, seed=0, progress=False)
-    ray.shutdown()
-    cold_s = time.perf_counter() - t0
-    identical = all(
-        (base / "ray" / p.relative_to(base / "pool")).read_bytes() == p.read_bytes()
-        for p in (base / "pool").rglob("*")
-        if p.is_file()
-    )
+    pool_s: list[float] = []
+    cold_s: list[float] = []
+    identical = True
+    # the two peers alternate (pool, Ray, pool, Ray): a slow spell of a shared host then hits both
+    for rep in range(SIM_REPEATS):
+        pool, on_ray = base / f"pool{rep}", base / f"ray{rep}"
+        t0 = time.perf_counter()
+        sim.simulate(pool, trajectories=n, seed=0, workers=2, progress=False)
+        pool_s.append(time.perf_counter() - t0)
+        # as `bodyschema simulate --ray` runs: simulate_on_ray forks its writers, starts an embedded Ray
+        # (of this machine's CPUs) and shuts it down
+        t0 = time.perf_counter()
+        cluster.simulate_on_ray(None, on_ray, trajectories=n, seed=0, progress=False)
+        cold_s.append(time.perf_counter() - t0)
+        identical = identical and _same_bytes(pool, on_ray)
+        shutil.rmtree(on_ray)
+        if rep:
+            shutil.rmtree(pool)
 
     # as simulate_on_ray does: the processes that write the arm dumps are forked before Ray is joined
     with mp.get_context("fork").Pool(record.WRITE_PROCESSES) as writers:
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
         cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
         received: list[float] = []
-        on_ray = cluster.ray_executor(ray)
+        on_ray_exec = cluster.ray_executor(ray)
 
         def execute(jobs: list) -> Iterator:
-            yield from on_ray(jobs)
+            yield from on_ray_exec(jobs)
             received.append(time.perf_counter())  # every record is back: the rest is the driver's write
 
         t0 = time.perf_counter()
@@ -86,22 +101,24 @@ def _sim(base: Path) -> list[dict]:
         warm_s = time.perf_counter() - t0
         write_s = t0 + warm_s - received[-1]
         ray.shutdown()
-    pool_tps = n / pool_s
+    identical = identical and _same_bytes(base / "pool0", base / "ray_warm")
+    best_pool, best_cold = min(pool_s), min(cold_s)
     return [
         {
-            "name": f"simulate {n} trajectories: --ray (local, cold) / --workers 2",
-            "workers2_traj_per_s": round(pool_tps, 2),
-            "ray_cold_traj_per_s": round(n / cold_s, 2),
-            "ratio": round((n / cold_s) / pool_tps, 3),
+            "name": f"simulate {n} trajectories: --ray (local, cold) / --workers 2, best of {SIM_REPEATS}",
+            "workers2_traj_per_s": round(n / best_pool, 2),
+            "ray_cold_traj_per_s": round(n / best_cold, 2),
+            "ratio": round(best_pool / best_cold, 3),
             "target": ">= 0.8",
             "byte_identical": identical,
-            "workers2_wall_s": round(pool_s, 2),
-            "ray_cold_wall_s": round(cold_s, 2),
+            "workers2_wall_s": [round(t, 2) for t in pool_s],
+            "ray_cold_wall_s": [round(t, 2) for t in cold_s],
+            "ray_fixed_s": round(best_cold - warm_s, 2),
         },
         {
             "name": f"simulate {n} trajectories: --ray (local Ray already up, warm workers) / --workers 2",
             "ray_warm_traj_per_s": round(n / warm_s, 2),
-            "ratio": round((n / warm_s) / pool_tps, 3),
+            "ratio": round(best_pool / warm_s, 3),
             "target": ">= 0.8",
             "ray_warm_wall_s": round(warm_s, 2),
             "driver_write_s": round(write_s, 2),

@@ -10,7 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bodyschema import body
-from bodyschema.coding import CHUNK, EPS, CodingError, GaussianCode, NetworkCodec, SigmoidCode, make_code
+from bodyschema.coding import (
+    CHUNK,
+    EPS,
+    WEIGHTED_REACH,
+    CodingError,
+    GaussianCode,
+    NetworkCodec,
+    SigmoidCode,
+    make_code,
+)
 
 # ------------------------------------------------------------------------------------ hand values
 
@@ -109,6 +118,39 @@ def test_lsq_is_robust_to_neuron_noise() -> None:
     err_thesis = np.abs(code.decode(y, "thesis") - x).mean()
     err_lsq = np.abs(code.decode(y, "lsq") - x).mean()
     assert err_lsq < 0.5 * err_thesis
+
+
+def _weighted_by_hand(code: SigmoidCode, y: np.ndarray, j: int | None = None) -> float:
+    """The ``weighted`` decoder (module docstring) of one value's activations ``y`` (n,), neuron by
+    neuron; ``j``: the component of a code with one range per component."""
+    lo, spacing = (float(code.lo), float(code.spacing)) if j is None else (code.lo[j], code.spacing[j])
+    hi = lo + (code.n - 1) * spacing
+    count = sum(min(max(float(v), 0.0), 1.0) for v in y)  # the population count ...
+    i0 = int(np.clip(np.rint(count - 0.5), 0, code.n - 1))  # ... gives the neuron at the crossing
+    picked = {min(max(i, 0), code.n - 1) for i in range(i0 - WEIGHTED_REACH, i0 + WEIGHTED_REACH + 1)}
+    num = den = 0.0
+    for i in sorted(picked):
+        v = min(max(float(y[i]), EPS), 1.0 - EPS)
+        w = (v * (1.0 - v)) ** 2
+        num += w * (math.log(v / (1.0 - v)) / code.slope + lo + i * spacing)
+        den += w
+    return min(max(num / den, lo), hi)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_weighted_decoder_is_its_formula(dtype: type) -> None:
+    rng = np.random.default_rng(5)
+    scalar = SigmoidCode(-95.0, 10.0, 20)
+    x = np.r_[-95.0, 10.0, -94.9, 9.9, rng.uniform(-95.0, 10.0, 200)]  # the ends: neurons taken once
+    y = np.clip(scalar.encode(x, dtype) + rng.normal(0, 0.05, (len(x), 20)), 0, 1).astype(dtype)
+    got = scalar.decode(y, "weighted")
+    assert got == pytest.approx([_weighted_by_hand(scalar, row) for row in y], abs=1e-9)
+    joints = NetworkCodec().joint_out  # one range per joint: (N, 14, 20) activations
+    q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(30, 14))
+    yq = np.clip(joints.encode(q, dtype) + rng.normal(0, 0.02, (30, 14, 20)), 0, 1).astype(dtype)
+    want = [[_weighted_by_hand(joints, yq[r, j], j) for j in range(14)] for r in range(30)]
+    assert joints.decode(yq, "weighted") == pytest.approx(np.array(want), abs=1e-9)
+    assert np.abs(joints.decode(joints.encode(q, dtype), "weighted") - q).max() < 2e-4  # noise-free
 
 
 # ------------------------------------------------------------------------------------ clipping, errors

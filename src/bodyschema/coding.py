@@ -82,6 +82,19 @@ class CodingError(BodyschemaError):
     """A population code got values or a configuration it cannot encode or decode."""
 
 
+class _Gather:
+    """Activations ``y[..., i]`` of (..., n) codes for one neuron index per value, by flat index:
+    ``np.take_along_axis`` on these small trailing axes is several times slower."""
+
+    def __init__(self, y: np.ndarray) -> None:
+        self.flat = np.ascontiguousarray(y).reshape(-1)
+        self.rows = np.arange(0, self.flat.size, y.shape[-1]).reshape(y.shape[:-1])
+
+    def at(self, i: np.ndarray) -> np.ndarray:
+        """``y[..., i]`` for ``i`` of shape ``y.shape[:-1]`` (integers in [0, n))."""
+        return self.flat[self.rows + i]
+
+
 class _PopulationCode:
     """Shared parts of the Gaussian and sigmoidal codes: centres, clipping, shape checks."""
 
@@ -316,8 +329,7 @@ class SigmoidCode(_PopulationCode):
     def _thesis(self, y: np.ndarray) -> np.ndarray:
         t = y - y.dtype.type(0.5)
         i = np.argmin(np.abs(t, out=t), axis=-1)
-        yi = np.take_along_axis(y, i[..., None], axis=-1)[..., 0].astype(np.float64)
-        yi = np.clip(yi, EPS, 1.0 - EPS)
+        yi = np.clip(_Gather(y).at(i).astype(np.float64), EPS, 1.0 - EPS)
         mu = self.lo + i * self.spacing
         return np.log(yi / (1.0 - yi)) / self.slope + mu
 
@@ -329,23 +341,31 @@ class SigmoidCode(_PopulationCode):
         slope^2). One closed-form pass, where ``"lsq"`` iterates; saturated neurons far from x, whose
         noise would dominate their inverse, are left out."""
         # the crossing found from the whole population (its count), not from one neuron near 0.5
-        k = (self._population_estimate(y.astype(np.float64)) - self.lo) / self.spacing
-        i0 = np.clip(np.rint(k), 0, self.n - 1).astype(np.intp)[..., None]
-        idx = np.clip(i0 + np.arange(-WEIGHTED_REACH, WEIGHTED_REACH + 1), 0, self.n - 1)
-        yc = np.clip(np.take_along_axis(y, idx, axis=-1).astype(np.float64), EPS, 1.0 - EPS)
-        mu = np.take_along_axis(np.broadcast_to(self.centres, y.shape), idx, axis=-1)
-        w = yc * (1.0 - yc)
-        w *= w
-        # a neuron taken twice at the range's ends (clipped index) counts once: its repeat weighs 0
-        dup = np.zeros(idx.shape, dtype=bool)
-        dup[..., 1:] = idx[..., 1:] == idx[..., :-1]
-        w = np.where(dup, 0.0, w)
-        xi = np.log(yc / (1.0 - yc)) / self.slope + mu
-        return (w * xi).sum(axis=-1) / np.maximum(w.sum(axis=-1), 1e-300)
+        k = (self._population_estimate(y) - self.lo) / self.spacing
+        i0 = np.clip(np.rint(k), 0, self.n - 1).astype(np.intp)
+        num = np.zeros(i0.shape)
+        den = np.zeros(i0.shape)
+        # one neighbour offset at a time; the sums accumulate left to right, as a numpy sum over the
+        # 2 * WEIGHTED_REACH + 1 neurons does
+        gather = _Gather(y)
+        last = None
+        for off in range(-WEIGHTED_REACH, WEIGHTED_REACH + 1):
+            idx = np.clip(i0 + off, 0, self.n - 1)
+            yc = np.clip(gather.at(idx).astype(np.float64), EPS, 1.0 - EPS)
+            w = yc * (1.0 - yc)
+            w *= w
+            if last is not None:  # a neuron taken twice at the range's ends (clipped index) counts once
+                w[idx == last] = 0.0
+            last = idx
+            mu = self.lo + idx * self.spacing  # the centre mu_idx, as ``centres`` computes it
+            num += w * (np.log(yc / (1.0 - yc)) / self.slope + mu)
+            den += w
+        return num / np.maximum(den, 1e-300)
 
     def _population_estimate(self, y: np.ndarray) -> np.ndarray:
-        # sum_i c_i(x) ~ (x - mu_0) / spacing + 1/2 for x inside the range (a smoothed staircase).
-        return self.lo + (np.clip(y, 0.0, 1.0).sum(axis=-1) - 0.5) * self.spacing
+        # sum_i c_i(x) ~ (x - mu_0) / spacing + 1/2 for x inside the range (a smoothed staircase);
+        # summed in float64 whatever the activations' type
+        return self.lo + (np.clip(y, 0.0, 1.0).sum(axis=-1, dtype=np.float64) - 0.5) * self.spacing
 
 
 def make_code(config: dict[str, Any]) -> GaussianCode | SigmoidCode:
