@@ -2,18 +2,19 @@
 
 Records (all on this machine's 2 cores, in one run):
 
-1. Simulator throughput (trajectories/s, seed 0, :data:`SIM_TRAJECTORIES` trajectories, 2 h of robot
+1. Simulator throughput (trajectories/s, seed 0, :data:`SIM_TRAJECTORIES` trajectories, 5 h of robot
    time): ``workers=2`` (a process pool), then on Ray: *cold*, as ``bodyschema simulate --ray`` runs
    (forking its two writer processes, starting an embedded local Ray of this machine's CPUs and shutting
    it down: all of its start-up counted), and *warm*, on a local Ray that is already running and whose
    workers have simulated before (as on a cluster that is up). Pool and cold runs alternate,
    :data:`SIM_REPEATS` times each, and the best of each is compared, so that a slow spell of a shared
    host does not fall on one peer only (single runs of 200 trajectories scattered from 0.72 to 0.95).
-   Target: Ray ÷ pool >= 0.8, on the cold runs. ``ray_fixed_s``: cold minus warm, what starting and
-   stopping Ray and its workers' first set-up cost (about 6 s: a fifth of a 1 h run, a tenth of this
-   one). ``driver_write_s``: the part of the warm run after the last record came back (the driver
-   writing the dumps: the arm dumps in two forked processes, as the pool writes them, beside the skin
-   dump).
+   Target: Ray ÷ pool >= 0.8, on the cold runs. Starting and stopping Ray and its workers' first
+   set-up cost about 7 s (timed apart: ``ray.init`` 3-4 s, the workers' import and model build on
+   their first task about 2 s, ``ray.shutdown`` 1.5 s): a quarter of a 1 h run, a sixth of a 2 h one
+   (whose ratios, best of 2, were 0.93 and 0.77 in two runs), a twentieth of this one.
+   ``driver_write_s``: the part of the warm run after the last record came back (the driver writing
+   the dumps: the arm dumps in two forked processes, as the pool writes them, beside the skin dump).
 2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 400 trajectories,
    2 h of experience, hidden 16/32/48/64 x seed 1/2; about 20 s each, most of it training, as a sweep's
    trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
@@ -39,7 +40,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-SIM_TRAJECTORIES = 400
+SIM_TRAJECTORIES = 1000
 SIM_REPEATS = 2
 SWEEP_SPEC = """\
 [fixed]
@@ -113,7 +114,6 @@ def _sim(base: Path) -> list[dict]:
             "byte_identical": identical,
             "workers2_wall_s": [round(t, 2) for t in pool_s],
             "ray_cold_wall_s": [round(t, 2) for t in cold_s],
-            "ray_fixed_s": round(best_cold - warm_s, 2),
         },
         {
             "name": f"simulate {n} trajectories: --ray (local Ray already up, warm workers) / --workers 2",

@@ -21,7 +21,8 @@ Decoders (``decode(y, method=...)``):
 * ``"weighted"`` (sigmoidal codes): the neuron at the population-count estimate of x and its two
   neighbours, each inverted
   (``logit(y_i) / slope + mu_i``) and averaged with the weights ``(y_i (1 - y_i))^2`` (the information each
-  neuron carries about x), in one pass: as fast as ``"thesis"`` and less sensitive to one neuron's error.
+  neuron carries about x), in one pass (about 1.6 times the time of ``"thesis"``, against some 30 times
+  for ``"lsq"``) and less sensitive to one neuron's error.
   Gaussian codes have no such closed form: there it is ``"lsq"``.
 * ``"lsq"``: the least-squares fit ``argmin_x sum_i (y_i - c_i(x))^2`` over ``[lo, hi]``, using all
   neurons: damped Gauss-Newton from the better (smaller residual) of two starts, the ``"thesis"`` estimate
