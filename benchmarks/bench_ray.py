@@ -8,7 +8,7 @@ Records (all on this machine's 2 cores, in one run):
    it down: all of its start-up counted), and *warm*, on a local Ray that is already running and whose
    workers have simulated before (as on a cluster that is up). Pool and cold runs alternate,
    :data:`SIM_REPEATS` times each, and the best of each is compared, so that a slow spell of a shared
-   host does not fall on one peer only (single runs of 200 trajectories scattered from 0.72 to 0.95).
+   host does not fall on one peer only (single runs of 200 trajectories scattered from 0.73 to 0.85).
    Target: Ray ÷ pool >= 0.8, on the cold runs. Starting and stopping Ray and its workers' first
    set-up cost about 7 s (timed apart: ``ray.init`` 3-4 s, the workers' import and model build on
    their first task about 2 s, ``ray.shutdown`` 1.5 s): a quarter of a 1 h run, a sixth of a 2 h one
