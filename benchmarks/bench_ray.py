@@ -41,6 +41,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 SIM_TRAJECTORIES = 1000
+#: The local Ray of the warm simulation and of the sweep: this machine's 2 CPUs, quiet.
+RAY_INIT = {"num_cpus": 2, "include_dashboard": False, "log_to_driver": False, "logging_level": "ERROR"}
 SIM_REPEATS = 2
 SWEEP_SPEC = """\
 [fixed]
@@ -86,7 +88,7 @@ def _sim(base: Path) -> list[dict]:
 
     # as simulate_on_ray does: the processes that write the arm dumps are forked before Ray is joined
     with mp.get_context("fork").Pool(record.WRITE_PROCESSES) as writers:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+        ray.init(**RAY_INIT)
         cluster.simulate_on_ray(None, base / "warmup", trajectories=8, seed=1, progress=False)
         received: list[float] = []
         on_ray_exec = cluster.ray_executor(ray)
@@ -152,7 +154,7 @@ def _sweep(base: Path) -> list[dict]:
 
     par = fresh("sweep")
     t0 = time.perf_counter()
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    ray.init(**RAY_INIT)
     res = sweep.sweep(spec, par, progress=False)
     ray.shutdown()
     sweep_s = time.perf_counter() - t0

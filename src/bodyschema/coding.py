@@ -278,16 +278,15 @@ class GaussianCode(_PopulationCode):
 
     def _thesis(self, y: np.ndarray) -> np.ndarray:
         i = np.argmax(y, axis=-1)
-        yi = np.take_along_axis(y, i[..., None], axis=-1)[..., 0].astype(np.float64)
-        pad = np.zeros((*y.shape[:-1], 1), dtype=y.dtype)
-        yp = np.concatenate([pad, y, pad], axis=-1)
-        left = np.take_along_axis(yp, i[..., None], axis=-1)[..., 0]
-        right = np.take_along_axis(yp, i[..., None] + 2, axis=-1)[..., 0]
+        gather = _Gather(y)
+        yi = gather.at(i).astype(np.float64)
+        # x lies on the side of the more active neighbour; at the range's ends, inwards
+        left, right = gather.at(np.maximum(i - 1, 0)), gather.at(np.minimum(i + 1, self.n - 1))
         side = np.where(right >= left, 1.0, -1.0)
         side = np.where(i == 0, 1.0, np.where(i == self.n - 1, -1.0, side))
         dist = self.sigma * np.sqrt(-2.0 * np.log(np.clip(yi, EPS, 1.0)))
         dist = np.minimum(dist, self.spacing)
-        mu = np.take_along_axis(np.broadcast_to(self.centres, y.shape), i[..., None], axis=-1)[..., 0]
+        mu = self.lo + i * self.spacing  # the centre mu_i, as ``centres`` computes it
         return mu + side * dist
 
     def _population_estimate(self, y: np.ndarray) -> np.ndarray:

@@ -509,8 +509,8 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
         FigureCanvasAgg(fig)
         # fixed margins (0.75 in left, 0.35 in right, as figure fractions): measuring the text for a tight
         # layout costs more than drawing the figure
-        fig.subplots_adjust(left=0.75 / (width * n), right=1 - 0.35 / (width * n), bottom=0.16, top=0.88,
-                            wspace=0.45)  # fmt: skip
+        w = width * n
+        fig.subplots_adjust(left=0.75 / w, right=1 - 0.35 / w, bottom=0.16, top=0.88, wspace=0.45)
         return fig, fig.subplots(1, n, squeeze=False)
 
     def save(fig: Any, name: str) -> None:

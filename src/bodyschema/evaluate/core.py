@@ -159,6 +159,8 @@ class Data:
 
         self.df = df
         self.path = path
+        #: The touch target the pairs are labelled with (``dataset.TOUCH_TARGETS``; None: the dataset's own).
+        self.touch_target = touch_target
         p = dataset.learning_pairs(df, touch_target=touch_target)
         self.q = np.asarray(p.q, dtype=np.float64)
         self.action = np.asarray(p.action, dtype=np.float64)
@@ -653,9 +655,7 @@ def evaluate(
             models = {s.predictor.name: s for s in scored if s.predictor.kind == "model"}
             curve_rows = run("curve", experience_curve, models, curve, data, dataset_path, out, progress)
         further_scores = (
-            run("further", generalisation, scored, further or {}, fm.codec, recipe_config(fm)["touch_target"])
-            if further
-            else {}
+            run("further", generalisation, scored, further, fm.codec, data.touch_target) if further else {}
         )
         figs: dict[str, str | None] = {}
         if figures:
