@@ -422,6 +422,33 @@ def test_vector_seq_must_be_an_integer_on_every_line(tmp_path: Path, seq: str) -
     assert d.skipped_lines == [801] and len(d) == 899
 
 
+@pytest.mark.parametrize("seq", ["9007199254740993", "-12345678901234567890", "9" * 5000])
+def test_a_seq_too_large_to_read_exactly_is_refused(tmp_path: Path, seq: str) -> None:
+    # beyond 2**53 the Vector reader's float64 matrix would round it (two lines reading alike), and
+    # beyond 64 bits the skin reader's int64 array would overflow: both are refused by line
+    lines = _arm_lines(4)
+    lines[2] = seq + lines[2][1:]
+    _dump(tmp_path / "v", lines)
+    with pytest.raises(YarpError, match=r"sequence number .* is out of range") as err:
+        yarp.read_vector_dump(tmp_path / "v")
+    assert err.value.line == 3
+    d = yarp.read_vector_dump(tmp_path / "v", skip_bad=True)
+    assert d.skipped_lines == [3] and d.seq.tolist() == [0, 1, 3]
+    _dump(tmp_path / "s", ["1 1.000000 ", f"{seq} 1.100000 ", "3 1.200000 "])
+    with pytest.raises(YarpError, match=r"sequence number .* is out of range") as err:
+        yarp.read_skin_dump(tmp_path / "s")
+    assert err.value.line == 2
+    assert yarp.read_skin_dump(tmp_path / "s", skip_bad=True).skipped_lines == [2]
+
+
+def test_the_largest_exact_seq_is_read(tmp_path: Path) -> None:
+    big = 2**53 - 1
+    lines = _arm_lines(3)
+    lines[1] = str(big) + lines[1][1:]
+    _dump(tmp_path, lines)
+    assert yarp.read_vector_dump(tmp_path).seq.tolist() == [0, big, 2]
+
+
 def test_wrong_joint_count(tmp_path: Path) -> None:
     lines = _arm_lines(5)
     lines[3] = lines[3].rsplit(" ", 1)[0]  # 15 values
@@ -510,7 +537,7 @@ def test_irregular_spacing_takes_the_line_path(tmp_path: Path) -> None:
 
 
 def test_progress_bar_goes_to_stderr_and_can_be_silenced(tmp_path: Path, capsys, monkeypatch) -> None:
-    monkeypatch.setattr(yarp, "_PROGRESS_MIN_BYTES", 0)
+    monkeypatch.setattr(yarp.core, "_PROGRESS_MIN_BYTES", 0)
     _dump(tmp_path, _arm_lines(3))
     yarp.read_vector_dump(tmp_path, progress=False)
     assert capsys.readouterr().err == ""
@@ -576,11 +603,11 @@ def test_block_reads_equal_whole_reads(real_recording: Path, block_bytes: int) -
         whole = yarp.read_vector_dump(real_recording / port)
         blocks = list(yarp.iter_vector_dump(real_recording / port, block_bytes=block_bytes))
         assert len(blocks) > 1
-        _same_vector(yarp._concat_vectors(blocks), whole)
+        _same_vector(yarp.vectors._concat_vectors(blocks), whole)
     whole = yarp.read_skin_dump(real_recording / "skin_events")
     blocks = list(yarp.iter_skin_dump(real_recording / "skin_events", block_bytes=block_bytes))
     assert len(blocks) > 1
-    _same_skin(yarp._concat_skin(blocks), whole)
+    _same_skin(yarp.skin._concat_skin(blocks), whole)
 
 
 def test_block_reads_of_irregular_and_truncated_files(tmp_path: Path) -> None:
@@ -593,7 +620,7 @@ def test_block_reads_of_irregular_and_truncated_files(tmp_path: Path) -> None:
     assert whole.skipped_lines == [42] and len(whole) == 40
     for bb in (1, 100, 1000):
         _same_vector(
-            yarp._concat_vectors(
+            yarp.vectors._concat_vectors(
                 list(yarp.iter_vector_dump(tmp_path / "v", expected_size=16, block_bytes=bb))
             ),
             whole,
@@ -603,7 +630,7 @@ def test_block_reads_of_irregular_and_truncated_files(tmp_path: Path) -> None:
     whole_s = yarp.read_skin_dump(tmp_path / "s")
     assert whole_s.skipped_lines == [31] and len(whole_s) == 30
     for bb in (1, 333):
-        _same_skin(yarp._concat_skin(list(yarp.iter_skin_dump(tmp_path / "s", block_bytes=bb))), whole_s)
+        _same_skin(yarp.skin._concat_skin(list(yarp.iter_skin_dump(tmp_path / "s", block_bytes=bb))), whole_s)
 
 
 def test_blocks_check_order_and_duplicates_across_block_edges(tmp_path: Path) -> None:
@@ -621,7 +648,9 @@ def test_blocks_check_order_and_duplicates_across_block_edges(tmp_path: Path) ->
         with pytest.raises(YarpError, match="duplicated line") as err:
             list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb))
         assert err.value.line == 12 and str(tmp_path / "b" / "data.log") in str(err.value)
-        d = yarp._concat_vectors(list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb, skip_bad=True)))
+        d = yarp.vectors._concat_vectors(
+            list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb, skip_bad=True))
+        )
         assert d.skipped_lines == [12] and d.seq.tolist() == list(range(30))
     skin = [f"{i} {1.0 + i:.6f} {1.001 + i:.6f} {CONTACT_TEXT}" for i in range(10)]
     skin.insert(5, skin[4])

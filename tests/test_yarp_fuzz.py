@@ -249,7 +249,7 @@ def test_vector_blocks_read_as_the_whole_file(
         (Path(tmp) / "info.log").write_text("Type: Bottle;\nStamp: tx+rx;\n", encoding="utf-8")
         whole = _outcome(yarp.read_vector_dump, tmp, skip_bad=skip_bad, expected_size=3)
         blocks = _outcome(
-            lambda: yarp._concat_vectors(
+            lambda: yarp.vectors._concat_vectors(
                 list(yarp.iter_vector_dump(tmp, skip_bad=skip_bad, expected_size=3, block_bytes=block))
             )
         )
@@ -282,6 +282,8 @@ def test_skin_blocks_read_as_the_whole_file(kinds: list[str], block: int, skip_b
         (Path(tmp) / "data.log").write_bytes(data)
         whole = _outcome(yarp.read_skin_dump, tmp, skip_bad=skip_bad)
         blocks = _outcome(
-            lambda: yarp._concat_skin(list(yarp.iter_skin_dump(tmp, skip_bad=skip_bad, block_bytes=block)))
+            lambda: yarp.skin._concat_skin(
+                list(yarp.iter_skin_dump(tmp, skip_bad=skip_bad, block_bytes=block))
+            )
         )
     _same_outcome(blocks, whole)
