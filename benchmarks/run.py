@@ -17,6 +17,8 @@ import sys
 import time
 from pathlib import Path
 
+from bodyschema._io import write_json
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -50,7 +52,7 @@ def main(names: list[str]) -> int:
         print(f"   ({time.perf_counter() - t0:.1f} s)", flush=True)
     out_path = Path("runs") / "bench.json"
     out_path.parent.mkdir(exist_ok=True)
-    out_path.write_text(json.dumps(results, indent=2, default=str) + "\n")
+    write_json(out_path, json.loads(json.dumps(results, default=str)))  # temp file, then rename
     print(f"\nwrote {out_path}")
     return 1 if failed else 0
 

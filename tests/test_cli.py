@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -20,11 +22,22 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
     )
 
 
-@pytest.mark.parametrize("command", ["simulate", "prepare", "inspect", "train", "evaluate", "demo"])
-def test_every_command_has_help(command: str) -> None:
+def _commands() -> list[str]:
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return sorted(sub.choices)
+
+
+def test_the_commands_are_the_documented_ones() -> None:
+    want = {"simulate", "prepare", "inspect", "validate", "train", "evaluate", "sweep", "demo"}
+    assert set(_commands()) == want
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_every_command_has_help(command: str, capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main([command, "--help"])
     assert exc.value.code == 0
+    assert f"usage: bodyschema {command}" in capsys.readouterr().out
 
 
 def test_missing_input_is_one_clear_error(tmp_path: Path) -> None:
@@ -37,9 +50,14 @@ def test_missing_input_is_one_clear_error(tmp_path: Path) -> None:
     assert not (tmp_path / "d.parquet").exists()
 
 
-def test_a_closed_pipe_is_not_an_error(real_recording: Path) -> None:
+def test_a_closed_pipe_is_not_an_error(tmp_path: Path) -> None:
+    from bodyschema import yarp
+
+    t = 1.0 + 0.05 * np.arange(200)
+    port = yarp.DEFAULT_PORTS["skin_events"]
+    yarp.write_skin_dump(tmp_path / "skin", np.arange(len(t)), t, t + 0.001, [[]] * len(t), port=port)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "bodyschema", "inspect", str(real_recording / "skin_events"), "-q"],
+        [sys.executable, "-m", "bodyschema", "inspect", str(tmp_path / "skin"), "-q"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -57,7 +75,11 @@ def test_inspect_real_skin_dump_prints_json(real_recording: Path) -> None:
     with open(real_recording / "skin_events" / "data.log", encoding="utf-8") as fh:
         lines = [ln for ln in fh.read().splitlines() if ln.strip()]
     assert summary["lines"] == len(lines)
-    assert set(map(int, summary["region_counts"])) == set(range(1, body.N_REGIONS + 1))
+    # the library's summary (checked against an independent tally in test_dataset), as JSON
+    from bodyschema import dataset
+
+    library = json.loads(json.dumps(dataset.inspect_path(real_recording / "skin_events", progress=False)))
+    assert summary == library and sum(summary["region_counts"].values()) > 0
 
 
 def _finite_or_null(obj: object) -> bool:
@@ -107,6 +129,8 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-3000:]
     redone = [ln for ln in res.stderr.splitlines() if ln.startswith("[bodyschema] step") and "done in" in ln]
     assert len(redone) == 1 and (out / "report" / "metrics.json").is_file()
+    metrics = json.loads((out / "report" / "metrics.json").read_text())  # the redone evaluation's
+    assert metrics["best"] in metrics["predictors"]
     assert _finite_or_null(metrics)
     assert math.isfinite(metrics["test_mse"]["all"])
     html = report.read_text(encoding="utf-8")

@@ -245,6 +245,20 @@ def test_prepare_argument_errors(tmp_path: Path) -> None:
     (rec / "manifest.json").write_text('{"trajectories": [{"id": 0, "start": 3}]}')
     with pytest.raises(DatasetError, match=r"manifest.json: trajectory 0"):
         dataset.prepare(rec, tmp_path / "d.parquet", progress=False)
+    for bad in (
+        {"target_region": "x"},
+        {"touched_regions": ["a"]},
+        {"touched_regions": 5},
+        {"target_region": 43},
+    ):
+        trajs = [{"id": 0, "start": 0.0, "end": 1.0}, {"id": 1, "start": 1.0, "end": 2.0, **bad}]
+        (rec / "manifest.json").write_text(json.dumps({"trajectories": trajs}))
+        for run in (
+            lambda: dataset.prepare(rec, tmp_path / "d.parquet", progress=False),
+            lambda: dataset.inspect_path(rec, progress=False),
+        ):
+            with pytest.raises(DatasetError, match=r"manifest.json: trajectory 1 has target_region"):
+                run()
 
 
 def test_custom_folder_names(tmp_path: Path) -> None:
@@ -263,6 +277,42 @@ def test_load_rejects_wrong_files(tmp_path: Path) -> None:
     pd.DataFrame({"a": [1, 2]}).to_parquet(tmp_path / "plain.parquet")
     with pytest.raises(DatasetError, match="without 'bodyschema' metadata"):
         dataset.load(tmp_path / "plain.parquet")
+
+
+def test_load_names_a_bad_metadata_or_column(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rec = _small(tmp_path / "rec")
+    dataset.prepare(rec, tmp_path / "d.parquet", every=1, progress=False)
+    good = pq.read_table(tmp_path / "d.parquet")
+
+    def write(table: pa.Table, name: str, meta: bytes | None = None) -> Path:
+        if meta is not None:
+            table = table.replace_schema_metadata({b"bodyschema": meta})
+        pq.write_table(table, tmp_path / name)
+        return tmp_path / name
+
+    cases = {
+        "list.parquet": (write(good, "list.parquet", b"[1, 2]"), "metadata is a JSON list"),
+        "latin.parquet": (write(good, "latin.parquet", b'{"caf\xe9": 1}'), "metadata is not JSON"),
+    }
+    i = good.column_names.index("left_elbow")
+    text = good.set_column(i, "left_elbow", pa.array(["x"] * len(good)))
+    cases["text.parquet"] = (
+        write(text, "text.parquet"),
+        r"column 'left_elbow' holds (large_)?string; expected numbers",
+    )
+    i = good.column_names.index("trajectory")
+    gaps = pa.array([None, *good.column("trajectory").to_pylist()[1:]], type=pa.int64())
+    cases["null.parquet"] = (write(good.set_column(i, "trajectory", gaps), "null.parquet"), "1 empty")
+    floats = good.set_column(i, "trajectory", pa.array(np.full(len(good), 0.5)))
+    cases["float.parquet"] = (write(floats, "float.parquet"), "column 'trajectory' holds double")
+    for name, (path, message) in cases.items():
+        with pytest.raises(DatasetError, match=message) as err:
+            dataset.load(path)
+        assert str(path) in str(err.value), name
+    assert len(dataset.load(tmp_path / "d.parquet")) == len(good)  # the good one still loads
 
 
 def test_inspect_kinds(tmp_path: Path) -> None:

@@ -147,7 +147,8 @@ def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> Non
     for name in ("no_change", "knn", "sklearn_mlp"):
         assert m["predictors"][name]["available"] and m["predictors"][name]["kind"] == "baseline", name
     oracle = m["predictors"]["oracle"]
-    assert oracle["available"] or oracle["reason"]  # the simulator may be absent: then the reason is kept
+    assert oracle["available"], oracle.get("reason")  # MuJoCo is a dependency: the oracle always scores
+    assert 0.5 <= oracle["touch_auroc_macro"] <= 1.0 and oracle["kind"] == "oracle"
     assert m["predictors"]["fast"]["available"] and m["predictors"]["fast"]["recipe"] == "fast"
     assert m["predictors"]["thesis"]["kind"] == "model"
     assert m["best"] in m["predictors"] and m["best"] != "oracle"
@@ -251,7 +252,8 @@ def test_evaluate_on_the_real_recording(real_recording: Path, tmp_path: Path, me
 
 
 def test_evaluate_on_simulated_data_the_oracle_is_the_upper_bound(tmp_path: Path) -> None:
-    sim = pytest.importorskip("bodyschema.sim")
+    from bodyschema import sim
+
     rec = tmp_path / "rec"
     sim.simulate(rec, trajectories=8, seed=3, workers=1, progress=False)
     data = tmp_path / "sim.parquet"

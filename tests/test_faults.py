@@ -251,4 +251,4 @@ def test_issue_truncation_case_on_the_real_recording(real_recording: Path, tmp_p
         "faults/truncated real recording: records kept (of the full run's)",
         f"{meta['records']} of {full['records']}",
     )
-    assert json.dumps(meta)  # the metadata stays JSON
+    assert json.loads(json.dumps(meta)) == meta  # the metadata stays JSON, every value as it was

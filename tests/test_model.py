@@ -408,6 +408,25 @@ def test_bad_model_files_raise_model_error(trained: Path, tmp_path: Path) -> Non
     )
     with pytest.raises(model.ModelError, match="W0 has shape"):
         model.load(bad)
+    net = doc["network"]
+    broken = {
+        "no-sizes": ({"network": {k: v for k, v in net.items() if k != "sizes"}}, "network.sizes is None"),
+        "no-flags": (
+            {"network": {k: v for k, v in net.items() if k != "layer_bias"}},
+            "network.layer_bias is None",
+        ),
+        "short-sizes": ({"network": {**net, "sizes": [490]}}, "1 layer sizes and 2 bias flags"),
+        "string-flags": ({"network": {**net, "layer_bias": "ab"}}, "network.layer_bias is 'ab'"),
+        "thresholds-list": ({"touch_thresholds": [0.5] * 42}, "touch_thresholds is a list"),
+        "decoder": ({"decoder": "median"}, "unknown decoder 'median'"),
+        "activation": ({"network": {**net, "hidden_activation": "tanh"}}, "unknown hidden activation"),
+    }
+    for name, (change, message) in broken.items():
+        bad = copy(name)
+        (bad / "model.json").write_text(json.dumps({**doc, **change}))
+        with pytest.raises(model.ModelError, match=message) as err:
+            model.load(bad)
+        assert "model.json" in str(err.value), name
 
 
 # ---------------------------------------------------------------------------------------- real data

@@ -144,10 +144,9 @@ def test_stale_temporaries_are_cleaned_and_a_set_aside_output_comes_back(tmp_pat
 # ------------------------------------------------------------------------------------------ kills
 
 
-def _killed(args: list[str], at_s: float) -> float:
+def _killed(args: list[str], at_s: float) -> bool:
     """Start ``bodyschema ARGS`` in its own session, SIGKILL it (and anything it started) after ``at_s``
-    seconds or when it ends; return how long it ran."""
-    t0 = time.perf_counter()
+    seconds unless it ended before; return whether it was killed."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "bodyschema", *args, "-q"],
         stdout=subprocess.DEVNULL,
@@ -159,7 +158,7 @@ def _killed(args: list[str], at_s: float) -> float:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    return time.perf_counter() - t0
+    return proc.returncode == -signal.SIGKILL
 
 
 def _snapshot(path: Path) -> dict[str, bytes]:
@@ -168,17 +167,17 @@ def _snapshot(path: Path) -> dict[str, bytes]:
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
-def kill_round(kind: str, args: list[str], out: Path, at_s: float) -> str:
-    """Kill one run of a command that replaces a complete output ``out`` after ``at_s`` s; return what
-    was left: "previous" (the old output, byte for byte) or "new" (a whole new one). Anything else fails."""
+def kill_round(kind: str, args: list[str], out: Path, at_s: float) -> bool:
+    """Kill one run of a command that replaces a complete output ``out`` after ``at_s`` s; what is left
+    must be the old output, byte for byte, or a whole new one (anything else fails). Returns whether the
+    run was killed (else it ended first)."""
     before = _snapshot(out)
-    _killed([*args, "--overwrite"], at_s)
+    killed = _killed([*args, "--overwrite"], at_s)
     assert _io.is_complete(out, kind), f"{out} is not a whole {kind} after a kill at {at_s:.2f} s"
     after = _snapshot(out)
-    if after == before:
-        return "previous"
-    assert set(after) >= {k for k in before if "variants" not in k}, "a whole new output has every file"
-    return "new"
+    if after != before:  # a whole new output has every file
+        assert set(after) >= {k for k in before if "variants" not in k}
+    return killed
 
 
 @pytest.mark.slow
@@ -200,12 +199,14 @@ def test_sigkill_at_random_moments_leaves_no_trap(
     shutil.copytree(chain[src], out) if chain[src].is_dir() else shutil.copy(chain[src], out)  # previous
     full = _SECONDS[command]  # how long a whole run took
     rng = np.random.default_rng(sum(map(ord, command)))
-    seen = [kill_round(kind, args, out, float(rng.uniform(0.1, 1.0) * full)) for _ in range(2)]
-    assert set(seen) <= {"previous", "new"}
+    killed = [kill_round(kind, args, out, float(rng.uniform(0.1, 1.0) * full)) for _ in range(2)]
     _ok(*args, "--overwrite")  # a rerun after the kills needs no clean-up
     assert _io.is_complete(out, kind)
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(f".{out.name}.")]  # none left
     # a first run killed before it completes leaves nothing that a later step accepts
     fresh = tmp_path / ("fresh" + out.suffix)
-    _killed([fresh.as_posix() if a == str(out) else a for a in args], float(rng.uniform(0.1, 0.9) * full))
+    killed.append(
+        _killed([fresh.as_posix() if a == str(out) else a for a in args], float(rng.uniform(0.1, 0.9) * full))
+    )
     assert not fresh.exists() or _io.is_complete(fresh, kind)
+    assert any(killed), "no run was killed: every one ended before its kill time"

@@ -408,6 +408,8 @@ def test_render_writes_a_png(tmp_path, sm):
     try:
         path = render(HOME, HOME, tmp_path / "home.png", width=160, height=120)
     except SimError as exc:
+        if "no OpenGL renderer" not in str(exc):
+            raise
         pytest.skip(f"no OpenGL: {exc}")
     data = path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"

@@ -198,6 +198,8 @@ def test_render_draws_either_hand(tmp_path, hands):
     try:
         path = render(ql, qr, tmp_path / f"{hands}.png", width=160, height=120, hands=hands)
     except SimError as exc:
+        if "no OpenGL renderer" not in str(exc):
+            raise
         pytest.skip(f"no OpenGL: {exc}")
     import matplotlib.image as mpimg
 

@@ -146,6 +146,9 @@ def test_sweep_rerun_adds_no_row_and_trains_nothing(swept: dict, capsys: pytest.
         (SPEC.replace("epochs = 2", "epochs = 2\nhidden_units = 3"), "fixed.hidden_units", 6),
         ("shards = 3\n" + SPEC, "shards", 1),
         (SPEC.replace("[grid]", "[grid]\nalpha = [0.1]"), "grid.alpha", 9),  # not a setting of 'fast'
+        (SPEC.replace("epochs = 2", "epochs = 2\naction_range = 25"), "fixed.action_range", 6),
+        (SPEC.replace("epochs = 2", "epochs = 2\naction_range = [25, -25]"), "fixed.action_range", 6),
+        (SPEC + "[random]\naction_range = { uniform = [10, 30] }\n", "random.action_range", 12),
     ],
 )
 def test_bad_spec_is_refused_before_any_trial(tmp_path: Path, text: str, key: str, line: int) -> None:
@@ -156,6 +159,20 @@ def test_bad_spec_is_refused_before_any_trial(tmp_path: Path, text: str, key: st
         sweep.sweep(spec, tmp_path / "out", progress=False)
     assert f"{spec}: line {line}: {key}:" in str(err.value)
     assert not (tmp_path / "out").exists()  # refused before anything was written or run
+
+
+def test_an_action_range_is_a_pair_of_angles(tmp_path: Path) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.replace("[grid]", "[grid]\naction_range = [[-25, 25], [-10, 10]]"))
+    got = sorted(t["settings"]["action_range"][1] for t in sweep.load_spec(spec).trials)
+    assert got == [10] * 4 + [25] * 4
+
+
+def test_a_spec_that_is_not_utf8_is_refused_by_byte(tmp_path: Path) -> None:
+    spec = tmp_path / "s.toml"
+    spec.write_bytes(SPEC.encode() + b"# caf\xe9\n")
+    with pytest.raises(sweep.SweepError, match=rf"{spec}: byte {len(SPEC) + 5} is not UTF-8"):
+        sweep.load_spec(spec)
 
 
 def test_random_samples_are_the_same_on_every_load(tmp_path: Path) -> None:

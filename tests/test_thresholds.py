@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from bodyschema import body, dataset, model
+from bodyschema.model.data import encode_dataset
+from bodyschema.model.recipes import validation_mask
 from bodyschema.model.thresholds import GRID, choose_thresholds, f1_over_grid, macro_average_precision
 from test_evaluate import synthetic_dataset
 
@@ -75,6 +77,18 @@ def test_thresholds_are_chosen_without_test_data(tmp_path, recipe) -> None:
     pairs = dataset.learning_pairs(df)
     n_train = int((pairs.split == "train").sum())
     assert th["pairs"] == (a.config["summary"]["n_val"] if recipe == "fast" else n_train)
+    # the stored values are the rule applied to exactly those pairs, by the trained network
+    enc = encode_dataset(df, a.codec, dtype=a.dtype)
+    rows = np.ones(len(enc.X_train), dtype=bool)
+    if recipe == "fast":
+        hp = a.config["recipe"]["hyperparameters"]
+        rows = validation_mask(
+            enc.trajectory_train, enc.time_train, hp["val_fraction"], a.config["recipe"]["seed"]
+        )
+    assert int(rows.sum()) == th["pairs"]
+    want, _ = choose_thresholds(a.codec.touch(a.forward(enc.X_train[rows])), a.codec.touch(enc.Y_train[rows]))
+    np.testing.assert_array_equal(a.thresholds, want)
+    assert len(np.unique(a.thresholds)) > 1  # not one value for every region
     # and predict decides with them
     p = a.predict(pairs.q[:, :7], pairs.q[:, 7:], pairs.action[:, :7], pairs.action[:, 7:])
     np.testing.assert_array_equal(p.touched, p.touch > a.thresholds)

@@ -5,7 +5,8 @@ proprioceptive body representations*: both arms' joint angles and an action, pop
 multilayer perceptron that predicts the next joint state and touch on 42 skin regions.
 
 Stages, in the one direction that data flows (no stage imports a later one):
-``body`` -> ``yarp`` -> ``sim`` -> ``dataset`` -> ``coding`` -> ``model`` -> ``evaluate`` -> ``cli``.
+``body`` -> ``yarp`` -> ``sim`` -> ``dataset`` -> ``coding`` -> ``model`` -> ``evaluate`` -> ``sweep`` ->
+``cli``.
 """
 
 from __future__ import annotations

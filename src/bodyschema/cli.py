@@ -245,9 +245,11 @@ class _DemoSteps:
         self.out, self.progress, self._write = out, progress, write_json
         self.log = out / "demo-steps.json"
         try:
-            self.done: dict[str, Any] = json.loads(self.log.read_text(encoding="utf-8"))
+            done = json.loads(self.log.read_text(encoding="utf-8"))
         except (OSError, ValueError):
-            self.done = {}
+            done = {}
+        # a log that is not an object of steps (edited, or another file) means nothing was done: all rerun
+        self.done: dict[str, Any] = done if isinstance(done, dict) else {}
         self.steps: list[tuple[str, str, Path, str, dict[str, Any], Callable[[], Any]]] = []
 
     def add(

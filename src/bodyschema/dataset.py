@@ -175,7 +175,18 @@ def read_manifest(recording: str | os.PathLike[str]) -> dict[str, Any] | None:
             raise DatasetError(
                 f"{path}: trajectory {i} is {str(t)[:80]}; expected numeric 'id', 'start' <= 'end' (s)"
             )
+        target, touched = t.get("target_region"), t.get("touched_regions")
+        listed = touched is None or (isinstance(touched, list) and all(_is_region(r) for r in touched))
+        if not listed or not (target is None or _is_region(target)):
+            raise DatasetError(
+                f"{path}: trajectory {i} has target_region {target!r} and touched_regions "
+                f"{touched!r}; expected a region number 1..{body.N_REGIONS} (or null) and a list of them"
+            )
     return manifest
+
+
+def _is_region(r: Any) -> bool:
+    return isinstance(r, int) and not isinstance(r, bool) and 1 <= r <= body.N_REGIONS
 
 
 def _trajectories(
@@ -767,17 +778,52 @@ def load(path: str | os.PathLike[str]) -> pd.DataFrame:
         )
     try:
         meta = json.loads(raw)
-    except json.JSONDecodeError as exc:
+    except ValueError as exc:  # not UTF-8, or not JSON
         raise DatasetError(f"{p}: '{METADATA_KEY}' metadata is not JSON; expected a JSON object") from exc
+    if not isinstance(meta, dict):
+        raise DatasetError(
+            f"{p}: '{METADATA_KEY}' metadata is a JSON {type(meta).__name__}; expected a JSON object"
+        )
     missing = [c for c in COLUMNS if c not in table.column_names]
     if missing:
         raise DatasetError(
             f"{p}: missing columns {missing[:5]}{'...' if len(missing) > 5 else ''}; "
             "expected a dataset from 'prepare'"
         )
+    _check_columns(table, p)
     df = table.to_pandas()
     df.attrs[METADATA_KEY] = meta
     return df
+
+
+def _check_columns(table: Any, p: Path) -> None:
+    """Each column of :data:`COLUMNS` of the type that ``prepare`` writes, without nulls: time (s) and the
+    joint angles (deg) numbers, the trajectory an integer, the split text, the touch flags integers or
+    booleans; a :class:`DatasetError` naming the file and the column otherwise. ``table``: a
+    ``pyarrow.Table``."""
+    import pyarrow as pa
+
+    kinds = {"time": "number", "trajectory": "integer", "split": "text"}
+    kinds.update(dict.fromkeys(body.JOINT_NAMES, "number"))
+    kinds.update(dict.fromkeys(body.REGION_COLUMNS, "flag"))
+    fits = {
+        "number": lambda t: pa.types.is_floating(t) or pa.types.is_integer(t),
+        "integer": pa.types.is_integer,
+        "text": lambda t: (
+            pa.types.is_string(t)
+            or pa.types.is_large_string(t)
+            or (pa.types.is_dictionary(t) and pa.types.is_string(t.value_type))
+        ),
+        "flag": lambda t: pa.types.is_integer(t) or pa.types.is_boolean(t),
+    }
+    for name, kind in kinds.items():
+        col = table.column(name)
+        if not fits[kind](col.type):
+            raise DatasetError(f"{p}: column {name!r} holds {col.type}; expected {kind}s")
+        if col.null_count:
+            raise DatasetError(
+                f"{p}: column {name!r} has {col.null_count} empty (null) values; expected none"
+            )
 
 
 def learning_pairs(df: pd.DataFrame, touch_target: str | None = None) -> Pairs:

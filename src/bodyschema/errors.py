@@ -1,8 +1,8 @@
 """The root of bodyschema's error hierarchy.
 
 Each stage has its own subclass (``BodyError``, ``YarpError``, ``SimError``, ``DatasetError``,
-``CodingError``, ``ModelError``, ``EvaluateError``), so that callers can catch one stage's failures or
-all of them with :class:`BodyschemaError`.
+``CodingError``, ``ModelError``, ``EvaluateError``, ``SweepError``), so that callers can catch one
+stage's failures or all of them with :class:`BodyschemaError`.
 """
 
 from __future__ import annotations

@@ -82,6 +82,16 @@ def _pos(v: Any) -> str | None:
     return None if ok else "a number > 0"
 
 
+def _range(v: Any) -> str | None:
+    ok = (
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        and v[0] < v[1]
+    )
+    return None if ok else "a range [lo, hi] of two finite numbers with lo < hi (deg)"
+
+
 def _unit(v: Any) -> str | None:
     ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and 0 <= v < 1
     return None if ok else "a number in [0, 1)"
@@ -123,7 +133,7 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], str | None]]] = {
     "momentum": ("train", _unit),
     "joint_neurons": ("train", _int(2)),
     "action_neurons": ("train", _int(2)),
-    "action_range": ("train", _pos),
+    "action_range": ("train", _range),
     "slope": ("train", _pos),
 }
 #: Simulator settings that a trial does not name: 200 trajectories (the thesis's scale), seed 0.
@@ -202,6 +212,10 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise SweepError(f"{p}: cannot read the sweep spec: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise SweepError(
+            f"{p}: byte {exc.start} is not UTF-8 text; expected a TOML sweep spec (UTF-8)"
+        ) from exc
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -67,6 +67,8 @@ class Predictor:
         self.codec: Any = None
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:  # pragma: no cover - interface
+        """:class:`Outputs` for N pairs: ``q`` (N, 14) joint angles and ``action`` (N, 14) joint-angle
+        changes (next - current, eq. 4.1), deg, in :data:`bodyschema.body.JOINT_NAMES` order."""
         raise NotImplementedError
 
     def _decide(self, touch: np.ndarray) -> np.ndarray:

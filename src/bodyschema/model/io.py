@@ -26,7 +26,7 @@ import pandas as pd
 
 from bodyschema import __version__
 from bodyschema._io import MODEL_FORMAT, atomic_open, atomic_path, output_dir, write_json
-from bodyschema.coding import CodingError, NetworkCodec
+from bodyschema.coding import DECODERS, CodingError, NetworkCodec
 from bodyschema.model.forward import ForwardModel
 from bodyschema.model.network import ModelError, Network
 from bodyschema.model.thresholds import check_thresholds
@@ -127,9 +127,8 @@ def load(path: str | os.PathLike[str]) -> ForwardModel:
         raise ModelError(
             f"{wpath} does not match the SHA-256 recorded in {cfg_path}; the file is corrupt or replaced"
         )
+    sizes, biases = _layers(netcfg, cfg_path)
     try:
-        sizes = [int(s) for s in netcfg["sizes"]]
-        biases = [bool(b) for b in netcfg["layer_bias"]]
         with np.load(wpath, allow_pickle=False) as z:
             weights = [z[f"W{li}"] for li in range(len(biases))]
     except (KeyError, TypeError, ValueError, OSError, zipfile.BadZipFile) as exc:
@@ -143,14 +142,39 @@ def load(path: str | os.PathLike[str]) -> ForwardModel:
             raise ModelError(f"{wpath}: W{li} has shape {w.shape}; expected {want} from {cfg_path}")
         if not np.all(np.isfinite(w)):
             raise ModelError(f"{wpath}: W{li} holds NaN or infinite weights")
-    network = Network(weights, biases, skip, str(netcfg.get("hidden_activation", "logistic")))
     th = doc.get("touch_thresholds")
-    thresholds = None if th is None else check_thresholds((th or {}).get("values"), str(cfg_path))
+    if th is not None and not isinstance(th, dict):
+        raise ModelError(f"{cfg_path}: touch_thresholds is a {type(th).__name__}; expected an object")
+    thresholds = None if th is None else check_thresholds(th.get("values"), str(cfg_path))
+    try:
+        network = Network(weights, biases, skip, str(netcfg.get("hidden_activation", "logistic")))
+        decoder = str(doc.get("decoder", "thesis"))
+        if decoder not in DECODERS:
+            raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")
+    except ModelError as exc:
+        raise ModelError(f"{cfg_path}: {exc}") from exc
     hpath = path / str(files.get("history", HISTORY))
     try:
         history = pd.read_csv(hpath) if hpath.is_file() else pd.DataFrame()
     except (OSError, ValueError, pd.errors.ParserError) as exc:
         raise ModelError(f"{hpath}: cannot read the training history ({exc}); expected a CSV") from exc
-    return ForwardModel(
-        network, codec, doc, history, decoder=str(doc.get("decoder", "thesis")), thresholds=thresholds
-    )
+    return ForwardModel(network, codec, doc, history, decoder=decoder, thresholds=thresholds)
+
+
+def _layers(netcfg: dict[str, Any], cfg_path: Path) -> tuple[list[int], list[bool]]:
+    """The network section's ``sizes`` (units per layer, input first) and ``layer_bias`` (one flag per
+    weight layer), checked: a :class:`ModelError` naming ``cfg_path`` otherwise."""
+    sizes, flags = netcfg.get("sizes"), netcfg.get("layer_bias")
+    if not (
+        isinstance(sizes, list)
+        and all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in sizes)
+    ):
+        raise ModelError(f"{cfg_path}: network.sizes is {sizes!r}; expected a list of positive integers")
+    if not (isinstance(flags, list) and all(isinstance(b, bool) for b in flags)):
+        raise ModelError(f"{cfg_path}: network.layer_bias is {flags!r}; expected a list of true/false")
+    if len(sizes) < 2 or len(sizes) != len(flags) + 1:
+        raise ModelError(
+            f"{cfg_path}: {len(sizes)} layer sizes and {len(flags)} bias flags; expected one flag per weight "
+            "layer (one size more than flags, at least two sizes)"
+        )
+    return sizes, flags

@@ -163,7 +163,8 @@ def render(
     hand_meshes: bool = False,
     hands: str = DEFAULT_HANDS,
 ) -> Path:
-    """Render the posture (7 arm joints per arm, deg) to the PNG ``path``; returns the path.
+    """Render the posture (7 arm joints per arm, deg) to the PNG ``path``, ``width`` x ``height``
+    pixels; returns the path.
 
     ``hands``: the hands' collision geometry (:data:`.hand.HANDS`; ``"icub_sim"`` draws iCub_SIM's palm
     box in blue, its finger cylinders grey and fingertips red).

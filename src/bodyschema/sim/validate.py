@@ -97,6 +97,9 @@ def hand_contact_agreement(
 ) -> dict:
     """Compare hand-hand contact in the simulator with a recording's (see the module docstring).
 
+    ``tolerance``: the gap (m) below which the simulator's hands count as in contact (the CLI's
+    ``--tolerance`` is in mm).
+
     Returns ``{"balanced_accuracy", "tpr", "tnr", "n", "positives", "tolerance", "hands"}`` and, with
     ``regions``, ``"regions"``: ``{number: {"name", "balanced_accuracy", "tpr", "tnr", "positives"}}``
     for the regions the recording labels. Lines before both arms' first state are left out.
