@@ -7,7 +7,8 @@ wall time (s). Peak memory: the largest resident set (MiB) of this process and o
 its finished worker processes so far (``getrusage``, Linux KiB; a high-water mark over the cases run
 until then, not per case). Also: the share of trajectories that end touching their
 target region or a neighbour, and how many of the 32 palm/forearm regions were targeted. A 1,000-trajectory
-run (about 5 h of robot time) goes through ``prepare`` with no line skipped: long runs' stamps hold.
+run (about 5 h of robot time) goes through ``prepare`` with no line skipped: long runs' stamps hold; the
+driver's peak memory after it shows whether memory grows with a run's length.
 
 Run as a script to print the records as JSON: ``python benchmarks/bench_sim.py [--quick]``.
 """
@@ -72,6 +73,7 @@ def _long_case(trajectories: int = 1000, seed: int = 11, workers: int = 2) -> di
         t0 = time.perf_counter()
         man = simulate(f"{tmp}/rec", trajectories=trajectories, seed=seed, workers=workers, progress=False)
         sim_s = time.perf_counter() - t0
+        sim_peak, _ = _peak_mib()
         t0 = time.perf_counter()
         meta = dataset.prepare(f"{tmp}/rec", f"{tmp}/d.parquet", progress=False)
         prep_s = time.perf_counter() - t0
@@ -82,6 +84,9 @@ def _long_case(trajectories: int = 1000, seed: int = 11, workers: int = 2) -> di
         "simulate_s": round(sim_s, 1),
         "real_time_factor": round(man["duration"] / sim_s, 1),
         "prepare_s": round(prep_s, 1),
+        # a high-water mark: no higher than after the 200-trajectory case means the driver's memory
+        # does not grow with the run (the dumps are written a batch at a time)
+        "peak_rss_mib_main_after_simulate": round(sim_peak, 1),
         "records": meta["records"],
         "skipped_lines": meta["skipped_lines"],
         "target": "prepares with no skipped line",

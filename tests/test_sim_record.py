@@ -83,6 +83,31 @@ def test_a_trajectory_boundary_with_the_worst_latencies_reads_back_strictly(tmp_
     assert ARM_DT[0] > LATENCY[1] and SKIN_DT[0] > LATENCY[1]  # within a trajectory, no hold-back needed
 
 
+def _same_files(a, b) -> int:
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    for f in files:
+        assert (b / f).read_bytes() == (a / f).read_bytes(), f
+    return len(files)
+
+
+def test_a_run_written_in_batches_is_the_same_bytes_as_in_one(tmp_path, monkeypatch):
+    """A run is written :data:`record.WRITE_BATCH` trajectories at a time, so that a long one needs no
+    more memory than a short one: seq, the receive stamps' running maximum and the contact ids carry on
+    from batch to batch, and the dumps do not depend on the batch size (nor, with hours, on where the
+    last batch is cut)."""
+    kw = {"seed": 2, "progress": False}
+    record.simulate(tmp_path / "one", trajectories=5, **kw)
+    hours = record.simulate(tmp_path / "one_h", hours=0.02, **kw)
+    monkeypatch.setattr(record, "WRITE_BATCH", 2)
+    record.simulate(tmp_path / "two", trajectories=5, workers=2, **kw)
+    assert record.simulate(tmp_path / "two_h", hours=0.02, **kw) == hours
+    assert _same_files(tmp_path / "one", tmp_path / "two") == 7
+    assert _same_files(tmp_path / "one_h", tmp_path / "two_h") == 7
+    skin = yarp.read_skin_dump(tmp_path / "two" / "skin_events")  # strict: seq and rx in order
+    ids = skin.contact_ids[:, 0]  # numbered on from batch to batch
+    assert np.all(np.diff(skin.seq) == 1) and len(ids) > 0 and np.array_equal(ids, np.arange(len(ids)))
+
+
 def test_hours_gives_the_fewest_trajectories_that_reach_it(tmp_path):
     m = simulate(tmp_path / "h", hours=0.02, seed=4, progress=False)  # 72 s of robot time
     durations = [t["end"] - t["start"] for t in m["trajectories"]]

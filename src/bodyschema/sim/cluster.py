@@ -27,8 +27,9 @@ RAY_CHUNK = 2
 
 def ray_executor(ray: Any, chunk: int = RAY_CHUNK) -> record.Executor:
     """The executor that runs ``chunk`` jobs per Ray task on the connected cluster (``ray.init`` done).
-    Every chunk is submitted at once (Ray schedules them on the free CPUs, one CPU each); records come
-    back in job order as their chunks finish."""
+    Every chunk of a call (one batch of :data:`.record.WRITE_BATCH` jobs) is submitted at once (Ray
+    schedules them on the free CPUs, one CPU each); records come back in job order as their chunks
+    finish."""
     if not isinstance(chunk, int) or chunk < 1:
         raise SimError(f"chunk: expected an integer >= 1 trajectories per task, got {chunk!r}")
     task = ray.remote(num_cpus=1, max_retries=3)(record.run_chunk)

@@ -12,6 +12,9 @@ every 30-70 ms; every stream has its own ``seq`` (from 0) and tx/rx stamps (s): 
 Time runs continuously across trajectories from ``EPOCH`` (s, the dump clock). Trajectory ``i`` uses
 the RNG ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of ``SeedSequence(seed).spawn``), so a
 run's output depends on the seed only, whatever the number of workers.
+
+Memory: trajectories are run and written :data:`WRITE_BATCH` at a time (:class:`_Recorder`), so a run
+of a hundred hours needs no more memory than one of an hour.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ import multiprocessing as mp
 import multiprocessing.pool
 import numbers
 import os
-from collections.abc import Callable, Iterable
+import sys
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +48,9 @@ SKIN_DT = (0.030, 0.070)
 LATENCY = (0.0002, 0.003)
 #: Trajectories a worker process takes at a time.
 CHUNKSIZE = 2
+#: Trajectories run and then written to the dumps at a time (their samples are then dropped): a run's
+#: memory stays that of one batch, whatever its length.
+WRITE_BATCH = 64
 #: Processes that write the two arm dumps, beside the skin dump written by the calling process, when the
 #: trajectories run elsewhere (``simulate --ray``): as the ``workers`` pool does otherwise.
 WRITE_PROCESSES = 2
@@ -162,62 +169,113 @@ def _contact(cid: int, c: skin.SkinContact) -> yarp.Contact:
     )  # fmt: skip
 
 
+class _Recorder:
+    """The three dumps of a run, written as its trajectories come, in order: each batch of
+    :data:`WRITE_BATCH` trajectories is laid end to end on the dump clock after the ones before, written,
+    and dropped, so that memory stays bounded whatever the run's length. The arm dumps' lines are
+    formatted in ``pool``'s processes when there is one, beside the skin dump's here. ``seq``, the stamps'
+    running maximum (:func:`receive_stamps`) and the contact ids carry on across batches, so the dumps
+    are the same bytes as if the whole run were written at once. Use it in a ``with`` block: a failure
+    leaves no dump half-written."""
+
+    def __init__(self, out: Path, float_style: str, pool: multiprocessing.pool.Pool | None) -> None:
+        self.out, self.float_style, self.pool = out, float_style, pool
+        self._stack = contextlib.ExitStack()
+        self.start = 0.0  # s after EPOCH where the next trajectory starts
+        self.cid = 0  # the next contact id
+        self.seq = dict.fromkeys(PORTS, 0)
+        self.rx = dict.fromkeys(PORTS, -np.inf)  # each stream's last receive stamp (s)
+        self.batch: list[TrajectoryRecord] = []
+        self.entries: list[dict] = []
+
+    def __enter__(self) -> _Recorder:
+        self.writers = {
+            f: self._stack.enter_context(yarp.DumpWriter(self.out / f, port=PORTS[f])) for f in PORTS
+        }
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        try:
+            if exc[0] is None:
+                self.flush()
+        except BaseException:
+            self._stack.__exit__(*sys.exc_info())
+            raise
+        self._stack.__exit__(*exc)
+
+    def add(self, rec: TrajectoryRecord) -> None:
+        """Take the next trajectory of the run."""
+        self.batch.append(rec)
+        if len(self.batch) >= WRITE_BATCH:
+            self.flush()
+
+    def _stamps(self, folder: str, tx: np.ndarray, latency: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """This stream's next ``seq`` numbers and the receive stamps (s) of messages sent at ``tx``."""
+        rx = np.maximum(receive_stamps(tx, latency), self.rx[folder])
+        seq = np.arange(self.seq[folder], self.seq[folder] + len(tx))
+        self.seq[folder] += len(tx)
+        self.rx[folder] = rx[-1] if len(rx) else self.rx[folder]
+        return seq, rx
+
+    def flush(self) -> None:
+        """Write the trajectories taken since the last flush."""
+        if not self.batch:
+            return
+        arm = {a: ([], [], []) for a in ARMS}  # tx, latency, states
+        skin_tx, skin_lat, events = [], [], []
+        for rec in self.batch:
+            for a in ARMS:
+                tx_a, lat_a, q_a = arm[a]
+                tx_a.append(EPOCH + self.start + rec.arm_t[a])
+                lat_a.append(rec.arm_lat[a])
+                q_a.append(rec.arm_q[a])
+            skin_tx.append(EPOCH + self.start + rec.skin_t)
+            skin_lat.append(rec.skin_lat)
+            for cs in rec.skin:
+                events.append([_contact(self.cid + k, c) for k, c in enumerate(cs)])
+                self.cid += len(cs)
+            self.entries.append(
+                {
+                    "id": rec.index,
+                    "start": EPOCH + self.start,
+                    "end": EPOCH + self.start + rec.plan.duration,
+                    "touching_arm": rec.plan.touching_arm,
+                    "target_region": rec.plan.target_region,
+                    "touched_regions": rec.touched,
+                    "plan": rec.plan.mode,
+                    "touch_start": EPOCH + self.start + rec.plan.touch_start,
+                    "touch_end": EPOCH + self.start + rec.plan.touch_end,
+                }
+            )
+            self.start += rec.plan.duration
+        self.batch = []
+        pending = []
+        for a, folder in (("left", "joints_leftArm"), ("right", "joints_rightArm")):
+            tx = np.concatenate(arm[a][0])
+            seq, rx = self._stamps(folder, tx, np.concatenate(arm[a][1]))
+            args = (seq, tx, rx, np.vstack(arm[a][2]))
+            kw = {"float_style": self.float_style, "folder": self.out / folder}
+            if self.pool is None:
+                self.writers[folder].write(yarp.vector_lines(*args, **kw))
+            else:
+                pending.append((folder, self.pool.apply_async(yarp.vector_lines, args, kw)))
+        tx = np.concatenate(skin_tx)
+        seq, rx = self._stamps("skin_events", tx, np.concatenate(skin_lat))
+        lines = yarp.skin_lines(seq, tx, rx, events, float_style=self.float_style, folder=self.out)
+        self.writers["skin_events"].write(lines)
+        for folder, job in pending:
+            self.writers[folder].write(job.get())
+
+
 def _write(
-    out: Path, records: list[TrajectoryRecord], float_style: str, pool: multiprocessing.pool.Pool | None
+    out: Path, records: Iterable[TrajectoryRecord], float_style: str, pool: multiprocessing.pool.Pool | None
 ) -> list[dict]:
-    """Lay the trajectories end to end on the dump clock and write the three dumps (the two arm dumps
-    in ``pool``'s processes when there is one, beside the skin dump). Returns the manifest entries."""
-    start = 0.0
-    arm_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {a: [] for a in ARMS}
-    skin_tx: list[np.ndarray] = []
-    skin_lat: list[np.ndarray] = []
-    events: list[list[yarp.Contact]] = []
-    entries = []
-    cid = 0
-    for rec in records:
-        for a in ARMS:
-            tx = EPOCH + start + rec.arm_t[a]
-            arm_rows[a].append((tx, rec.arm_lat[a], rec.arm_q[a]))
-        tx = EPOCH + start + rec.skin_t
-        skin_tx.append(tx)
-        skin_lat.append(rec.skin_lat)
-        for cs in rec.skin:
-            events.append([_contact(cid + k, c) for k, c in enumerate(cs)])
-            cid += len(cs)
-        entries.append(
-            {
-                "id": rec.index,
-                "start": EPOCH + start,
-                "end": EPOCH + start + rec.plan.duration,
-                "touching_arm": rec.plan.touching_arm,
-                "target_region": rec.plan.target_region,
-                "touched_regions": rec.touched,
-                "plan": rec.plan.mode,
-                "touch_start": EPOCH + start + rec.plan.touch_start,
-                "touch_end": EPOCH + start + rec.plan.touch_end,
-            }
-        )
-        start += rec.plan.duration
-    pending = []
-    for a, folder in (("left", "joints_leftArm"), ("right", "joints_rightArm")):
-        tx = np.concatenate([r[0] for r in arm_rows[a]])
-        rx = receive_stamps(tx, np.concatenate([r[1] for r in arm_rows[a]]))
-        vals = np.vstack([r[2] for r in arm_rows[a]])
-        args = (out / folder, np.arange(len(tx)), tx, rx, vals)
-        kwds = {"port": PORTS[folder], "float_style": float_style}
-        if pool is None:
-            yarp.write_vector_dump(*args, **kwds)
-        else:
-            pending.append(pool.apply_async(yarp.write_vector_dump, args, kwds))
-    stx = np.concatenate(skin_tx)
-    srx = receive_stamps(stx, np.concatenate(skin_lat))
-    yarp.write_skin_dump(
-        out / "skin_events", np.arange(len(stx)), stx, srx, events, port=PORTS["skin_events"],
-        float_style=float_style,
-    )  # fmt: skip
-    for job in pending:
-        job.get()
-    return entries
+    """Write a run's trajectories, in order, as its three dumps (:class:`_Recorder`); returns the
+    manifest entries."""
+    with _Recorder(out, float_style, pool) as rec:
+        for r in records:
+            rec.add(r)
+    return rec.entries
 
 
 def _run_jobs(
@@ -228,31 +286,30 @@ def _run_jobs(
     trajectories: int,
     execute: Executor,
     bar: Any,
-) -> list[TrajectoryRecord]:
+) -> Iterator[TrajectoryRecord]:
     """Trajectories 0, 1, ... of a run, in order: ``trajectories`` of them, or with ``hours`` the fewest
-    whose durations add up to at least ``hours`` h of robot time (simulated in batches sized by
-    :data:`MEAN_TRAJECTORY_S`; a batch that overshoots is cut to that prefix). Trajectory ``i`` depends
-    on ``(seed, i)`` only and the target schedule of ``n`` is a prefix of that of ``m > n``, so the result
-    is the same whatever the executor (``execute``: :data:`Executor`)."""
+    whose durations add up to at least ``hours`` h of robot time (the count estimated from the mean
+    duration so far, then more as needed). The jobs go to ``execute`` (:data:`Executor`)
+    :data:`WRITE_BATCH` at a time, so that a batch is written while the next is run and no more than
+    that is held. Trajectory ``i`` depends on ``(seed, i)`` only and the target schedule of ``n`` is a
+    prefix of that of ``m > n``, so the result is the same whatever the executor."""
     goal_s = None if hours is None else hours * 3600.0
-    records: list[TrajectoryRecord] = []
-    total_s = 0.0
-    n = trajectories
+    done, total_s, n = 0, 0.0, trajectories
     while True:
         targets = behaviour.schedule(n, seed)
-        jobs = [(i, seed, targets[i], model, hands) for i in range(len(records), n)]
-        for rec in execute(jobs):
-            records.append(rec)
-            total_s += rec.plan.duration
-            bar.update()
+        while done < n:
+            jobs = [(i, seed, targets[i], model, hands) for i in range(done, min(done + WRITE_BATCH, n))]
+            for rec in execute(jobs):
+                done += 1
+                total_s += rec.plan.duration
+                bar.update()
+                yield rec
+                if goal_s is not None and total_s >= goal_s:
+                    return
         if goal_s is None:
-            return records
-        if total_s >= goal_s:
-            cum = np.cumsum([r.plan.duration for r in records])
-            return records[: int(np.searchsorted(cum, goal_s)) + 1]
-        # too short: another batch, sized by the mean duration so far
-        more = int(np.ceil((goal_s - total_s) / (total_s / len(records)) * 1.05)) + 1
-        n += more
+            return
+        # too short: more, sized by the mean duration so far
+        n += int(np.ceil((goal_s - total_s) / (total_s / done) * 1.05)) + 1
         bar.total = n
         bar.refresh()
 
@@ -319,8 +376,8 @@ def simulate(
         with mp.get_context(method).Pool(workers) if use_pool else contextlib.nullcontext() as pool:
             execute = pool_executor(pool) if executor is None else executor
             records = _run_jobs(seed, model, hands, hours, trajectories, execute, bar)
-            bar.close()
             entries = _write(out, records, float_style, pool if executor is None else writers)
+            bar.close()
     finally:
         bar.close()
         tqdm.monitor_interval = monitor_interval

@@ -46,14 +46,22 @@ from bodyschema.yarp.core import (
     YARP3_DIGITS,
     Contact,
     DumpInfo,
+    DumpWriter,
+    Lines,
     SkinDump,
     VectorDump,
     YarpError,
     format_float,
     read_info,
 )
-from bodyschema.yarp.skin import iter_skin_dump, parse_skin_payload, read_skin_dump, write_skin_dump
-from bodyschema.yarp.vectors import iter_vector_dump, read_vector_dump, write_vector_dump
+from bodyschema.yarp.skin import (
+    iter_skin_dump,
+    parse_skin_payload,
+    read_skin_dump,
+    skin_lines,
+    write_skin_dump,
+)
+from bodyschema.yarp.vectors import iter_vector_dump, read_vector_dump, vector_lines, write_vector_dump
 
 __all__ = [
     "BLOCK_BYTES",
@@ -62,6 +70,8 @@ __all__ = [
     "YARP3_DIGITS",
     "Contact",
     "DumpInfo",
+    "DumpWriter",
+    "Lines",
     "SkinDump",
     "VectorDump",
     "YarpError",
@@ -72,6 +82,8 @@ __all__ = [
     "read_info",
     "read_skin_dump",
     "read_vector_dump",
+    "skin_lines",
+    "vector_lines",
     "write_skin_dump",
     "write_vector_dump",
 ]

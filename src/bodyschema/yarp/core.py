@@ -12,6 +12,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -512,9 +513,23 @@ def _cat(arrays: list[np.ndarray | None]) -> np.ndarray | None:
 # ---------------------------------------------------------------------------------------- writing
 
 
+@dataclass
+class Lines:
+    """Lines of a dump's ``data.log``, formatted: ``text`` (each line ending in a newline), the stamps
+    they carry (``("tx", "rx")``, ``("tx",)`` or ``("rx",)``), and the first and last stamp (s; rx where
+    the lines carry it, else tx: the times of ``info.log``'s default connection events), None when empty."""
+
+    text: str
+    stamps: tuple[str, ...]
+    first: float | None
+    last: float | None
+
+
 def _headers(
     folder: object, seq: object, tx: object, rx: object, n: int
-) -> tuple[list[str], tuple[str, ...]]:
+) -> tuple[list[str], tuple[str, ...], float | None, float | None]:
+    """``"seq stamp [stamp] "`` of each of ``n`` lines, the stamps' names, and the first and last stamp
+    (:class:`Lines`)."""
     seq_a = np.asarray(seq, dtype=np.int64).ravel()
     cols = [
         (name, np.asarray(a, dtype=np.float64).ravel())
@@ -528,32 +543,70 @@ def _headers(
             raise YarpError(f"{name} has {len(a)} entries for {n} lines", path=folder, expected=f"{n}")
     stamp_text = [[_format_stamp(x) for x in a.tolist()] for _, a in cols]
     headers = [" ".join((str(s), *st)) + " " for s, *st in zip(seq_a.tolist(), *stamp_text, strict=True)]
-    return headers, tuple(name for name, _ in cols)
+    t = cols[-1][1]
+    ends = (float(t[0]), float(t[-1])) if n else (None, None)
+    return headers, tuple(name for name, _ in cols), *ends
 
 
-def _write(
-    folder: str | os.PathLike[str],
-    lines: list[str],
-    port: str,
-    stamps: tuple[str, ...],
-    tx: object,
-    rx: object,
-    events: Sequence[tuple[float, str, str]] | None,
-    stamp_line: bool,
-) -> None:
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    if events is None:
-        t = np.asarray(rx if rx is not None else tx, dtype=np.float64).ravel()
-        events = [(float(t[0]), port, "connected"), (float(t[-1]), port, "disconnected")] if len(t) else []
-    info = ["Type: Bottle;"]
-    if stamp_line:
-        info.append(f"Stamp: {'+'.join(stamps)};")
-    info += [f"[{_format_stamp(t)}] {p} [{status}]" for t, p, status in events]
-    with atomic_open(out / "data.log", newline="\n") as fh:
-        fh.write("".join(line + "\n" for line in lines))
-    with atomic_open(out / "info.log", newline="\n") as fh:
-        fh.write("".join(line + "\n" for line in info))
+class DumpWriter:
+    """A dump folder written in parts: :meth:`write` appends :class:`Lines` to ``data.log`` (a temporary
+    file until the end), in line order; closing (the end of a ``with`` block) puts ``data.log`` in place
+    and writes ``info.log``. A failure inside the block leaves neither file behind.
+
+    ``info_events``: ``info.log``'s connection events ``(stamp s, port, status)`` (default: connected at
+    the first and disconnected at the last stamp written); ``stamp_line`` writes ``Stamp: tx+rx;`` (or
+    ``tx;``/``rx;``), as newer dumpers do (YARP 2 ones did not).
+    """
+
+    def __init__(
+        self,
+        folder: str | os.PathLike[str],
+        *,
+        port: str,
+        info_events: Sequence[tuple[float, str, str]] | None = None,
+        stamp_line: bool = True,
+    ) -> None:
+        self.folder = Path(folder)
+        self.port, self.info_events, self.stamp_line = port, info_events, stamp_line
+        self.stamps: tuple[str, ...] | None = None
+        self.first: float | None = None
+        self.last: float | None = None
+        self._stack = contextlib.ExitStack()
+
+    def __enter__(self) -> DumpWriter:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._fh = self._stack.enter_context(atomic_open(self.folder / "data.log", newline="\n"))
+        return self
+
+    def write(self, lines: Lines) -> None:
+        """Append ``lines`` after those written before."""
+        if self.stamps is not None and lines.stamps != self.stamps:
+            raise YarpError(
+                f"lines with stamps {'+'.join(lines.stamps)} after lines with {'+'.join(self.stamps)}",
+                path=self.folder,
+                expected="the same stamps on every line of a dump",
+            )
+        self.stamps = lines.stamps
+        if lines.first is not None:
+            self.first = lines.first if self.first is None else self.first
+            self.last = lines.last
+        self._fh.write(lines.text)
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stack.__exit__(*exc)  # data.log: in place, or (after a failure) removed
+        if exc[0] is not None:
+            return
+        events = self.info_events
+        if events is None and self.first is not None:
+            events = [(self.first, self.port, "connected"), (self.last, self.port, "disconnected")]
+        info = ["Type: Bottle;"]
+        if self.stamp_line:
+            if self.stamps is None:
+                raise YarpError("no lines were written", path=self.folder, expected="at least one write")
+            info.append(f"Stamp: {'+'.join(self.stamps)};")
+        info += [f"[{_format_stamp(t)}] {p} [{status}]" for t, p, status in events or ()]
+        with atomic_open(self.folder / "info.log", newline="\n") as fh:
+            fh.write("".join(line + "\n" for line in info))
 
 
 # ---------------------------------------------------------------------------------------- tokens

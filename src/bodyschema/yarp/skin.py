@@ -19,6 +19,8 @@ from bodyschema.yarp.core import (
     BLOCK_BYTES,
     Contact,
     DumpInfo,
+    DumpWriter,
+    Lines,
     SkinDump,
     Vec3,
     YarpError,
@@ -38,7 +40,6 @@ from bodyschema.yarp.core import (
     _seq_problem,
     _show,
     _UnclosedError,
-    _write,
 )
 
 _I = r"-?[0-9]{1,15}"  # up to 15 digits: exact through float64; longer ones take the line path
@@ -461,25 +462,20 @@ def _select_lines(d: SkinDump, keep: np.ndarray) -> SkinDump:
     )
 
 
-def write_skin_dump(
-    folder: str | os.PathLike[str],
+def skin_lines(
     seq: Sequence[int] | np.ndarray,
     tx: Sequence[float] | np.ndarray | None,
     rx: Sequence[float] | np.ndarray | None,
     events: Sequence[Sequence[Contact]],
     *,
-    port: str,
     float_style: str = "yarp3",
-    info_events: Sequence[tuple[float, str, str]] | None = None,
-    stamp_line: bool = True,
-) -> None:
-    """Write ``data.log`` and ``info.log`` of a ``skin_events`` dump into ``folder``, atomically.
-
-    ``events``: the contacts of each line (an empty one writes an empty payload). Ids and taxel ids are
-    written as integers, the 15 vector components and the pressure with ``float_style``. ``info_events``
-    and ``stamp_line`` as in :func:`write_vector_dump`.
-    """
-    headers, stamps_used = _headers(folder, seq, tx, rx, len(events))
+    folder: object = None,
+) -> Lines:
+    """``skinContactList`` dump lines: ``events`` holds the contacts of each line (an empty one gives an
+    empty payload); ids and taxel ids are written as integers, the 15 vector components and the pressure
+    with ``float_style``; ``seq``, ``tx``, ``rx`` as :func:`~bodyschema.yarp.vectors.vector_lines` takes
+    them."""
+    headers, stamps, first, last = _headers(folder, seq, tx, rx, len(events))
     flat: list[float] = []
     for contacts in events:
         for c in contacts:
@@ -498,5 +494,25 @@ def write_skin_dump(
                 f"({f[9]} {f[10]} {f[11]}) ({f[12]} {f[13]} {f[14]}) "
                 f"({' '.join(str(int(t)) for t in c.taxels)}) {f[15]})"
             )
-        lines.append(h + " ".join(out))
-    _write(folder, lines, port, stamps_used, tx, rx, info_events, stamp_line)
+        lines.append(h + " ".join(out) + "\n")
+    return Lines("".join(lines), stamps, first, last)
+
+
+def write_skin_dump(
+    folder: str | os.PathLike[str],
+    seq: Sequence[int] | np.ndarray,
+    tx: Sequence[float] | np.ndarray | None,
+    rx: Sequence[float] | np.ndarray | None,
+    events: Sequence[Sequence[Contact]],
+    *,
+    port: str,
+    float_style: str = "yarp3",
+    info_events: Sequence[tuple[float, str, str]] | None = None,
+    stamp_line: bool = True,
+) -> None:
+    """Write ``data.log`` and ``info.log`` of a ``skin_events`` dump into ``folder``, atomically: the lines
+    of :func:`skin_lines`; ``info_events`` and ``stamp_line`` as :class:`~bodyschema.yarp.core.DumpWriter`
+    takes them."""
+    lines = skin_lines(seq, tx, rx, events, float_style=float_style, folder=folder)
+    with DumpWriter(folder, port=port, info_events=info_events, stamp_line=stamp_line) as w:
+        w.write(lines)

@@ -18,6 +18,8 @@ from bodyschema.yarp.core import (
     _SEQ_EXPECTED,
     BLOCK_BYTES,
     DumpInfo,
+    DumpWriter,
+    Lines,
     VectorDump,
     YarpError,
     _bad_text,
@@ -32,7 +34,6 @@ from bodyschema.yarp.core import (
     _line_blocks,
     _resolve_stamps,
     _seq_problem,
-    _write,
 )
 
 
@@ -322,6 +323,28 @@ def _slow_matrix(
     return mat, np.array([no for no, _ in good], dtype=np.int64), bad
 
 
+def vector_lines(
+    seq: Sequence[int] | np.ndarray,
+    tx: Sequence[float] | np.ndarray | None,
+    rx: Sequence[float] | np.ndarray | None,
+    values: np.ndarray,
+    *,
+    float_style: str = "yarp3",
+    folder: object = None,
+) -> Lines:
+    """Vector dump lines ``seq tx rx v_1 ... v_m``: ``seq`` (n,), ``tx``/``rx`` (n,) stamps in s (either
+    may be None: one-stamp lines), ``values`` (n, m) written with ``float_style``. ``folder`` names the
+    dump in errors."""
+    vals = np.asarray(values, dtype=np.float64)
+    if vals.ndim != 2:
+        raise YarpError(f"values have shape {vals.shape}", path=folder, expected="an (n, m) array")
+    headers, stamps, first, last = _headers(folder, seq, tx, rx, len(vals))
+    m = vals.shape[1]
+    toks = _format_many(vals, float_style)
+    text = "".join(h + " ".join(toks[i * m : (i + 1) * m]) + "\n" for i, h in enumerate(headers))
+    return Lines(text, stamps, first, last)
+
+
 def write_vector_dump(
     folder: str | os.PathLike[str],
     seq: Sequence[int] | np.ndarray,
@@ -334,18 +357,9 @@ def write_vector_dump(
     info_events: Sequence[tuple[float, str, str]] | None = None,
     stamp_line: bool = True,
 ) -> None:
-    """Write ``data.log`` and ``info.log`` of a Vector dump into ``folder``, atomically.
-
-    ``seq`` (n,), ``tx``/``rx`` (n,) stamps in s (either may be None: one-stamp lines), ``values`` (n, m).
-    ``info_events``: info.log's connection events ``(stamp s, port, status)`` (default: connected at
-    the first and disconnected at the last stamp); ``stamp_line`` writes ``Stamp: tx+rx;`` (or
-    ``tx;``/``rx;``), as newer dumpers do (YARP 2 ones did not).
-    """
-    vals = np.asarray(values, dtype=np.float64)
-    if vals.ndim != 2:
-        raise YarpError(f"values have shape {vals.shape}", path=folder, expected="an (n, m) array")
-    headers, stamps_used = _headers(folder, seq, tx, rx, len(vals))
-    m = vals.shape[1]
-    toks = _format_many(vals, float_style)
-    lines = [h + " ".join(toks[i * m : (i + 1) * m]) for i, h in enumerate(headers)]
-    _write(folder, lines, port, stamps_used, tx, rx, info_events, stamp_line)
+    """Write ``data.log`` and ``info.log`` of a Vector dump into ``folder``, atomically: the lines of
+    :func:`vector_lines`; ``info_events`` and ``stamp_line`` as :class:`~bodyschema.yarp.core.DumpWriter`
+    takes them. A long dump can be written in parts with a ``DumpWriter`` instead."""
+    lines = vector_lines(seq, tx, rx, values, float_style=float_style, folder=folder)
+    with DumpWriter(folder, port=port, info_events=info_events, stamp_line=stamp_line) as w:
+        w.write(lines)
