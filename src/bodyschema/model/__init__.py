@@ -182,8 +182,10 @@ def train(
     except (CodingError, TypeError) as exc:
         raise ModelError(f"bad codec settings: {exc}") from exc
     dtype = np.float32 if recipe == "fast" else np.float64
+    # schema trains in float32 on the float64 codes (rounded): kept as float32, half the memory
+    store = np.float32 if recipe == "schema" else dtype
     t0 = time.perf_counter()
-    enc = encode_dataset(dataset, codec, dtype=dtype, touch_target=touch_target, hours=hours)
+    enc = encode_dataset(dataset, codec, dtype=dtype, touch_target=touch_target, hours=hours, store=store)
     encode_s = time.perf_counter() - t0
     fit_kw: dict[str, Any] = {
         "hidden": hidden,

@@ -21,6 +21,9 @@ from bodyschema import dataset as ds
 from bodyschema.coding import CodingError, NetworkCodec
 from bodyschema.model.network import ModelError
 
+#: Learning pairs encoded at a time by :func:`encode_dataset` (bounds its temporaries).
+ENCODE_ROWS = 65536
+
 
 @dataclass
 class Encoded:
@@ -105,9 +108,13 @@ def encode_dataset(
     dtype: Any = np.float64,
     touch_target: str | None = None,
     hours: float | None = None,
+    store: Any = None,
 ) -> Encoded:
     """Learning pairs of ``dataset`` encoded by ``codec``; train and test rows by the ``split`` column.
-    ``hours``: keep only the first ``hours`` h of training experience (:func:`experience_subset`)."""
+    ``hours``: keep only the first ``hours`` h of training experience (:func:`experience_subset`).
+    The codes are computed in ``dtype`` and kept in ``store`` (None: ``dtype``), :data:`ENCODE_ROWS` rows
+    at a time: ``store=np.float32`` with ``dtype=np.float64`` gives float64 codes rounded to float32, in
+    half the memory, with no float64 copy of the whole set."""
     df, source = read_dataset(dataset)
     experience = float(trajectory_hours(df[df["split"].astype(str) == "train"]).sum()) if len(df) else 0.0
     if hours is not None:
@@ -130,11 +137,19 @@ def encode_dataset(
                 f"{pairs.time[i]:.3f} s) has a non-finite {name} for joint {body.JOINT_NAMES[j]}; "
                 "expected finite angles in deg"
             )
+    n = len(split)
+    store = dtype if store is None else store
+    X = np.empty((n, codec.n_inputs), dtype=store)
+    Y = np.empty((n, codec.n_outputs), dtype=store)
+    clipped = {"q": 0, "action": 0, "q_next": 0}
     try:
-        X = codec.encode_inputs(pairs.q, pairs.action, dtype)
-        clipped = {"q": codec.joint_in.clipped, "action": codec.action_in.clipped}
-        Y = codec.encode_targets(pairs.q_next, pairs.touch, dtype)
-        clipped["q_next"] = codec.joint_out.clipped
+        for s in range(0, n, ENCODE_ROWS):
+            e = min(s + ENCODE_ROWS, n)
+            X[s:e] = codec.encode_inputs(pairs.q[s:e], pairs.action[s:e], dtype)
+            clipped["q"] += codec.joint_in.clipped
+            clipped["action"] += codec.action_in.clipped
+            Y[s:e] = codec.encode_targets(pairs.q_next[s:e], pairs.touch[s:e], dtype)
+            clipped["q_next"] += codec.joint_out.clipped
     except CodingError as exc:
         raise ModelError(f"dataset {source}: {exc}") from exc
     attrs = df.attrs.get(ds.METADATA_KEY, {})

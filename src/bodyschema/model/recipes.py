@@ -321,13 +321,21 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     """
     if len(X) == 0:
         return
-    h = net.forward_all(X)[-2].astype(np.float64)
-    if net.skip:
-        h = np.concatenate([np.asarray(X, dtype=np.float64), h], axis=1)
+    hidden = net.forward_all(X)[-2]
+    # [1, x, h] in one float64 array, filled in place (no concatenated copies: a long run's is GBs)
+    cols = int(net.biases[-1]) + (X.shape[1] if net.skip else 0) + hidden.shape[1]
+    h = np.empty((len(X), cols))
     if net.biases[-1]:
-        h = np.concatenate([np.ones((len(h), 1)), h], axis=1)
-    y = np.clip(np.asarray(Y, dtype=np.float64), RIDGE_CLIP, 1.0 - RIDGE_CLIP)
-    z = np.log(y / (1.0 - y))
+        h[:, 0] = 1.0
+    if net.skip:
+        h[:, int(net.biases[-1]) : cols - hidden.shape[1]] = X
+    h[:, cols - hidden.shape[1] :] = hidden
+    del hidden
+    # z = logit(y), in place
+    z = np.array(Y, dtype=np.float64)  # a copy, whatever Y's type
+    np.clip(z, RIDGE_CLIP, 1.0 - RIDGE_CLIP, out=z)
+    z /= 1.0 - z
+    np.log(z, out=z)
     a = h.T @ h + ridge * len(h) * np.eye(h.shape[1])
     net.weights[-1][...] = np.linalg.solve(a, h.T @ z)
 
