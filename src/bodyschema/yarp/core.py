@@ -504,6 +504,28 @@ def _last_key(seq: np.ndarray, cols: dict[str, np.ndarray]) -> tuple[float, ...]
     return (float(seq[-1]), *(float(c[-1]) for c in cols.values()))
 
 
+def _joined(blocks: Sequence[VectorDump] | Sequence[SkinDump]) -> tuple[list[Any], dict[str, Any]]:
+    """Consecutive blocks of one dump (:class:`VectorDump` or :class:`SkinDump`): those with lines (or
+    the last, when none has) and the fields that both kinds share, joined: path, seq, stamps, skipped
+    lines, line numbers, info."""
+    last = blocks[-1]
+    full = [b for b in blocks if len(b)] or [last]
+    skipped = [x for b in blocks for x in b.skipped_lines]
+    shared = {
+        "path": last.path,
+        "seq": _cat([b.seq for b in full]),
+        "tx": _cat([b.tx for b in full]),
+        "rx": _cat([b.rx for b in full]),
+        "skipped": len(skipped),
+        "skipped_lines": skipped,
+        "stamps": last.stamps,
+        "stamp": last.stamp,
+        "line_numbers": _cat([b.line_numbers for b in full]),
+        "info": last.info,
+    }
+    return full, shared
+
+
 def _cat(arrays: list[np.ndarray | None]) -> np.ndarray | None:
     if any(a is None for a in arrays):
         return None

@@ -34,6 +34,7 @@ from bodyschema.yarp.core import (
     _headers,
     _info_for,
     _int,
+    _joined,
     _last_key,
     _line_blocks,
     _resolve_stamps,
@@ -286,21 +287,11 @@ def read_skin_dump(
 
 def _concat_skin(blocks: list[SkinDump]) -> SkinDump:
     """One :class:`SkinDump` of consecutive blocks of a dump."""
-    last = blocks[-1]
-    full = [b for b in blocks if len(b)] or [last]
-    skipped = [x for b in blocks for x in b.skipped_lines]
+    full, shared = _joined(blocks)
     rows = np.cumsum([0] + [len(b) for b in full])[:-1]
     taxels = np.cumsum([0] + [len(b.taxels) for b in full])[:-1]
     return SkinDump(
-        path=last.path,
-        seq=_cat([b.seq for b in full]),
-        tx=_cat([b.tx for b in full]),
-        rx=_cat([b.rx for b in full]),
-        skipped=len(skipped),
-        skipped_lines=skipped,
-        stamps=last.stamps,
-        stamp=last.stamp,
-        line_numbers=_cat([b.line_numbers for b in full]),
+        **shared,
         n_contacts=_cat([b.n_contacts for b in full]),
         contact_line=_cat([b.contact_line + r for b, r in zip(full, rows, strict=True)]),
         contact_ids=_cat([b.contact_ids for b in full]),
@@ -310,7 +301,6 @@ def _concat_skin(blocks: list[SkinDump]) -> SkinDump:
             [[0], *(b.taxel_offsets[1:] + t for b, t in zip(full, taxels, strict=True))]
         ).astype(np.int64),
         taxels=_cat([b.taxels for b in full]),
-        info=last.info,
     )
 
 

@@ -30,6 +30,7 @@ from bodyschema.yarp.core import (
     _format_many,
     _headers,
     _info_for,
+    _joined,
     _last_key,
     _line_blocks,
     _resolve_stamps,
@@ -217,22 +218,8 @@ def read_vector_dump(
 
 def _concat_vectors(blocks: list[VectorDump]) -> VectorDump:
     """One :class:`VectorDump` of consecutive blocks of a dump."""
-    last = blocks[-1]
-    full = [b for b in blocks if len(b)] or [last]
-    skipped = [x for b in blocks for x in b.skipped_lines]
-    return VectorDump(
-        path=last.path,
-        seq=_cat([b.seq for b in full]),
-        tx=_cat([b.tx for b in full]),
-        rx=_cat([b.rx for b in full]),
-        values=_cat([b.values for b in full]),
-        skipped=len(skipped),
-        skipped_lines=skipped,
-        stamps=last.stamps,
-        stamp=last.stamp,
-        line_numbers=_cat([b.line_numbers for b in full]),
-        info=last.info,
-    )
+    full, shared = _joined(blocks)
+    return VectorDump(**shared, values=_cat([b.values for b in full]))
 
 
 def _known_stamps(info: DumpInfo | None, nf: int, expected_size: int | None) -> int | None:
