@@ -449,6 +449,34 @@ def test_the_largest_exact_seq_is_read(tmp_path: Path) -> None:
     assert yarp.read_vector_dump(tmp_path).seq.tolist() == [0, big, 2]
 
 
+def test_a_dump_written_in_parts_is_the_dump_written_at_once(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    n = 50
+    tx = 10.0 + 0.02 * np.arange(n)
+    rx = tx + rng.uniform(0.0002, 0.003, n)
+    vals = rng.uniform(-90, 90, (n, 16))
+    port = "/icubSim/left_arm/state:o"
+    yarp.write_vector_dump(tmp_path / "whole", np.arange(n), tx, rx, vals, port=port)
+    with yarp.DumpWriter(tmp_path / "parts", port=port) as w:
+        for s, e in ((0, 7), (7, 7), (7, 50)):  # an empty part too
+            w.write(yarp.vector_lines(np.arange(s, e), tx[s:e], rx[s:e], vals[s:e]))
+    for name in ("data.log", "info.log"):
+        assert (tmp_path / "parts" / name).read_bytes() == (tmp_path / "whole" / name).read_bytes()
+    # parts with other stamps are refused, and a failure keeps the folder's files as they were
+    before = {p.name: p.read_bytes() for p in (tmp_path / "whole").iterdir()}
+    refused = pytest.raises(YarpError, match=r"lines with stamps tx after lines with tx\+rx")
+    with refused, yarp.DumpWriter(tmp_path / "whole", port=port) as w:
+        w.write(yarp.vector_lines([0], tx[:1], rx[:1], vals[:1]))
+        w.write(yarp.vector_lines([1], tx[1:2], None, vals[1:2]))
+    assert {p.name: p.read_bytes() for p in (tmp_path / "whole").iterdir()} == before
+    with (
+        pytest.raises(YarpError, match="no lines were written"),
+        yarp.DumpWriter(tmp_path / "none", port=port),
+    ):
+        pass
+    assert not list((tmp_path / "none").iterdir())
+
+
 def test_wrong_joint_count(tmp_path: Path) -> None:
     lines = _arm_lines(5)
     lines[3] = lines[3].rsplit(" ", 1)[0]  # 15 values

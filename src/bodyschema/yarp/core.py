@@ -573,7 +573,7 @@ def _headers(
 class DumpWriter:
     """A dump folder written in parts: :meth:`write` appends :class:`Lines` to ``data.log`` (a temporary
     file until the end), in line order; closing (the end of a ``with`` block) puts ``data.log`` in place
-    and writes ``info.log``. A failure inside the block leaves neither file behind.
+    and writes ``info.log``. A failure inside the block leaves the folder's files as they were.
 
     ``info_events``: ``info.log``'s connection events ``(stamp s, port, status)`` (default: connected at
     the first and disconnected at the last stamp written); ``stamp_line`` writes ``Stamp: tx+rx;`` (or
@@ -615,9 +615,19 @@ class DumpWriter:
         self._fh.write(lines.text)
 
     def __exit__(self, *exc: Any) -> None:
+        if exc[0] is None:
+            try:
+                info = self._info()
+            except YarpError:
+                self._stack.__exit__(*sys.exc_info())  # data.log removed: nothing half-written
+                raise
         self._stack.__exit__(*exc)  # data.log: in place, or (after a failure) removed
-        if exc[0] is not None:
-            return
+        if exc[0] is None:
+            with atomic_open(self.folder / "info.log", newline="\n") as fh:
+                fh.write("".join(line + "\n" for line in info))
+
+    def _info(self) -> list[str]:
+        """The lines of ``info.log``."""
         events = self.info_events
         if events is None and self.first is not None:
             events = [(self.first, self.port, "connected"), (self.last, self.port, "disconnected")]
@@ -626,9 +636,7 @@ class DumpWriter:
             if self.stamps is None:
                 raise YarpError("no lines were written", path=self.folder, expected="at least one write")
             info.append(f"Stamp: {'+'.join(self.stamps)};")
-        info += [f"[{_format_stamp(t)}] {p} [{status}]" for t, p, status in events or ()]
-        with atomic_open(self.folder / "info.log", newline="\n") as fh:
-            fh.write("".join(line + "\n" for line in info))
+        return info + [f"[{_format_stamp(t)}] {p} [{status}]" for t, p, status in events or ()]
 
 
 # ---------------------------------------------------------------------------------------- tokens
