@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from bodyschema._io import write_json
+from bodyschema._io import json_safe, write_json
 
 HERE = Path(__file__).resolve().parent
 
@@ -52,7 +52,7 @@ def main(names: list[str]) -> int:
         print(f"   ({time.perf_counter() - t0:.1f} s)", flush=True)
     out_path = Path("runs") / "bench.json"
     out_path.parent.mkdir(exist_ok=True)
-    write_json(out_path, json.loads(json.dumps(results, default=str)))  # temp file, then rename
+    write_json(out_path, json_safe(results))  # temp file, then rename
     print(f"\nwrote {out_path}")
     return 1 if failed else 0
 

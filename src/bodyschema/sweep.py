@@ -77,18 +77,17 @@ def _int(least: int) -> Callable[[Any], str | None]:
     return check
 
 
+def _finite(v: Any) -> bool:
+    """A finite real number (not a bool)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def _pos(v: Any) -> str | None:
-    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-    return None if ok else "a number > 0"
+    return None if _finite(v) and v > 0 else "a number > 0"
 
 
 def _range(v: Any) -> str | None:
-    ok = (
-        isinstance(v, list)
-        and len(v) == 2
-        and all(isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) for x in v)
-        and v[0] < v[1]
-    )
+    ok = isinstance(v, list) and len(v) == 2 and all(map(_finite, v)) and v[0] < v[1]
     return None if ok else "a range [lo, hi] of two finite numbers with lo < hi (deg)"
 
 

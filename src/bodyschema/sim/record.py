@@ -24,7 +24,6 @@ import multiprocessing as mp
 import multiprocessing.pool
 import numbers
 import os
-import sys
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,8 +174,8 @@ class _Recorder:
     and dropped, so that memory stays bounded whatever the run's length. The arm dumps' lines are
     formatted in ``pool``'s processes when there is one, beside the skin dump's here. ``seq``, the stamps'
     running maximum (:func:`receive_stamps`) and the contact ids carry on across batches, so the dumps
-    are the same bytes as if the whole run were written at once. Use it in a ``with`` block: a failure
-    leaves no dump half-written."""
+    are the same bytes as if the whole run were written at once. Use it in a ``with`` block, with a last
+    :meth:`flush` inside it: a failure leaves no dump half-written."""
 
     def __init__(self, out: Path, float_style: str, pool: multiprocessing.pool.Pool | None) -> None:
         self.out, self.float_style, self.pool = out, float_style, pool
@@ -195,12 +194,6 @@ class _Recorder:
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        try:
-            if exc[0] is None:
-                self.flush()
-        except BaseException:
-            self._stack.__exit__(*sys.exc_info())
-            raise
         self._stack.__exit__(*exc)
 
     def add(self, rec: TrajectoryRecord) -> None:
@@ -275,6 +268,7 @@ def _write(
     with _Recorder(out, float_style, pool) as rec:
         for r in records:
             rec.add(r)
+        rec.flush()
     return rec.entries
 
 
