@@ -60,3 +60,24 @@ def test_bad_region_lookup_names_what_was_expected() -> None:
         body.region(43)
     with pytest.raises(body.BodyError, match="left_index_tip"):
         body.region("left_pinky")
+
+
+def test_mirror_images_swap_the_arms_and_keep_the_place() -> None:
+    mj = body.MIRROR_JOINTS
+    assert [body.JOINTS[i].name for i in mj[:2]] == ["right_shoulder_pitch", "right_shoulder_roll"]
+    np.testing.assert_array_equal(mj[mj], np.arange(14))  # the image of the image is the posture
+    np.testing.assert_array_equal(body.JOINT_LO[mj], body.JOINT_LO)  # so a joint's range is its image's
+    np.testing.assert_array_equal(body.JOINT_HI[mj], body.JOINT_HI)
+    image = body.MIRROR_REGIONS
+    has = np.flatnonzero(image) + 1
+    for r in has:
+        m = body.region(int(image[r - 1]))
+        assert m.arm != body.region(int(r)).arm and m.kind == body.region(int(r)).kind
+        assert image[m.number - 1] == r
+    named = {body.region(int(r)).name: body.region(int(image[r - 1])).name for r in has}
+    assert named["left_palm_3"] == "right_palm_3" and named["right_thumb_tip"] == "left_thumb_tip"
+    # the forearm modules run round the other way on the image: 4..11 -> 15 - k, 3 -> 3
+    assert named["left_forearm_4"] == "right_forearm_11" and named["right_forearm_7"] == "left_forearm_8"
+    assert named["left_forearm_3"] == "right_forearm_3"
+    none = sorted(body.region(int(r)).name for r in np.flatnonzero(image == 0) + 1)
+    assert none == ["left_forearm_1", "left_forearm_2", "right_forearm_1", "right_forearm_2"]

@@ -120,6 +120,15 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     assert set(metrics["further"]) == {"seed 1, 0.25 h"}
     # the summary table is printed, the best row marked
     assert f"{metrics['best']} *" in res.stdout and "no_change" in res.stdout
+    # schema trained on its mirror images; --no-mirror leaves them out, and is refused by the thesis recipe
+    schema = json.loads((out / "models" / "schema" / "model.json").read_text())["summary"]
+    assert schema["n_mirrored"] == schema["n_fit"] > 0
+    data, plain = str(out / "dataset.parquet"), str(tmp_path / "plain")
+    res = _run("train", data, "-o", plain, "--recipe", "schema", "--epochs", "2", "--no-mirror", "-q")
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert json.loads(res.stdout)["n_mirrored"] == 0
+    res = _run("train", data, "-o", str(tmp_path / "t"), "--recipe", "thesis", "--no-mirror", "-q")
+    assert res.returncode == 2 and "mirror" in res.stderr and "Traceback" not in res.stderr
     # a rerun keeps every finished step; with the report gone, it redoes only the evaluation
     res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
     assert res.returncode == 0, res.stderr[-3000:]

@@ -272,3 +272,35 @@ def test_network_codec_blocks_count_the_whole_call() -> None:
     assert np.array_equal(x[n - 1, :20], codec.joint_in.encode(q[n - 1 : n], count=False)[0, 0])
     codec.encode_targets(q, np.zeros((n, 42)))
     assert codec.clipped["q_next"] == 2 and codec.joint_out.clipped_total == 2
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_mirror_layout_is_the_code_of_the_mirror_image(seed: int) -> None:
+    codec = NetworkCodec()
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(body.JOINT_LO - 5, body.JOINT_HI + 5, size=(6, 14))  # clipped ones too
+    a = rng.uniform(-30, 30, size=(6, 14))
+    touch = (rng.random((6, 42)) < 0.3).astype(np.uint8)
+    inputs, outputs, known = codec.mirror_layout()
+    mj = body.MIRROR_JOINTS
+    image_touch = np.zeros_like(touch)
+    has = body.MIRROR_REGIONS > 0
+    image_touch[:, has] = touch[:, body.MIRROR_REGIONS[has] - 1]  # region r of the image: its image's on q
+    X, Xm = codec.encode_inputs(q, a), codec.encode_inputs(q[:, mj], a[:, mj])
+    np.testing.assert_array_equal(X[:, inputs], Xm)
+    Y, Ym = codec.encode_targets(q, touch), codec.encode_targets(q[:, mj], image_touch)
+    np.testing.assert_array_equal(Y[:, outputs][:, known], Ym[:, known])
+    assert known.sum() == 322 - 4 and not known[280 + np.array([10, 11, 31, 32])].any()
+
+
+def test_joint_blocks_read_each_joints_own_codes() -> None:
+    codec = NetworkCodec(joint_neurons=12, action_neurons=9)
+    blocks = codec.joint_blocks()
+    assert len(blocks) == 28
+    assert blocks[2] == (12, 24, 12, 24) and blocks[3] == (168 + 9, 168 + 18, 12, 24)
+    covered = np.zeros((codec.n_inputs, codec.n_outputs), dtype=int)
+    for r0, r1, c0, c1 in blocks:
+        covered[r0:r1, c0:c1] += 1
+    assert covered.max() == 1 and covered[:, codec.n_joint_out :].sum() == 0  # touch reads no input
+    assert (covered.sum(axis=1) == 12).all()  # every input feeds its own joint's 12 outputs

@@ -97,6 +97,73 @@ def test_backward_is_the_delta_rule(bias: str) -> None:
     }[bias]
 
 
+def _blocked(rng: np.random.Generator) -> tuple[Network, Network, list[tuple[int, int, int, int]]]:
+    """A network whose skip path is the codec's per-joint blocks (random weights in them), and the same
+    weights as a full skip path."""
+    blocks = NetworkCodec().joint_blocks()
+    net = Network.glorot([490, 16, 322], "both", rng, dtype=np.float64, skip=True, skip_blocks=blocks)
+    w = net.weights[-1]
+    for r0, r1, c0, c1 in blocks:
+        w[1 + r0 : 1 + r1, c0:c1] = rng.normal(size=(r1 - r0, c1 - c0))
+    w[0] = rng.normal(size=322)
+    return net, Network([v.copy() for v in net.weights], net.biases, skip=True), blocks
+
+
+def test_a_skip_path_in_blocks_is_the_full_path_with_zeros_outside() -> None:
+    rng = np.random.default_rng(4)
+    net, full, blocks = _blocked(rng)
+    x = rng.random((40, 490))
+    np.testing.assert_allclose(net.forward(x), full.forward(x), rtol=1e-12)
+    delta = rng.normal(size=(40, 322))
+    g_blk, g_full = ([np.zeros_like(w) for w in net.weights] for _ in range(2))
+    net.backward(net.forward_all(x), delta.copy(), g_blk, [np.empty((40, 16))])
+    full.backward(full.forward_all(x), delta.copy(), g_full, [np.empty((40, 16))])
+    inside = np.zeros((490, 322), dtype=bool)
+    for r0, r1, c0, c1 in blocks:
+        inside[r0:r1, c0:c1] = True
+    np.testing.assert_allclose(g_blk[0], g_full[0], rtol=1e-12)
+    skip_blk, skip_full = g_blk[1][1:491], g_full[1][1:491]
+    np.testing.assert_allclose(skip_blk[inside], skip_full[inside], rtol=1e-12)
+    assert not skip_blk[~inside].any()  # no gradient, so Adam leaves them at 0
+    np.testing.assert_allclose(g_blk[1][491:], g_full[1][491:], rtol=1e-12)
+    # the warm start: the full path's ridge fit, restricted to the blocks
+    Y = rng.random((40, 322))
+    recipes.ridge_output_layer(net, x, Y, 1e-3)
+    recipes.ridge_output_layer(full, x, Y, 1e-3)
+    assert not net.weights[1][1:491][~inside].any()
+    np.testing.assert_array_equal(net.weights[1][1:491][inside], full.weights[1][1:491][inside])
+    np.testing.assert_array_equal(net.weights[1][491:], full.weights[1][491:])
+    assert net.copy().skip_blocks == net.astype(np.float32).skip_blocks == tuple(blocks)
+
+
+def test_bad_skip_blocks_raise_model_error() -> None:
+    rng = np.random.default_rng(0)
+    net, full, _ = _blocked(rng)
+    with pytest.raises(model.ModelError, match="nonzero weights outside"):
+        Network(full.weights, full.biases, skip=True, skip_blocks=[(0, 20, 0, 20)])
+    for bad, message in (([(0, 491, 0, 20)], "r1 <= 490"), ([(5, 5, 0, 20)], "r0 < r1"), ([(0, 1)], "four")):
+        with pytest.raises(model.ModelError, match=message):
+            Network(net.weights, net.biases, skip=True, skip_blocks=bad)
+    with pytest.raises(model.ModelError, match="need a skip path"):
+        Network.glorot([490, 16, 322], "both", rng, skip=False, skip_blocks=[(0, 20, 0, 20)])
+
+
+def test_minibatch_gathers_the_mirror_images() -> None:
+    codec = NetworkCodec()
+    rng = np.random.default_rng(2)
+    X, Y = rng.random((5, 490)).astype(np.float32), rng.random((5, 322)).astype(np.float32)
+    mirrored = codec.mirror_layout()
+    picked = np.array([3, 7, 0, 9])  # pair 3, the image of pair 2, pair 0, the image of pair 4
+    xb, yb = np.empty((4, 490), np.float32), np.empty((4, 322), np.float32)
+    x, y, images = recipes.minibatch(X, Y, picked, xb, yb, mirrored)
+    assert x is xb and y is yb and images.tolist() == [1, 3]
+    inputs, outputs, _ = mirrored
+    np.testing.assert_array_equal(x, np.stack([X[3], X[2, inputs], X[0], X[4, inputs]]))
+    np.testing.assert_array_equal(y, np.stack([Y[3], Y[2, outputs], Y[0], Y[4, outputs]]))
+    x, y, images = recipes.minibatch(X, Y, np.array([4, 1]), xb[:2], yb[:2])
+    assert len(images) == 0 and np.array_equal(x, X[[4, 1]]) and np.array_equal(y, Y[[4, 1]])
+
+
 def test_uniform_init_draws_like_the_thesis_code() -> None:
     net = Network.uniform([490, 50, 322], "input", np.random.RandomState(1))
     ref = np.random.RandomState(1)
@@ -293,6 +360,35 @@ def test_progress_bar_on_stderr(
 # ---------------------------------------------------------------------------------------- files, predict
 
 
+def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
+    tmp_path: Path, frame: pd.DataFrame
+) -> None:
+    summary = model.train(frame, tmp_path / "schema", recipe="schema", epochs=3, progress=False)
+    fm = model.load(tmp_path / "schema")
+    hyper = fm.config["recipe"]["hyperparameters"]
+    assert hyper["mirror"] is True and hyper["skip"] == "joint"
+    # every fitting pair and its image; validation (and so the thresholds) on recorded pairs only
+    assert (
+        summary["n_mirrored"] == summary["n_fit"]
+        and summary["n_fit"] + summary["n_val"] == summary["n_train"]
+    )
+    assert fm.config["touch_thresholds"]["pairs"] == summary["n_val"]
+    assert fm.network.skip_blocks == tuple(NetworkCodec().joint_blocks())
+    assert json.loads((tmp_path / "schema" / "model.json").read_text())["network"]["skip_blocks"][1] == [
+        280,
+        295,
+        0,
+        20,
+    ]
+    inside = np.zeros((490, 322), dtype=bool)
+    for r0, r1, c0, c1 in fm.network.skip_blocks:
+        inside[r0:r1, c0:c1] = True
+    skip = fm.network.weights[1][1:491]
+    assert not skip[~inside].any() and skip[inside].any()  # trained inside its blocks only
+    plain = model.train(frame, tmp_path / "plain", recipe="schema", epochs=3, mirror=False, progress=False)
+    assert plain["n_mirrored"] == 0 and plain["n_fit"] == summary["n_fit"]
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory, frame: pd.DataFrame) -> Path:
     out = tmp_path_factory.mktemp("model") / "thesis"
@@ -420,6 +516,8 @@ def test_bad_model_files_raise_model_error(trained: Path, tmp_path: Path) -> Non
         "thresholds-list": ({"touch_thresholds": [0.5] * 42}, "touch_thresholds is a list"),
         "decoder": ({"decoder": "median"}, "unknown decoder 'median'"),
         "activation": ({"network": {**net, "hidden_activation": "tanh"}}, "unknown hidden activation"),
+        "blocks-no-skip": ({"network": {**net, "skip_blocks": [[0, 20, 0, 20]]}}, "need a skip path"),
+        "blocks-dict": ({"network": {**net, "skip_blocks": {"r0": 0}}}, "skip_blocks is a dict"),
     }
     for name, (change, message) in broken.items():
         bad = copy(name)

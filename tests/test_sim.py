@@ -314,6 +314,39 @@ def test_trajectories_are_smooth_short_and_touch(sm, records):
     assert ok >= 5  # small-scale coverage: the default-scale rate is measured by the benchmark
 
 
+def test_the_body_is_its_own_mirror_image(sm, records):
+    """body.MIRROR_JOINTS and MIRROR_REGIONS, measured on the URDF. At the home posture (itself mirror
+    symmetric), each region's centre reflected in the sagittal plane (world y -> -y) lies within 2 mm of
+    its image's, and forearm regions 1 and 2, which have none, more than 10 mm from every region of the
+    other arm. And the simulator's touch of a mirrored posture is the mirrored touch: over the postures
+    around the holds of the six trajectories, for at least 95 % of those that touch (99.7 % measured)."""
+    sites = skin.region_sites()
+    sm.set_arms(HOME, HOME)
+    centre = {r: sm.to_world(s.link, s.centre) for r, s in sites.items()}
+    for r in body.REGIONS:
+        seen = centre[r.number] * np.array([1.0, -1.0, 1.0])
+        other = [s for s in body.REGIONS if s.arm != r.arm]
+        gaps = {s.number: float(np.linalg.norm(seen - centre[s.number])) for s in other}
+        image = int(body.MIRROR_REGIONS[r.number - 1])
+        if image:
+            assert gaps[image] < 0.002, r.name
+        else:
+            assert min(gaps.values()) > 0.010, r.name
+    q = np.vstack(
+        [
+            np.hstack([rec.plan.joints("left", t), rec.plan.joints("right", t)])
+            for rec in records
+            for t in [np.arange(rec.plan.touch_start - 0.5, rec.plan.touch_end + 0.5, 0.1)]
+        ]
+    )
+    touch, touch_of_image = touch_matrix(q), touch_matrix(q[:, body.MIRROR_JOINTS])
+    known = body.MIRROR_REGIONS > 0
+    touching = touch.any(axis=1)
+    assert touching.sum() >= 100
+    same = (touch[:, body.MIRROR_REGIONS[known] - 1] == touch_of_image[:, known]).all(axis=1)
+    assert same[touching].mean() >= 0.95
+
+
 def test_no_penetration_deeper_than_5_mm(sm, records):
     worst = 0.0
     for rec in records:

@@ -213,6 +213,34 @@ for _r in REGIONS:
 _REGION_OF.setflags(write=False)
 
 
+# Bilateral symmetry. The two arms have the same joints, limits (Table A.1) and sign conventions: the
+# mirror image of a posture in the body's sagittal plane is the posture with the arms' joint angles
+# swapped. Fingertip and palm regions mirror by name (right_palm_3 is left_palm_3's image; their taxel ids
+# differ because the palm patches are mirror images). The forearm patch's modules are numbered round the
+# forearm the same way on both arms, so on the image they run the other way: forearm region k mirrors to
+# forearm region 15 - k for k = 4..11, and region 3 to itself. Forearm regions 1 and 2 (modules 24, 25, 29
+# and 17, 28, at the wrist end) have no image: on the URDF at the home posture, a left region's centre
+# mirrored lies 11 mm and 25 mm from the nearest right region's, where every other region's lies within
+# 2 mm (``tests/test_sim.py`` measures this, and the simulator's touch of mirrored postures).
+_FOREARM_MIRROR = {1: 0, 2: 0, 3: 3, **{k: 15 - k for k in range(4, 12)}}
+#: Column of each joint's mirror image in the 14-joint order: the other arm's same joint, shape (14,).
+MIRROR_JOINTS = np.array([(i + 7) % 14 for i in range(14)])
+
+
+def _mirror_region(r: Region) -> int:
+    """The number of region ``r``'s mirror image, 0 where it has none (see :data:`MIRROR_REGIONS`)."""
+    other_arm = 21 if r.arm == "left" else 0  # the other arm's first region, less one
+    within = (r.number - 1) % 21 + 1  # 1..21 on its own arm: 5 fingertips, 5 palm, 11 forearm regions
+    if r.kind != "forearm":
+        return other_arm + within
+    k = _FOREARM_MIRROR[within - 10]
+    return other_arm + 10 + k if k else 0
+
+
+#: Region number (1..42) of each region's mirror image on the other arm, 0 where it has none, shape (42,).
+MIRROR_REGIONS = np.array([_mirror_region(r) for r in REGIONS])
+
+
 def region(key: int | str) -> Region:
     """The region with thesis number ``key`` (1..42) or name ``key`` (``"left_palm_3"``)."""
     if isinstance(key, str):

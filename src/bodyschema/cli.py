@@ -170,6 +170,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         hours=args.hours,
         progress=not args.quiet,
         overwrite=args.overwrite,
+        **({"mirror": False} if args.no_mirror else {}),
     )
     _print_json(summary)
     return 0
@@ -537,6 +538,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument(
         "--hours", type=float, help="train on the first H hours of the dataset's training experience only"
+    )
+    sp.add_argument(
+        "--no-mirror",
+        action="store_true",
+        help="train on the recorded pairs only (schema also trains on their mirror images by default)",
     )
 
     sp = add("evaluate", cmd_evaluate, "write metrics.json, figures and report.html for a model")

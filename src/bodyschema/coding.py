@@ -485,6 +485,38 @@ class NetworkCodec:
             "q_next": self.joint_out.clipped,
         }
 
+    def joint_blocks(self) -> list[tuple[int, int, int, int]]:
+        """A per-joint direct path (:class:`bodyschema.model.network.Network`'s ``skip_blocks``): joint
+        j's output code (``n_joint_out / 14`` columns) reads joint j's angle code and action code, and no
+        other input; the touch outputs read none. Blocks ``(r0, r1, c0, c1)``: input columns ``r0:r1`` to
+        output columns ``c0:c1``, two per joint."""
+        nq, na, no = self.joint_in.n, self.action_in.n, self.joint_out.n
+        out = []
+        for j in range(self.n_joints):
+            out.append((j * nq, (j + 1) * nq, j * no, (j + 1) * no))
+            out.append((self.n_joint_in + j * na, self.n_joint_in + (j + 1) * na, j * no, (j + 1) * no))
+        return out
+
+    def mirror_layout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The code of the mirror image of a learning pair, as columns of its own code.
+
+        Returns ``(inputs, outputs, known)``: the mirror image (:data:`bodyschema.body.MIRROR_JOINTS`,
+        :data:`~bodyschema.body.MIRROR_REGIONS`) of a pair with input code ``x`` (N, 490) and target
+        ``y`` (N, 322) has input code ``x[:, inputs]`` and target ``y[:, outputs]``, exact where ``known``
+        (322,) is True; it is False on the touch outputs of regions that have no mirror image. Exact
+        because both arms' joints share their ranges, so a joint's code is its image's code.
+        """
+
+        def blocks(n: int) -> np.ndarray:  # joint-major blocks of n neurons, in mirrored joint order
+            return (body.MIRROR_JOINTS[:, None] * n + np.arange(n)).ravel()
+
+        inputs = np.concatenate([blocks(self.joint_in.n), self.n_joint_in + blocks(self.action_in.n)])
+        image = body.MIRROR_REGIONS
+        touch = np.where(image > 0, image - 1, np.arange(self.n_touch))
+        outputs = np.concatenate([blocks(self.joint_out.n), self.n_joint_out + touch])
+        known = np.concatenate([np.ones(self.n_joint_out, dtype=bool), image > 0])
+        return inputs, outputs, known
+
     def _joints(self, a: Any, what: str) -> np.ndarray:
         arr = np.asarray(a, dtype=np.float64)
         if arr.ndim != 2 or arr.shape[1] != self.n_joints:

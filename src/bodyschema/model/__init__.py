@@ -95,6 +95,7 @@ def untrained(fm: ForwardModel) -> Network:
             dtype=np.float32,
             skip=net.skip,
             hidden_activation=net.hidden_activation,
+            skip_blocks=net.skip_blocks,
         )
     return Network.uniform(fm.network.sizes, rc["bias"], np.random.RandomState(rc["seed"]))
 
@@ -132,7 +133,8 @@ def train(
     ``touch_target`` (passed to :func:`bodyschema.dataset.learning_pairs`), and the recipe's own
     (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast and schema: ``lr``,
     ``batch_size``, ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``, ``skip``,
-    ``activation``, ``stop_on``; any: ``callback(epoch, network, row)``, called after every epoch).
+    ``activation``, ``stop_on``, ``mirror``; any: ``callback(epoch, network, row)``, called after every
+    epoch).
 
     After training, per-region touch thresholds are chosen (:mod:`bodyschema.model.thresholds`) on the
     recipe's validation trajectories, or on the training pairs where it has none, and stored in the model.
@@ -196,6 +198,7 @@ def train(
     }
     if recipe in ("fast", "schema"):
         fit_kw["touch_loss"] = touch_loss
+        fit_kw["codec"] = codec
     fit = FITTERS[recipe](enc, **fit_kw, **kw)
     train_s = time.perf_counter() - t0 - encode_s
     decoder = "weighted" if recipe == "schema" else "thesis"

@@ -76,6 +76,7 @@ def _write(model: ForwardModel, out: Path, config: dict[str, Any]) -> dict[str, 
             "activation": "logistic",
             "hidden_activation": net.hidden_activation,
             "skip": net.skip,
+            "skip_blocks": None if net.skip_blocks is None else [list(b) for b in net.skip_blocks],
             "dtype": str(net.dtype),
         },
         "files": {"weights": WEIGHTS, "weights_sha256": _sha256(out / WEIGHTS), "history": HISTORY},
@@ -147,7 +148,12 @@ def load(path: str | os.PathLike[str]) -> ForwardModel:
         raise ModelError(f"{cfg_path}: touch_thresholds is a {type(th).__name__}; expected an object")
     thresholds = None if th is None else check_thresholds(th.get("values"), str(cfg_path))
     try:
-        network = Network(weights, biases, skip, str(netcfg.get("hidden_activation", "logistic")))
+        blocks = netcfg.get("skip_blocks")
+        if blocks is not None and not isinstance(blocks, list):
+            raise ModelError(f"skip_blocks is a {type(blocks).__name__}; expected a list of [r0, r1, c0, c1]")
+        network = Network(
+            weights, biases, skip, str(netcfg.get("hidden_activation", "logistic")), skip_blocks=blocks
+        )
         decoder = str(doc.get("decoder", "thesis"))
         if decoder not in DECODERS:
             raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")

@@ -12,6 +12,9 @@ Skip (``skip=True``, not in the thesis): the output layer reads the network's in
 layer, ``y = f([x, h_L] W_L[b:] + W_L[0])`` (a direct path as in "wide and deep" networks), so that the
 near-linear part of the map (the next joint state is the current one plus the action, eq. 4.1) needs no
 hidden unit. ``W_L`` then has shape ``(bias_L + n_0 + n_L, n_out)``, rows: bias, input, hidden.
+A skip path may be restricted to ``skip_blocks``, rectangles ``(r0, r1, c0, c1)`` of input columns
+``r0:r1`` to output columns ``c0:c1``: ``y = f(h_L W_L[hidden] + sum_k x[:, r0:r1] W_L[r0:r1, c0:c1] + b)``
+(for example each joint's own input code to its own output code); its rows outside the blocks hold 0.
 
 The backward pass implements the delta rule in batch form (eqs. 3.4-3.7):
 ``delta_out = (d - y) f'(net)``, ``delta_hidden = (delta_out W[1:]^T) f'(net_hidden)`` with
@@ -87,6 +90,7 @@ class Network:
         biases: Sequence[bool],
         skip: bool = False,
         hidden_activation: str = "logistic",
+        skip_blocks: Sequence[Sequence[int]] | None = None,
     ) -> None:
         if hidden_activation not in HIDDEN_ACTIVATIONS:
             raise ModelError(
@@ -113,6 +117,32 @@ class Network:
                     f"give {fed}"
                 )
         self.dtype = self.weights[0].dtype
+        #: The skip path's blocks ``(r0, r1, c0, c1)``; None: the whole input feeds every output.
+        self.skip_blocks = None if skip_blocks is None else self._blocks(skip_blocks)
+
+    def _blocks(self, blocks: Sequence[Sequence[int]]) -> tuple[tuple[int, int, int, int], ...]:
+        """``blocks`` checked: a skip path, each ``(r0, r1, c0, c1)`` within the input and output sizes, and
+        the skip rows' weights 0 outside them."""
+        if not self.skip:
+            raise ModelError("skip blocks need a skip path (skip=True)")
+        n_in, n_out = self.sizes[0], self.sizes[-1]
+        out: list[tuple[int, int, int, int]] = []
+        used = np.zeros((n_in, n_out), dtype=bool)
+        for blk in blocks:
+            try:
+                r0, r1, c0, c1 = (int(v) for v in blk)
+            except (TypeError, ValueError) as exc:
+                raise ModelError(f"skip block {blk!r}: expected four integers (r0, r1, c0, c1)") from exc
+            if not (0 <= r0 < r1 <= n_in and 0 <= c0 < c1 <= n_out):
+                raise ModelError(
+                    f"skip block {blk!r}: expected 0 <= r0 < r1 <= {n_in} and 0 <= c0 < c1 <= {n_out}"
+                )
+            used[r0:r1, c0:c1] = True
+            out.append((r0, r1, c0, c1))
+        b = int(self.biases[-1])
+        if np.any(self.weights[-1][b : b + n_in][~used]):
+            raise ModelError("the skip path has nonzero weights outside its blocks")
+        return tuple(out)
 
     @property
     def sizes(self) -> list[int]:
@@ -144,10 +174,12 @@ class Network:
         dtype: Any = np.float32,
         skip: bool = False,
         hidden_activation: str = "logistic",
+        skip_blocks: Sequence[Sequence[int]] | None = None,
     ) -> Network:
         """Weights from U(-r, r), r = sqrt(6 / (n_in + n_out)) (Glorot and Bengio, 2010), or, for the
         layers feeding ReLU units, r = sqrt(6 / n_in) (He et al., 2015); bias rows 0. With ``skip``, the
-        output layer's skip rows start at 0 (the hidden path alone, at first)."""
+        output layer's skip rows start at 0 (the hidden path alone, at first), restricted to
+        ``skip_blocks`` if given."""
         biases = layer_biases(bias, len(sizes) - 1)
         weights = []
         last = len(sizes) - 2
@@ -158,15 +190,21 @@ class Network:
             w = np.zeros((b + n_skip + n_in, n_out), dtype=dtype)
             w[b + n_skip :] = rng.uniform(-r, r, size=(n_in, n_out))
             weights.append(w)
-        return cls(weights, biases, skip, hidden_activation)
+        return cls(weights, biases, skip, hidden_activation, skip_blocks)
 
     def astype(self, dtype: Any) -> Network:
         return Network(
-            [w.astype(dtype) for w in self.weights], self.biases, self.skip, self.hidden_activation
+            [w.astype(dtype) for w in self.weights],
+            self.biases,
+            self.skip,
+            self.hidden_activation,
+            self.skip_blocks,
         )
 
     def copy(self) -> Network:
-        return Network([w.copy() for w in self.weights], self.biases, self.skip, self.hidden_activation)
+        return Network(
+            [w.copy() for w in self.weights], self.biases, self.skip, self.hidden_activation, self.skip_blocks
+        )
 
     def _layer(
         self, li: int, a: np.ndarray, out: np.ndarray | None = None, x: np.ndarray | None = None
@@ -177,7 +215,11 @@ class Network:
         if x is not None and self.skip and li == len(self.weights) - 1:
             k = self.n_skip
             z = np.matmul(a, w[b + k :], out=out)
-            z += x @ w[b : b + k]
+            if self.skip_blocks is None:
+                z += x @ w[b : b + k]
+            else:
+                for r0, r1, c0, c1 in self.skip_blocks:
+                    z[:, c0:c1] += x[:, r0:r1] @ w[b + r0 : b + r1, c0:c1]
         else:
             z = np.matmul(a, w[b:], out=out)
         if b:
@@ -230,7 +272,12 @@ class Network:
                 np.sum(delta, axis=0, out=grads[li][0])
             if li == last and self.skip:
                 k = self.n_skip
-                np.matmul(acts[0].T, delta, out=grads[li][b : b + k])
+                if self.skip_blocks is None:
+                    np.matmul(acts[0].T, delta, out=grads[li][b : b + k])
+                else:  # the rows outside the blocks keep their gradient, 0
+                    for r0, r1, c0, c1 in self.skip_blocks:
+                        g = grads[li][b + r0 : b + r1, c0:c1]
+                        g[...] = acts[0][:, r0:r1].T @ delta[:, c0:c1]
                 b += k
             np.matmul(a.T, delta, out=grads[li][b:])
             if li == 0:

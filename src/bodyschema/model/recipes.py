@@ -45,6 +45,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from bodyschema import body
+from bodyschema.coding import NetworkCodec
 from bodyschema.model.data import Encoded
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
 from bodyschema.model.thresholds import macro_average_precision
@@ -55,6 +56,8 @@ TOUCH_LOSSES = ("mse", "bce")
 #: the validation touch AP (macro over the regions touched there, :func:`.thresholds.macro_average_precision`;
 #: higher is better, the stop criterion is its negative).
 STOP_ON = ("mse", "loss", "ap")
+#: ``fast``'s skip paths: none, every input to every output, or per joint (see :func:`fit_fast`).
+SKIPS = (False, True, "joint")
 #: Thesis recipe: epochs and learning rate (§4.2.2).
 THESIS_EPOCHS = 301
 THESIS_ALPHA = 0.001
@@ -79,9 +82,10 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "hidden": 256,
     "bias": "both",
     "touch_loss": "bce",
-    "skip": True,
+    "skip": "joint",
     "stop_on": "ap",
     "patience": 4,
+    "mirror": True,
 }
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
 RIDGE_CLIP = 0.02
@@ -317,7 +321,10 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     ``H`` (N, q) = the last hidden activations of ``X`` (with a leading column of ones when that layer has
     a bias unit), ``Z = logit(clip(Y, c, 1 - c))`` with c = :data:`RIDGE_CLIP`, and
     ``W = (H^T H + ridge * N * I)^-1 H^T Z`` (float64): the least-squares output weights for the network's
-    current hidden features, so that training starts from a good fit of the output layer.
+    current hidden features, so that training starts from a good fit of the output layer. With a skip
+    path, ``H = [1, x, h]``; restricted to blocks, the weights of ``x`` outside them are then set to 0 (the
+    full path's fit, restricted: on 5 h of experience this started training better than solving each
+    output on the inputs it reads, AP 0.72 and 0.71 against 0.68 for two seeds).
     """
     if len(X) == 0:
         return
@@ -338,6 +345,11 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     np.log(z, out=z)
     a = h.T @ h + ridge * len(h) * np.eye(h.shape[1])
     net.weights[-1][...] = np.linalg.solve(a, h.T @ z)
+    if net.skip_blocks is not None:  # the full direct path's fit, restricted to the blocks
+        b, keep = int(net.biases[-1]), np.zeros((net.n_skip, z.shape[1]), dtype=bool)
+        for r0, r1, c0, c1 in net.skip_blocks:
+            keep[r0:r1, c0:c1] = True
+        net.weights[-1][b : b + net.n_skip][~keep] = 0.0
 
 
 def fit_fast(
@@ -356,12 +368,20 @@ def fit_fast(
     layers: Sequence[int] | None = None,
     warm_start: str | None = FAST_DEFAULTS["warm_start"],
     ridge: float = FAST_DEFAULTS["ridge"],
-    skip: bool = False,
+    skip: bool | str = False,
     activation: str = "logistic",
     stop_on: str = "mse",
+    mirror: bool = False,
     callback: Callback | None = None,
+    codec: NetworkCodec | None = None,
 ) -> Fit:
-    """Minibatch Adam with early stopping, float32 numpy; see the module docstring."""
+    """Minibatch Adam with early stopping, float32 numpy; see the module docstring.
+
+    ``skip``: False, True (a direct path from every input to every output) or ``"joint"`` (each joint's
+    input codes to its own output code, :meth:`bodyschema.coding.NetworkCodec.joint_blocks` of ``codec``).
+    ``mirror``: each epoch also goes through the mirror image of every fitting pair
+    (:meth:`bodyschema.coding.NetworkCodec.mirror_layout` of ``codec``, default the thesis codec), whose
+    touch outputs without an image are left out of the loss. Validation pairs are not mirrored."""
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
     if stop_on not in STOP_ON:
@@ -377,7 +397,12 @@ def fit_fast(
     val = validation_mask(enc.trajectory_train, enc.time_train, val_fraction, seed)
     Xf = np.ascontiguousarray(enc.X_train[~val], dtype=f32)
     Yf = np.ascontiguousarray(enc.Y_train[~val], dtype=f32)
-    init = Network.glorot(sizes, bias, rng, dtype=f32, skip=skip, hidden_activation=activation)
+    if skip not in SKIPS:
+        raise ModelError(f"fast recipe: unknown skip {skip!r}; expected one of {SKIPS}")
+    blocks = _layout(codec, sizes[0], sizes[-1]).joint_blocks() if skip == "joint" else None
+    init = Network.glorot(
+        sizes, bias, rng, dtype=f32, skip=bool(skip), hidden_activation=activation, skip_blocks=blocks
+    )
     if warm_start == "ridge":
         ridge_output_layer(init, Xf, Yf, ridge)
     elif warm_start is not None:
@@ -393,13 +418,17 @@ def fit_fast(
             at += w.size
         return out
 
-    net = Network(views(theta), init.biases, init.skip, init.hidden_activation)
+    net = Network(views(theta), init.biases, init.skip, init.hidden_activation, init.skip_blocks)
     grads = views(gflat)
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
     logged = history_rows(len(enc.X_test))
     test = _Evaluator(enc.X_test[logged], enc.Y_test[logged], f32)
-    n, n_out = len(Xf), sizes[-1]
+    n0, n_out = len(Xf), sizes[-1]
     n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
+    # rows n0..2 n0 - 1 of an epoch are the images of rows 0..n0 - 1 (gathered, never stored)
+    n = 2 * n0 if mirror else n0
+    mirrored = _layout(codec, sizes[0], n_out).mirror_layout() if mirror else None
+    m_unknown = np.flatnonzero(~mirrored[2]) if mirrored is not None else np.zeros(0, dtype=np.intp)
     if batch_size is None:
         batch_size = min(128, max(8, n // 16))
     batch_size = int(batch_size)
@@ -455,12 +484,13 @@ def fit_fast(
             for s in range(0, n, b):
                 e = min(s + b, n)
                 k = e - s
-                picked = perm[s:e]  # this minibatch's rows of the fit set
-                x = np.take(Xf, picked, axis=0, out=xb[:k])
-                target = np.take(Yf, picked, axis=0, out=yb[:k])
+                # this minibatch's rows of the fit set (and of its images)
+                x, target, images = minibatch(Xf, Yf, perm[s:e], xb[:k], yb[:k], mirrored)
                 acts = net.forward_all(x, buffers)
                 y = acts[-1]
                 d = np.subtract(y, target, out=delta[:k])  # y - d: the gradient direction of the loss
+                if len(images):
+                    d[np.ix_(images, m_unknown)] = 0.0  # no image, no label: out of the loss
                 sq += float(np.vdot(d, d))
                 t = np.subtract(1.0, y, out=tmp[:k])
                 t *= y
@@ -486,7 +516,7 @@ def fit_fast(
                 np.divide(mflat, uflat, out=uflat)
                 uflat *= -a_t
                 theta += uflat
-            val_mse = validate(net) if len(validate.X) else sq / Yf.size
+            val_mse = validate(net) if len(validate.X) else sq / (n * n_out)
             crit, extra = criterion() if on_val else (val_mse, {})
             _log_epoch(
                 rows,
@@ -495,7 +525,7 @@ def fit_fast(
                 net,
                 t0,
                 epoch=epoch,
-                train_mse=sq / Yf.size,
+                train_mse=sq / (n * n_out),
                 val_mse=val_mse,
                 test_mse=test(net),
                 **extra,
@@ -520,9 +550,10 @@ def fit_fast(
             "init": "glorot-uniform, default_rng(seed)",
             "warm_start": warm_start,
             "ridge": ridge,
-            "skip": bool(skip),
+            "skip": skip if isinstance(skip, str) else bool(skip),
             "activation": activation,
             "stop_on": stop_on,
+            "mirror": bool(mirror),
             "dtype": "float32",
         },
         {
@@ -534,11 +565,50 @@ def fit_fast(
             ),
             "stopped_on": stopped_on,
             "stopped_early": len(rows) - 1 < max_epochs,
-            "n_fit": int(n),
+            "n_fit": int(n0),
+            "n_mirrored": int(n - n0),
             "n_val": int(val.sum()),
         },
         held_out=val if val.any() else None,
     )
+
+
+def minibatch(
+    X: np.ndarray,
+    Y: np.ndarray,
+    picked: np.ndarray,
+    xb: np.ndarray,
+    yb: np.ndarray,
+    mirrored: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows ``picked`` of the pairs ``(X, Y)`` gathered into ``xb``, ``yb`` (``len(picked)`` rows each).
+
+    With ``mirrored`` (:meth:`bodyschema.coding.NetworkCodec.mirror_layout`), row ``i + len(X)`` stands
+    for the mirror image of pair ``i``: inputs ``X[i, inputs]``, targets ``Y[i, outputs]``. Returns the
+    inputs, the targets and the minibatch rows that are images (their targets are unknown where the
+    layout's ``known`` is False)."""
+    n0 = len(X)
+    images = np.flatnonzero(picked >= n0) if mirrored is not None else np.zeros(0, dtype=np.intp)
+    rows = picked % n0 if len(images) else picked
+    x = np.take(X, rows, axis=0, out=xb)
+    target = np.take(Y, rows, axis=0, out=yb)
+    if len(images):
+        inputs, outputs, _ = mirrored  # type: ignore[misc]
+        x[images] = x[images][:, inputs]
+        target[images] = target[images][:, outputs]
+    return x, target, images
+
+
+def _layout(codec: NetworkCodec | None, n_in: int, n_out: int) -> NetworkCodec:
+    """``codec`` (None: the thesis codec), checked against the network's input and output sizes: the
+    codec whose layout a per-joint skip path and mirrored pairs are read from."""
+    codec = NetworkCodec() if codec is None else codec
+    if (codec.n_inputs, codec.n_outputs) != (n_in, n_out):
+        raise ModelError(
+            f"the codec lays out {codec.n_inputs} inputs and {codec.n_outputs} outputs; "
+            f"the network has {n_in} and {n_out}"
+        )
+    return codec
 
 
 def fit_schema(enc: Encoded, **kw: Any) -> Fit:
@@ -578,6 +648,7 @@ RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
         "skip",
         "activation",
         "stop_on",
+        "mirror",
         "callback",
     ),
 }
