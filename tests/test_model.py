@@ -385,8 +385,16 @@ def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
         inside[r0:r1, c0:c1] = True
     skip = fm.network.weights[1][1:491]
     assert not skip[~inside].any() and skip[inside].any()  # trained inside its blocks only
-    plain = model.train(frame, tmp_path / "plain", recipe="schema", epochs=3, mirror=False, progress=False)
+    plain = model.train(
+        frame, tmp_path / "plain", recipe="schema", epochs=3, mirror=False, refit=False, progress=False
+    )
     assert plain["n_mirrored"] == 0 and plain["n_fit"] == summary["n_fit"]
+    # the refit: the chosen epochs again, from the same first weights, on the validation pairs too
+    h = fm.history
+    assert list(h["stage"].unique()) == ["select", "refit"]
+    assert summary["refit_epochs"] == summary["best_epoch"] == int(h[h["stage"] == "refit"]["epoch"].max())
+    assert summary["refit_n_fit"] == summary["n_train"] == summary["refit_n_mirrored"]
+    assert hyper["refit"] is True and plain["epochs"] == 3
 
 
 @pytest.fixture(scope="module")

@@ -54,11 +54,12 @@ def test_f1_over_grid_matches_direct_counts() -> None:
         assert f[k] == pytest.approx(2 * tp / (2 * tp + fp + fn))
 
 
-@pytest.mark.parametrize("recipe", ["fast", "thesis"])
+@pytest.mark.parametrize("recipe", ["fast", "schema", "thesis"])
 def test_thresholds_are_chosen_without_test_data(tmp_path, recipe) -> None:
     """Scramble every test pair (joints and touch) and train again: the stored thresholds must not move,
     and they must equal the choice rule applied to the pairs the recipe names (validation trajectories for
-    ``fast``, training pairs for ``thesis``)."""
+    ``fast`` and ``schema``, training pairs for ``thesis``), by the network that never trained on them
+    (``schema``'s refit has: its thresholds are those of the early-stopped network)."""
     path = synthetic_dataset(tmp_path / "d.parquet", trajectories=16)
     df = dataset.load(path)
     scrambled = df.copy()
@@ -67,26 +68,35 @@ def test_thresholds_are_chosen_without_test_data(tmp_path, recipe) -> None:
     cols = list(body.REGION_COLUMNS)
     scrambled.loc[test, cols] = rng.integers(0, 2, (int(test.sum()), len(cols))).astype(np.uint8)
     scrambled.loc[test, list(body.JOINT_NAMES)] = scrambled.loc[test, list(body.JOINT_NAMES)].to_numpy()[::-1]
-    epochs = 4 if recipe == "fast" else 20
+    epochs = 20 if recipe == "thesis" else 4
     model.train(df, tmp_path / "a", recipe=recipe, epochs=epochs, progress=False)
     model.train(scrambled, tmp_path / "b", recipe=recipe, epochs=epochs, progress=False)
     a, b = model.load(tmp_path / "a"), model.load(tmp_path / "b")
     np.testing.assert_array_equal(a.thresholds, b.thresholds)
     th = a.config["touch_thresholds"]
-    assert th["chosen_on"] == ("validation trajectories" if recipe == "fast" else "training pairs")
+    validated = recipe != "thesis"
+    assert th["chosen_on"] == ("validation trajectories" if validated else "training pairs")
     pairs = dataset.learning_pairs(df)
     n_train = int((pairs.split == "train").sum())
-    assert th["pairs"] == (a.config["summary"]["n_val"] if recipe == "fast" else n_train)
+    assert th["pairs"] == (a.config["summary"]["n_val"] if validated else n_train)
+    chooser = a
+    if recipe == "schema":  # the same run without the refit is the early-stopped network
+        assert a.config["summary"]["refit_epochs"] == a.config["summary"]["best_epoch"] > 0
+        model.train(df, tmp_path / "c", recipe=recipe, epochs=epochs, refit=False, progress=False)
+        chooser = model.load(tmp_path / "c")
+        assert not np.array_equal(chooser.network.weights[0], a.network.weights[0])
     # the stored values are the rule applied to exactly those pairs, by the trained network
     enc = encode_dataset(df, a.codec, dtype=a.dtype)
     rows = np.ones(len(enc.X_train), dtype=bool)
-    if recipe == "fast":
+    if validated:
         hp = a.config["recipe"]["hyperparameters"]
         rows = validation_mask(
             enc.trajectory_train, enc.time_train, hp["val_fraction"], a.config["recipe"]["seed"]
         )
     assert int(rows.sum()) == th["pairs"]
-    want, _ = choose_thresholds(a.codec.touch(a.forward(enc.X_train[rows])), a.codec.touch(enc.Y_train[rows]))
+    want, _ = choose_thresholds(
+        a.codec.touch(chooser.forward(enc.X_train[rows])), a.codec.touch(enc.Y_train[rows])
+    )
     np.testing.assert_array_equal(a.thresholds, want)
     assert len(np.unique(a.thresholds)) > 1  # not one value for every region
     # and predict decides with them

@@ -204,8 +204,9 @@ def train(
     decoder = "weighted" if recipe == "schema" else "thesis"
     rows = np.arange(len(enc.X_train)) if fit.held_out is None else np.flatnonzero(fit.held_out)
     fm = ForwardModel(fit.network, codec, history=fit.history, decoder=decoder)
+    chooser = fm if fit.chooser is None else ForwardModel(fit.chooser, codec, decoder=decoder)
     thresholds, th_info = choose_thresholds(
-        codec.touch(fm.forward(enc.X_train[rows])), codec.touch(enc.Y_train[rows])
+        codec.touch(chooser.forward(enc.X_train[rows])), codec.touch(enc.Y_train[rows])
     )
     fm.thresholds = thresholds
     raw_test = fm.forward(enc.X_test)

@@ -86,6 +86,7 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "stop_on": "ap",
     "patience": 4,
     "mirror": True,
+    "refit": True,
 }
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
 RIDGE_CLIP = 0.02
@@ -102,6 +103,9 @@ class Fit:
     #: Training rows held out from the fit (validation), where the recipe has them: the touch thresholds
     #: are chosen on them (:mod:`bodyschema.model.thresholds`); None: on all training rows.
     held_out: np.ndarray | None = None
+    #: The network whose outputs on ``held_out`` choose the thresholds, where it is not ``network``
+    #: (``schema``'s refit has trained on those rows; the early-stopped network never saw them).
+    chooser: Network | None = None
 
 
 def squared_error_sum(out: np.ndarray, target: np.ndarray) -> float:
@@ -298,12 +302,15 @@ def fit_thesis_online(
 def validation_mask(trajectory: np.ndarray, time_s: np.ndarray, fraction: float, seed: int) -> np.ndarray:
     """Training rows held out for early stopping: whole trajectories if there are >= 2, else the last rows.
 
-    With ``k`` training trajectories, ``max(1, round(fraction * k))`` of them (at most ``k - 1``), drawn with
-    ``np.random.default_rng(seed)``; with one trajectory, the last ``fraction`` of its rows in time.
+    ``fraction`` 0: none. With ``k`` training trajectories, ``max(1, round(fraction * k))`` of them (at
+    most ``k - 1``), drawn with ``np.random.default_rng(seed)``; with one trajectory, the last
+    ``fraction`` of its rows in time.
     """
     n = len(trajectory)
-    if not 0.0 < fraction < 1.0:
-        raise ModelError(f"expected a validation fraction in (0, 1); got {fraction!r}")
+    if not 0.0 <= fraction < 1.0:
+        raise ModelError(f"expected a validation fraction in [0, 1); got {fraction!r}")
+    if fraction == 0.0:
+        return np.zeros(n, dtype=bool)
     ids = pd.unique(np.asarray(trajectory))
     if len(ids) >= 2:
         k = min(len(ids) - 1, max(1, round(fraction * len(ids))))
@@ -613,8 +620,35 @@ def _layout(codec: NetworkCodec | None, n_in: int, n_out: int) -> NetworkCodec:
 
 def fit_schema(enc: Encoded, **kw: Any) -> Fit:
     """The ``schema`` recipe: :func:`fit_fast` with :data:`SCHEMA_DEFAULTS` (module docstring); any
-    setting given overrides its default."""
-    return fit_fast(enc, **{**SCHEMA_DEFAULTS, **kw})
+    setting given overrides its default.
+
+    ``refit`` (default True): once early stopping has chosen the epoch count E (the best validation AP),
+    the network is trained again from the same initial weights on all the training trajectories, the
+    validation ones too, for E epochs, and that network is the model. Its touch thresholds are still
+    chosen on the validation trajectories, by the early-stopped network, which never saw them
+    (:attr:`Fit.chooser`). The history is the early-stopping run's rows (``stage`` "select"), then the
+    refit's ("refit")."""
+    settings = {**SCHEMA_DEFAULTS, **kw}
+    refit = bool(settings.pop("refit"))
+    first = fit_fast(enc, **settings)
+    epochs = int(first.info["best_epoch"])
+    if not refit or first.held_out is None or epochs == 0:
+        first.hyperparameters["refit"] = False
+        return first
+    # all E epochs run (patience past them), none held out; the kept epoch is the last but for a
+    # training MSE that rose
+    again = fit_fast(enc, **{**settings, "epochs": epochs, "patience": epochs + 1, "val_fraction": 0.0})
+    history = pd.concat(
+        [first.history.assign(stage="select"), again.history.assign(stage="refit")], ignore_index=True
+    )
+    info = {
+        **first.info,
+        "refit_epochs": epochs,
+        "refit_n_fit": again.info["n_fit"],
+        "refit_n_mirrored": again.info["n_mirrored"],
+    }
+    hyper = {**first.hyperparameters, "refit": True}
+    return Fit(again.network, history, hyper, info, held_out=first.held_out, chooser=first.network)
 
 
 def _limited(fit: Callable[..., Fit]) -> Callable[..., Fit]:
@@ -652,4 +686,4 @@ RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
         "callback",
     ),
 }
-RECIPE_SETTINGS["schema"] = RECIPE_SETTINGS["fast"]
+RECIPE_SETTINGS["schema"] = (*RECIPE_SETTINGS["fast"], "refit")
