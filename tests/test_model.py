@@ -141,7 +141,12 @@ def test_bad_skip_blocks_raise_model_error() -> None:
     net, full, _ = _blocked(rng)
     with pytest.raises(model.ModelError, match="nonzero weights outside"):
         Network(full.weights, full.biases, skip=True, skip_blocks=[(0, 20, 0, 20)])
-    for bad, message in (([(0, 491, 0, 20)], "r1 <= 490"), ([(5, 5, 0, 20)], "r0 < r1"), ([(0, 1)], "four")):
+    for bad, message in (
+        ([(0, 491, 0, 20)], "r1 <= 490"),
+        ([(5, 5, 0, 20)], "r0 < r1"),
+        ([(0, 1)], "four"),
+        ([(0, 20, 0, 20), (10, 30, 10, 30)], "overlaps"),
+    ):
         with pytest.raises(model.ModelError, match=message):
             Network(net.weights, net.biases, skip=True, skip_blocks=bad)
     with pytest.raises(model.ModelError, match="need a skip path"):

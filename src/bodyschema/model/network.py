@@ -121,8 +121,8 @@ class Network:
         self.skip_blocks = None if skip_blocks is None else self._blocks(skip_blocks)
 
     def _blocks(self, blocks: Sequence[Sequence[int]]) -> tuple[tuple[int, int, int, int], ...]:
-        """``blocks`` checked: a skip path, each ``(r0, r1, c0, c1)`` within the input and output sizes, and
-        the skip rows' weights 0 outside them."""
+        """``blocks`` checked: a skip path, each ``(r0, r1, c0, c1)`` within the input and output sizes, no
+        two overlapping, and the skip rows' weights 0 outside them."""
         if not self.skip:
             raise ModelError("skip blocks need a skip path (skip=True)")
         n_in, n_out = self.sizes[0], self.sizes[-1]
@@ -137,6 +137,8 @@ class Network:
                 raise ModelError(
                     f"skip block {blk!r}: expected 0 <= r0 < r1 <= {n_in} and 0 <= c0 < c1 <= {n_out}"
                 )
+            if used[r0:r1, c0:c1].any():
+                raise ModelError(f"skip block {blk!r} overlaps another; expected disjoint blocks")
             used[r0:r1, c0:c1] = True
             out.append((r0, r1, c0, c1))
         b = int(self.biases[-1])

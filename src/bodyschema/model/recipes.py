@@ -329,9 +329,8 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     a bias unit), ``Z = logit(clip(Y, c, 1 - c))`` with c = :data:`RIDGE_CLIP`, and
     ``W = (H^T H + ridge * N * I)^-1 H^T Z`` (float64): the least-squares output weights for the network's
     current hidden features, so that training starts from a good fit of the output layer. With a skip
-    path, ``H = [1, x, h]``; restricted to blocks, the weights of ``x`` outside them are then set to 0 (the
-    full path's fit, restricted: on 5 h of experience this started training better than solving each
-    output on the inputs it reads, AP 0.72 and 0.71 against 0.68 for two seeds).
+    path, ``H = [1, x, h]``; restricted to blocks, the weights of ``x`` outside them are then set to 0: the
+    full path's fit, restricted to the blocks, as a starting point that training then fits.
     """
     if len(X) == 0:
         return
