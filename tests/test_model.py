@@ -390,6 +390,8 @@ def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
         inside[r0:r1, c0:c1] = True
     skip = fm.network.weights[1][1:491]
     assert not skip[~inside].any() and skip[inside].any()  # trained inside its blocks only
+    for w in fm.network.weights:  # no weight so small that its products with input codes are subnormal
+        assert not np.any((w != 0) & (np.abs(w) < recipes.TINY_WEIGHT))
     plain = model.train(
         frame, tmp_path / "plain", recipe="schema", epochs=3, mirror=False, refit=False, progress=False
     )
@@ -478,7 +480,7 @@ def test_untrained_is_the_initial_draw(trained: Path, frame: pd.DataFrame, tmp_p
     first = model.untrained(ff)
     assert first.dtype == np.float32 and first.sizes == ff.network.sizes
     for w0, w1 in zip(first.weights, ff.network.weights, strict=True):
-        assert np.allclose(w0, w1, atol=1e-9)
+        assert np.allclose(w0, w1, atol=recipes.TINY_WEIGHT)  # but for the tiny weights, flushed to 0
 
 
 def test_bad_model_files_raise_model_error(trained: Path, tmp_path: Path) -> None:

@@ -88,6 +88,11 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "mirror": True,
     "refit": True,
 }
+#: ``fast`` sets the weights below this magnitude to 0 once trained. Each changes a logit by less than
+#: 1e-7 per input (input codes are at most 1), but its products with the smallest input codes (4e-31) are
+#: subnormal floats, which the CPU computes several times slower: on the reference model, the per-joint
+#: direct path took 3.6 us per record with them and 1.0 without (1,467 of its 9,800 weights).
+TINY_WEIGHT = 1e-7
 #: Targets are clipped to [RIDGE_CLIP, 1 - RIDGE_CLIP] before their logit in the ridge warm start.
 RIDGE_CLIP = 0.02
 
@@ -541,6 +546,8 @@ def fit_fast(
             elif epoch - best[1] >= patience:
                 break
     net = best[2]
+    for w in net.weights:  # flush the tiny weights (see TINY_WEIGHT)
+        w[np.abs(w) < TINY_WEIGHT] = 0.0
     return Fit(
         net,
         pd.DataFrame(rows),
