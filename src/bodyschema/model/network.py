@@ -117,12 +117,18 @@ class Network:
                     f"give {fed}"
                 )
         self.dtype = self.weights[0].dtype
-        #: The skip path's blocks ``(r0, r1, c0, c1)``; None: the whole input feeds every output.
-        self.skip_blocks = None if skip_blocks is None else self._blocks(skip_blocks)
+        #: The skip path's blocks ``(r0, r1, c0, c1)``, and which of its (input, output) weights they
+        #: cover, shape ``(n_in, n_out)``; both None where the whole input feeds every output.
+        self.skip_blocks: tuple[tuple[int, int, int, int], ...] | None = None
+        self.skip_mask: np.ndarray | None = None
+        if skip_blocks is not None:
+            self.skip_blocks, self.skip_mask = self._blocks(skip_blocks)
 
-    def _blocks(self, blocks: Sequence[Sequence[int]]) -> tuple[tuple[int, int, int, int], ...]:
+    def _blocks(
+        self, blocks: Sequence[Sequence[int]]
+    ) -> tuple[tuple[tuple[int, int, int, int], ...], np.ndarray]:
         """``blocks`` checked: a skip path, each ``(r0, r1, c0, c1)`` within the input and output sizes, no
-        two overlapping, and the skip rows' weights 0 outside them."""
+        two overlapping, and the skip rows' weights 0 outside them; with the mask of what they cover."""
         if not self.skip:
             raise ModelError("skip blocks need a skip path (skip=True)")
         n_in, n_out = self.sizes[0], self.sizes[-1]
@@ -144,7 +150,7 @@ class Network:
         b = int(self.biases[-1])
         if np.any(self.weights[-1][b : b + n_in][~used]):
             raise ModelError("the skip path has nonzero weights outside its blocks")
-        return tuple(out)
+        return tuple(out), used
 
     @property
     def sizes(self) -> list[int]:

@@ -356,11 +356,9 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
     np.log(z, out=z)
     a = h.T @ h + ridge * len(h) * np.eye(h.shape[1])
     net.weights[-1][...] = np.linalg.solve(a, h.T @ z)
-    if net.skip_blocks is not None:  # the full direct path's fit, restricted to the blocks
-        b, keep = int(net.biases[-1]), np.zeros((net.n_skip, z.shape[1]), dtype=bool)
-        for r0, r1, c0, c1 in net.skip_blocks:
-            keep[r0:r1, c0:c1] = True
-        net.weights[-1][b : b + net.n_skip][~keep] = 0.0
+    if net.skip_mask is not None:  # the full direct path's fit, restricted to the blocks
+        b = int(net.biases[-1])
+        net.weights[-1][b : b + net.n_skip][~net.skip_mask] = 0.0
 
 
 def fit_fast(
@@ -410,7 +408,9 @@ def fit_fast(
     Yf = np.ascontiguousarray(enc.Y_train[~val], dtype=f32)
     if skip not in SKIPS:
         raise ModelError(f"fast recipe: unknown skip {skip!r}; expected one of {SKIPS}")
-    blocks = _layout(codec, sizes[0], sizes[-1]).joint_blocks() if skip == "joint" else None
+    # the codec whose layout a per-joint skip path and mirror images are read from
+    layout = _layout(codec, sizes[0], sizes[-1]) if skip == "joint" or mirror else None
+    blocks = layout.joint_blocks() if layout is not None and skip == "joint" else None
     init = Network.glorot(
         sizes, bias, rng, dtype=f32, skip=bool(skip), hidden_activation=activation, skip_blocks=blocks
     )
@@ -438,7 +438,7 @@ def fit_fast(
     n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
     # rows n0..2 n0 - 1 of an epoch are the images of rows 0..n0 - 1 (gathered, never stored)
     n = 2 * n0 if mirror else n0
-    mirrored = _layout(codec, sizes[0], n_out).mirror_layout() if mirror else None
+    mirrored = layout.mirror_layout() if layout is not None and mirror else None
     m_unknown = np.flatnonzero(~mirrored[2]) if mirrored is not None else np.zeros(0, dtype=np.intp)
     if batch_size is None:
         batch_size = min(128, max(8, n // 16))
@@ -613,8 +613,7 @@ def minibatch(
 
 
 def _layout(codec: NetworkCodec | None, n_in: int, n_out: int) -> NetworkCodec:
-    """``codec`` (None: the thesis codec), checked against the network's input and output sizes: the
-    codec whose layout a per-joint skip path and mirrored pairs are read from."""
+    """``codec`` (None: the thesis codec), checked against the network's input and output sizes."""
     codec = NetworkCodec() if codec is None else codec
     if (codec.n_inputs, codec.n_outputs) != (n_in, n_out):
         raise ModelError(
