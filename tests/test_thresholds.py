@@ -4,11 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from bodyschema import body, dataset, model
 from bodyschema.model.data import encode_dataset
 from bodyschema.model.recipes import validation_mask
-from bodyschema.model.thresholds import GRID, choose_thresholds, f1_over_grid, macro_average_precision
+from bodyschema.model.thresholds import (
+    GRID,
+    choose_thresholds,
+    f1_over_grid,
+    macro_average_precision,
+    touch_onsets,
+)
 from test_evaluate import synthetic_dataset
 
 
@@ -22,6 +30,77 @@ def test_each_region_gets_the_threshold_that_separates_it() -> None:
     t, info = choose_thresholds(s, y)
     np.testing.assert_allclose(t, np.minimum(0.5, 0.30 + r / 100.0))
     assert info["fallback_regions"] == []
+
+
+def _slow_touches(n_touches: int = 20, hopeless: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Region 1 (column 0) touches for 6 records at a time, 10 records apart; the network is slow to
+    believe each touch (0.2 on its first two records, 0.9 on the rest), and 100 untouched records, none
+    near an onset, score 0.25. The first ``hopeless`` touches score 0 on their first two records and the
+    one before."""
+    per = 16
+    y = np.zeros((n_touches * per, body.N_REGIONS), dtype=int)
+    s = np.full(y.shape, 0.05)
+    for k in range(n_touches):
+        i = k * per + 8
+        y[i : i + 6, 0] = 1
+        s[i : i + 6, 0] = 0.9
+        s[i : i + 2, 0] = 0.2
+        if k < hopeless:
+            s[i - 1 : i + 2, 0] = 0.0
+        s[k * per : k * per + 5, 0] = 0.25  # early in the gap: never near an onset
+    return s, y, np.repeat(np.arange(n_touches), per)
+
+
+def test_the_threshold_catches_the_onsets_that_f1_alone_misses() -> None:
+    s, y, traj = _slow_touches()
+    assert (s[:, 0] == 0.25).sum() == 100
+    # F1 alone: any t in [0.25, 0.9) gives TP 80, FN 40, FP 0 (F1 0.8), against 0.53 on [0.2, 0.25) and
+    # 0.71 on [0.05, 0.2), so 0.5; it catches no onset (each onset's records -1 .. +1 score 0.05, 0.2, 0.2)
+    t_f1, info_f1 = choose_thresholds(s, y)
+    assert t_f1[0] == 0.5 and info_f1["onset_recall"] is None
+    alone, _ = choose_thresholds(s, y, traj, onset_recall=None)
+    assert alone[0] == 0.5
+    # with the onsets: only t < 0.2 catches them; among those F1 is flat on [0.05, 0.2): nearest 0.5
+    t, info = choose_thresholds(s, y, traj)
+    assert t[0] == 0.19 and np.all(t[1:] == t_f1[1:])
+    assert (info["onsets"], info["onsets_caught"], info["onset_short_regions"]) == (20, 20, [])
+    tp = ((s[:, 0] > t[0]) & (y[:, 0] > 0)).sum()
+    assert tp == 120
+
+
+def test_where_no_threshold_catches_enough_onsets_it_catches_as_many_as_any() -> None:
+    # 2 of 20 onsets score 0 near them: no threshold catches more than 90 %
+    s, y, traj = _slow_touches(hopeless=2)
+    t, info = choose_thresholds(s, y, traj)
+    assert t[0] == 0.19 and info["onsets_caught"] == 18 and info["onset_short_regions"] == [1]
+    # 1 of 20: 95 % is still within reach
+    t, info = choose_thresholds(*_slow_touches(hopeless=1))
+    assert t[0] == 0.19 and info["onsets_caught"] == 19 and info["onset_short_regions"] == []
+    with pytest.raises(model.ModelError, match="onset recall"):
+        choose_thresholds(s, y, traj, onset_recall=1.5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(0, 40),
+    st.integers(1, 6),
+    st.integers(0, 3),
+)
+def test_touch_onsets_match_a_loop_over_records(seed: int, n: int, n_traj: int, window: int) -> None:
+    rng = np.random.default_rng(seed)
+    y = rng.random((n, 3)) < 0.4
+    traj = np.sort(rng.integers(0, n_traj, n))
+    region, near = touch_onsets(y, traj, window)
+    want = []
+    for i in range(1, n):
+        for r in range(3):
+            if traj[i] == traj[i - 1] and y[i, r] and not y[i - 1, r]:
+                inside = [j for j in range(n) if traj[j] == traj[i]]
+                rows = [min(max(j, inside[0]), inside[-1]) for j in range(i - window, i + window + 1)]
+                want.append((r, rows))
+    assert [(int(r), row.tolist()) for r, row in zip(region, near, strict=True)] == want
+    assert near.shape == (len(want), 2 * window + 1)
 
 
 def test_macro_average_precision_leaves_out_regions_without_positives() -> None:
@@ -94,10 +173,13 @@ def test_thresholds_are_chosen_without_test_data(tmp_path, recipe) -> None:
             enc.trajectory_train, enc.time_train, hp["val_fraction"], a.config["recipe"]["seed"]
         )
     assert int(rows.sum()) == th["pairs"]
-    want, _ = choose_thresholds(
-        a.codec.touch(chooser.forward(enc.X_train[rows])), a.codec.touch(enc.Y_train[rows])
+    want, info = choose_thresholds(
+        a.codec.touch(chooser.forward(enc.X_train[rows])),
+        a.codec.touch(enc.Y_train[rows]),
+        enc.trajectory_train[rows],
     )
     np.testing.assert_array_equal(a.thresholds, want)
+    assert info["onsets"] > 0 and th["onsets"] == info["onsets"] and th["onset_recall"] == 0.95
     assert len(np.unique(a.thresholds)) > 1  # not one value for every region
     # and predict decides with them
     p = a.predict(pairs.q[:, :7], pairs.q[:, 7:], pairs.action[:, :7], pairs.action[:, 7:])

@@ -244,13 +244,15 @@ def make_predictors(
         tr = data.train
         hidden = recipe_config(fm)["hidden"]
         hidden = int(hidden if np.isscalar(hidden) else hidden[0])
-        q, a, qn, t = data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr]
+        q, a, qn, t, traj = data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr], data.trajectory[tr]
         out.append(pr.NoChange())
-        out.append(_safely("knn", lambda: pr.KNearest(q, a, qn, t), unavailable))
+        out.append(_safely("knn", lambda: pr.KNearest(q, a, qn, t, trajectory=traj), unavailable))
         out.append(
             _safely(
                 "sklearn_mlp",
-                lambda: pr.SklearnMLP(fm.codec, q, a, qn, t, hidden=hidden, max_iter=mlp_max_iter),
+                lambda: pr.SklearnMLP(
+                    fm.codec, q, a, qn, t, hidden=hidden, max_iter=mlp_max_iter, trajectory=traj
+                ),
                 unavailable,
             )
         )

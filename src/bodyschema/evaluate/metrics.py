@@ -244,13 +244,7 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
-def trajectory_blocks(trajectory: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) index pairs of the contiguous blocks of equal trajectory id, in record order."""
-    traj = np.asarray(trajectory)
-    if traj.size == 0:
-        return []
-    change = (np.flatnonzero(traj[1:] != traj[:-1]) + 1).tolist()
-    return list(zip([0, *change], [*change, traj.size], strict=True))
+trajectory_blocks = _thresholds.trajectory_blocks
 
 
 def touch_onset_leads(
@@ -327,14 +321,15 @@ def touch_onset_leads(
 
 
 def onset_hits(
-    actual: np.ndarray, touched: np.ndarray, trajectory: np.ndarray, window: int = 1
+    actual: np.ndarray, touched: np.ndarray, trajectory: np.ndarray, window: int = _thresholds.ONSET_WINDOW
 ) -> dict[str, Any]:
     """Touch onsets predicted per region: the share of actual onsets with a predicted touch nearby.
 
     An onset of region r is a 0 -> 1 step of ``actual[:, r]`` (binary, (N, 42)) between two records of
     one trajectory (records in order, grouped by ``trajectory``; a trajectory that starts touching has no
     onset there). It is *predicted* when ``touched[:, r]`` (the predictor's decisions, bool (N, 42)) is
-    set on a record within ``window`` records of it (i - window .. i + window, inside the trajectory).
+    set on a record within ``window`` records of it (i - window .. i + window, inside the trajectory):
+    :func:`bodyschema.model.thresholds.touch_onsets`, the definition the thresholds are chosen by.
 
     Returns ``n_onsets``, ``n_hit``, ``rate`` (pooled over all regions' onsets), ``macro`` (the mean of
     the per-region rates over regions with an onset, ``n_regions`` of them) and ``per_region`` (number ->
@@ -346,15 +341,10 @@ def onset_hits(
     traj = np.asarray(trajectory)
     if traj.shape[0] != a.shape[0]:
         raise EvaluateError(f"onset_hits: trajectory has {traj.shape[0]} entries for {a.shape[0]} records")
-    onsets = np.zeros(a.shape[1], dtype=np.int64)
-    hits = np.zeros(a.shape[1], dtype=np.int64)
-    for lo, hi in trajectory_blocks(traj):
-        seg_a, seg_p = a[lo:hi], p[lo:hi]
-        rows, cols = np.nonzero(seg_a[1:] & ~seg_a[:-1])
-        rows = rows + 1  # the first touching record of each onset
-        for i, r in zip(rows.tolist(), cols.tolist(), strict=True):
-            onsets[r] += 1
-            hits[r] += bool(seg_p[max(0, i - window) : i + window + 1, r].any())
+    region, near = _thresholds.touch_onsets(a, traj, window)
+    hit = p[near, region[:, None]].any(axis=1) if region.size else np.zeros(0, dtype=bool)
+    onsets = np.bincount(region, minlength=a.shape[1])
+    hits = np.bincount(region, weights=hit, minlength=a.shape[1]).astype(np.int64)
     has = onsets > 0
     rates = hits[has] / onsets[has]
     return {

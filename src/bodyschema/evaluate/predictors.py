@@ -145,10 +145,17 @@ class NoChange(Predictor):
 
 class KNearest(Predictor):
     """k-NN regression of (q_next, touch) on standardised (q, action); thresholds on the training pairs'
-    leave-one-out touch."""
+    leave-one-out touch (with their onsets where ``trajectory`` gives the pairs' trajectories, in record
+    order)."""
 
     def __init__(
-        self, q: np.ndarray, action: np.ndarray, q_next: np.ndarray, touch: np.ndarray, k: int = KNN_K
+        self,
+        q: np.ndarray,
+        action: np.ndarray,
+        q_next: np.ndarray,
+        touch: np.ndarray,
+        k: int = KNN_K,
+        trajectory: np.ndarray | None = None,
     ) -> None:
         from sklearn.neighbors import KNeighborsRegressor
         from sklearn.preprocessing import StandardScaler
@@ -171,7 +178,7 @@ class KNearest(Predictor):
         weights = (idx != np.arange(len(ftr))[:, None]).astype(np.float64)
         weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1.0)
         self.train_touch = np.einsum("nk,nkr->nr", weights, touch[idx])
-        self.thresholds, _ = choose_thresholds(self.train_touch, touch)
+        self.thresholds, _ = choose_thresholds(self.train_touch, touch, trajectory)
         self.fit_s = time.perf_counter() - t0
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
@@ -182,11 +189,13 @@ class KNearest(Predictor):
 
 class SklearnMLP(Predictor):
     """scikit-learn ``MLPRegressor`` on the encoded training pairs (at most ``max_pairs`` of them, drawn
-    with ``default_rng(seed)``); thresholds on its training outputs."""
+    with ``default_rng(seed)``); thresholds on its training outputs (with their onsets where
+    ``trajectory`` gives the pairs' trajectories and no pair was left out: a subsample's records are not
+    consecutive)."""
 
     def __init__(self, codec: Any, q: np.ndarray, action: np.ndarray, q_next: np.ndarray, touch: np.ndarray,
                  *, hidden: int = 50, max_iter: int = MLP_MAX_ITER, max_pairs: int = MLP_MAX_PAIRS,
-                 seed: int = 1) -> None:  # fmt: skip
+                 seed: int = 1, trajectory: np.ndarray | None = None) -> None:  # fmt: skip
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.neural_network import MLPRegressor
 
@@ -216,7 +225,10 @@ class SklearnMLP(Predictor):
             f"{len(rows)} training pairs; outputs clipped to [0, 1]",
         )
         self.codec = codec
-        self.thresholds, _ = choose_thresholds(codec.touch(self._raw(x)), touch[rows])
+        whole = trajectory is not None and len(rows) == n
+        self.thresholds, _ = choose_thresholds(
+            codec.touch(self._raw(x)), touch[rows], trajectory if whole else None
+        )
         self.fit_s = time.perf_counter() - t0
 
     def _raw(self, x: np.ndarray) -> np.ndarray:

@@ -136,8 +136,9 @@ def train(
     ``activation``, ``stop_on``, ``mirror``; any: ``callback(epoch, network, row)``, called after every
     epoch).
 
-    After training, per-region touch thresholds are chosen (:mod:`bodyschema.model.thresholds`) on the
-    recipe's validation trajectories, or on the training pairs where it has none, and stored in the model.
+    After training, per-region touch thresholds are chosen (:mod:`bodyschema.model.thresholds`: F1-best
+    among those that catch 95 % of the region's touch onsets) on the recipe's validation trajectories, or
+    on the training pairs where it has none, and stored in the model.
 
     Returns a summary: recipe, epochs run, final ``train_mse`` and ``test_mse`` (MSE per output neuron,
     eq. 4.2), the test joint error in deg (the model's decoder), wall time in s, sizes and the model path.
@@ -206,7 +207,9 @@ def train(
     fm = ForwardModel(fit.network, codec, history=fit.history, decoder=decoder)
     chooser = fm if fit.chooser is None else ForwardModel(fit.chooser, codec, decoder=decoder)
     thresholds, th_info = choose_thresholds(
-        codec.touch(chooser.forward(enc.X_train[rows])), codec.touch(enc.Y_train[rows])
+        codec.touch(chooser.forward(enc.X_train[rows])),
+        codec.touch(enc.Y_train[rows]),
+        enc.trajectory_train[rows],
     )
     fm.thresholds = thresholds
     raw_test = fm.forward(enc.X_test)
@@ -246,7 +249,11 @@ def train(
             "values": [float(t) for t in thresholds],
             "chosen_on": "validation trajectories" if fit.held_out is not None else "training pairs",
             "pairs": len(rows),
-            "rule": "per region, the threshold of 0.01..0.99 that maximises F1 of p > t (ties: nearest 0.5)",
+            "rule": (
+                "per region, the threshold of 0.01..0.99 that maximises F1 of p > t (ties: nearest 0.5) "
+                "among those that catch onset_recall of its touch onsets within one record (or as many "
+                "as any threshold catches)"
+            ),
             **json_safe(th_info),
         },
         "dataset": {

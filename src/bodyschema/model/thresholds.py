@@ -3,15 +3,26 @@
 A touch output is a probability-like activation in [0, 1]; a decision needs a threshold, and one 0.5 for
 all 42 regions is a poor one: rare regions (a thumb tip, the forearm's edge patches) never reach it, and
 the thesis's own network kept every palm and forearm output below it (§5.2). Each region ``r`` gets its
-own threshold
+own threshold, the one of the grid 0.01 ... 0.99 that maximises
 
-    t_r = argmax_{t in GRID} F1_r(t),   F1_r(t) = 2 TP / (2 TP + FP + FN) of "p_r > t"
+    F1_r(t) = 2 TP / (2 TP + FP + FN) of "p_r > t"
 
-on pairs that the network was *not* fitted to where the recipe has them (the ``fast`` and ``schema``
-recipes' validation trajectories), else on the training pairs (the thesis recipes, which have no
-validation split). Never on test pairs. Ties go to the threshold nearest 0.5. A region without a positive
-among those pairs gets the single threshold that maximises F1 pooled over all regions (micro F1); with no
-positive at all, 0.5.
+among the thresholds that catch enough of the region's **touch onsets**: where the choosing pairs come
+with their trajectories (records in order), an onset is a 0 -> 1 step of the region's label between two
+records of one trajectory, and it is caught at ``t`` when ``p_r > t`` on a record within
+:data:`ONSET_WINDOW` (1) record of it (:func:`touch_onsets`; the same definition scores onsets in
+:mod:`bodyschema.evaluate`). The allowed thresholds are those that catch at least :data:`ONSET_RECALL`
+(95 %) of the region's onsets, or, where none does, as many as the best of them catches. Missing a touch
+altogether is the error a robot can least afford, and a threshold chosen for F1 alone often misses the
+first touching record of a touch that the network is slow to believe (the README's "The model" measures
+what the constraint gains and costs). Without trajectories (or ``onset_recall=None``) the rule is F1
+alone.
+
+The choosing pairs are ones that the network was *not* fitted to where the recipe has them (the ``fast``
+and ``schema`` recipes' validation trajectories), else the training pairs (the thesis recipes, which have
+no validation split). Never test pairs. Ties go to the threshold nearest 0.5. A region without a
+positive among those pairs gets the single threshold that maximises F1 pooled over all regions (micro
+F1); with no positive at all, 0.5.
 """
 
 from __future__ import annotations
@@ -25,6 +36,50 @@ from bodyschema.model.network import ModelError
 
 #: Candidate thresholds: 0.01, 0.02, ..., 0.99.
 GRID = np.round(np.arange(1, 100) / 100.0, 2)
+#: Share of a region's touch onsets (in the choosing pairs) that its threshold must catch, where any does.
+ONSET_RECALL = 0.95
+#: An onset is caught by a positive decision this many records before or after it (or at it).
+ONSET_WINDOW = 1
+
+
+def trajectory_blocks(trajectory: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the contiguous blocks of equal trajectory id, in record order."""
+    traj = np.asarray(trajectory)
+    if traj.size == 0:
+        return []
+    change = (np.flatnonzero(traj[1:] != traj[:-1]) + 1).tolist()
+    return list(zip([0, *change], [*change, traj.size], strict=True))
+
+
+def touch_onsets(
+    labels: np.ndarray, trajectory: np.ndarray, window: int = ONSET_WINDOW
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every touch onset of binary ``labels`` (N, R), records in order and grouped by ``trajectory`` (N,).
+
+    An onset of region r is a 0 -> 1 step of ``labels[:, r]`` between two records of one trajectory (a
+    trajectory that starts touching has no onset there). Returns ``region`` (K,), the column of each
+    onset, and ``near`` (K, 2 window + 1), the record indices i - window ... i + window of its first
+    touching record i, clipped into its trajectory (the edge record repeated): a decision is *near* the
+    onset when it is set on one of them. Onsets are listed by record, then region."""
+    y = np.asarray(labels) > 0.5
+    traj = np.asarray(trajectory)
+    if y.ndim != 2 or traj.shape != (y.shape[0],):
+        raise ModelError(f"expected labels (N, R) and a trajectory (N,); got {y.shape}, {traj.shape}")
+    if window < 0:
+        raise ModelError(f"expected an onset window >= 0 records; got {window}")
+    n = y.shape[0]
+    if n < 2:
+        return np.zeros(0, dtype=np.intp), np.zeros((0, 2 * window + 1), dtype=np.intp)
+    same = traj[1:] == traj[:-1]
+    rows, region = np.nonzero(y[1:] & ~y[:-1] & same[:, None])
+    rows = rows + 1  # the first touching record
+    # each record's trajectory block: [first, last]
+    idx = np.arange(n)
+    first = np.maximum.accumulate(np.where(np.r_[True, ~same], idx, 0))
+    last = np.minimum.accumulate(np.where(np.r_[~same, True], idx, n - 1)[::-1])[::-1]
+    near = rows[:, None] + np.arange(-window, window + 1)[None, :]
+    near = np.clip(near, first[rows][:, None], last[rows][:, None])
+    return region.astype(np.intp), near
 
 
 def f1_over_grid(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray = GRID) -> np.ndarray:
@@ -87,25 +142,58 @@ def _best(f1: np.ndarray, grid: np.ndarray) -> float:
 
 
 def choose_thresholds(
-    scores: np.ndarray, labels: np.ndarray, grid: np.ndarray = GRID
+    scores: np.ndarray,
+    labels: np.ndarray,
+    trajectory: np.ndarray | None = None,
+    *,
+    onset_recall: float | None = ONSET_RECALL,
+    grid: np.ndarray = GRID,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Thresholds (42,) for touch ``scores`` (N, 42) against binary ``labels`` (N, 42), as the module
-    docstring states; also ``{"fallback": t, "fallback_regions": [region numbers]}``."""
+    docstring states: per region the F1-best threshold of those that catch ``onset_recall`` of its touch
+    onsets (where ``trajectory`` (N,) gives the records' trajectories, in record order; None: F1 alone).
+
+    Also returns ``{"fallback": t, "fallback_regions": [region numbers], "onset_recall": target,
+    "onsets": K, "onsets_caught": k, "onset_short_regions": [regions where no threshold catches the
+    target share]}`` (the onset counts of the choosing pairs at the chosen thresholds)."""
     s = np.asarray(scores, dtype=np.float64)
     y = np.asarray(labels) > 0.5
     if s.ndim != 2 or s.shape != y.shape or s.shape[1] != body.N_REGIONS:
         raise ModelError(
             f"expected scores and labels of shape (N, {body.N_REGIONS}); got {s.shape}, {y.shape}"
         )
+    if onset_recall is not None and not 0.0 < onset_recall <= 1.0:
+        raise ModelError(f"expected an onset recall in (0, 1] or None; got {onset_recall!r}")
+    use_onsets = trajectory is not None and onset_recall is not None
+    region, near = touch_onsets(y, trajectory) if use_onsets else (np.zeros(0, dtype=np.intp), None)
     fallback = _best(f1_over_grid(s, y, grid), grid) if y.any() else 0.5
     out = np.full(body.N_REGIONS, fallback)
-    missing = []
+    missing, short = [], []
     for r in range(body.N_REGIONS):
-        if y[:, r].any():
-            out[r] = _best(f1_over_grid(s[:, r], y[:, r], grid), grid)
-        else:
+        if not y[:, r].any():
             missing.append(r + 1)
-    return out, {"fallback": fallback, "fallback_regions": missing}
+            continue
+        f1 = np.nan_to_num(f1_over_grid(s[:, r], y[:, r], grid), nan=-1.0)
+        mine = region == r
+        if mine.any():
+            peak = s[near[mine], r].max(axis=1)  # the highest score near each onset
+            caught = (peak[None, :] > grid[:, None]).mean(axis=1)
+            need = min(float(onset_recall), float(caught.max()))
+            if need < onset_recall:
+                short.append(r + 1)
+            f1 = np.where(caught >= need, f1, -2.0)
+        out[r] = _best(f1, grid)
+    n_caught = 0
+    if region.size:
+        n_caught = int((s[near, region[:, None]].max(axis=1) > out[region]).sum())
+    return out, {
+        "fallback": fallback,
+        "fallback_regions": missing,
+        "onset_recall": onset_recall if use_onsets else None,
+        "onsets": int(region.size),
+        "onsets_caught": n_caught,
+        "onset_short_regions": short,
+    }
 
 
 def check_thresholds(values: Any, where: str) -> np.ndarray:
