@@ -460,8 +460,10 @@ def test_predict_blocks_and_threads_do_not_change_results(trained: Path) -> None
     one = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], workers=1)
     two = fm.predict(q[:, :7], q[:, 7:], a[:, :7], a[:, 7:], workers=2)
     assert np.array_equal(one.raw, two.raw) and np.array_equal(one.q_next, two.q_next)
+    # a block of another size may take another BLAS kernel (a different order of the float32 sums): the
+    # same outputs up to rounding, not to the bit
     head = fm.predict(q[:100, :7], q[:100, 7:], a[:100, :7], a[:100, 7:])
-    assert np.array_equal(head.raw, one.raw[:100])
+    np.testing.assert_allclose(head.raw, one.raw[:100], rtol=0, atol=1e-6)
     lo, hi = np.r_[body.JOINT_LO], np.r_[body.JOINT_HI]
     assert one.clipped["q"] == int(np.sum((q < lo) | (q > hi)))
     assert one.clipped["action"] == int(np.sum(np.abs(a) > 25))
