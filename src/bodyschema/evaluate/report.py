@@ -15,6 +15,7 @@ from typing import Any
 
 from bodyschema._io import atomic_open
 from bodyschema.coding import DECODERS
+from bodyschema.model.thresholds import ONSET_RECALL
 
 _CSS = """
 body { font-family: system-ui, sans-serif; margin: 24px auto; max-width: 1320px; color: #222; }
@@ -202,7 +203,9 @@ def write_report(
         "Joint RMSE: decoded next-state angles (each predictor's own decoder), mean over the 14 joints. "
         "Macro means are over the regions with positives in test "
         f"({_fmt(m.get('touch_auroc_defined_regions'))} of 42). Touch decisions use each predictor's own "
-        "per-region thresholds, chosen on training data only. Onsets: share of per-region touch onsets "
+        "per-region thresholds, chosen on training data only (F1-best of those that catch "
+        f"{ONSET_RECALL:.0%} of the "
+        "region's touch onsets there). Onsets: share of per-region touch onsets "
         "with a predicted touch within one record. Best: "
         f"{html.escape(str(m.get('best_rule', '')))}.</p>",
     ]
