@@ -244,7 +244,13 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
 
 
-trajectory_blocks = _thresholds.trajectory_blocks
+def trajectory_blocks(trajectory: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the contiguous blocks of equal trajectory id, in record order."""
+    traj = np.asarray(trajectory)
+    if traj.size == 0:
+        return []
+    change = (np.flatnonzero(traj[1:] != traj[:-1]) + 1).tolist()
+    return list(zip([0, *change], [*change, traj.size], strict=True))
 
 
 def touch_onset_leads(
@@ -342,7 +348,7 @@ def onset_hits(
     if traj.shape[0] != a.shape[0]:
         raise EvaluateError(f"onset_hits: trajectory has {traj.shape[0]} entries for {a.shape[0]} records")
     region, near = _thresholds.touch_onsets(a, traj, window)
-    hit = p[near, region[:, None]].any(axis=1) if region.size else np.zeros(0, dtype=bool)
+    hit = p[near, region[:, None]].any(axis=1)  # (K,): a decision near each onset
     onsets = np.bincount(region, minlength=a.shape[1])
     hits = np.bincount(region, weights=hit, minlength=a.shape[1]).astype(np.int64)
     has = onsets > 0

@@ -42,15 +42,6 @@ ONSET_RECALL = 0.95
 ONSET_WINDOW = 1
 
 
-def trajectory_blocks(trajectory: np.ndarray) -> list[tuple[int, int]]:
-    """(start, stop) index pairs of the contiguous blocks of equal trajectory id, in record order."""
-    traj = np.asarray(trajectory)
-    if traj.size == 0:
-        return []
-    change = (np.flatnonzero(traj[1:] != traj[:-1]) + 1).tolist()
-    return list(zip([0, *change], [*change, traj.size], strict=True))
-
-
 def touch_onsets(
     labels: np.ndarray, trajectory: np.ndarray, window: int = ONSET_WINDOW
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -165,7 +156,11 @@ def choose_thresholds(
     if onset_recall is not None and not 0.0 < onset_recall <= 1.0:
         raise ModelError(f"expected an onset recall in (0, 1] or None; got {onset_recall!r}")
     use_onsets = trajectory is not None and onset_recall is not None
-    region, near = touch_onsets(y, trajectory) if use_onsets else (np.zeros(0, dtype=np.intp), None)
+    # each onset's region and the best score on the records near it (none without trajectories)
+    region, peak = np.zeros(0, dtype=np.intp), np.zeros(0)
+    if use_onsets:
+        region, near = touch_onsets(y, trajectory)
+        peak = s[near, region[:, None]].max(axis=1, initial=0.0)
     fallback = _best(f1_over_grid(s, y, grid), grid) if y.any() else 0.5
     out = np.full(body.N_REGIONS, fallback)
     missing, short = [], []
@@ -176,22 +171,18 @@ def choose_thresholds(
         f1 = np.nan_to_num(f1_over_grid(s[:, r], y[:, r], grid), nan=-1.0)
         mine = region == r
         if mine.any():
-            peak = s[near[mine], r].max(axis=1)  # the highest score near each onset
-            caught = (peak[None, :] > grid[:, None]).mean(axis=1)
+            caught = (peak[mine][None, :] > grid[:, None]).mean(axis=1)
             need = min(float(onset_recall), float(caught.max()))
             if need < onset_recall:
                 short.append(r + 1)
             f1 = np.where(caught >= need, f1, -2.0)
         out[r] = _best(f1, grid)
-    n_caught = 0
-    if region.size:
-        n_caught = int((s[near, region[:, None]].max(axis=1) > out[region]).sum())
     return out, {
         "fallback": fallback,
         "fallback_regions": missing,
         "onset_recall": onset_recall if use_onsets else None,
         "onsets": int(region.size),
-        "onsets_caught": n_caught,
+        "onsets_caught": int((peak > out[region]).sum()),
         "onset_short_regions": short,
     }
 
