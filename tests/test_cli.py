@@ -40,6 +40,17 @@ def test_every_command_has_help(command: str, capsys: pytest.CaptureFixture) -> 
     assert f"usage: bodyschema {command}" in capsys.readouterr().out
 
 
+def test_hidden_takes_one_size_or_one_per_layer(capsys: pytest.CaptureFixture) -> None:
+    parser = cli.build_parser()
+    train = ["train", "d.parquet", "-o", "m", "--hidden"]
+    assert parser.parse_args([*train, "64"]).hidden == 64
+    assert parser.parse_args([*train, "256,128,128"]).hidden == [256, 128, 128]
+    for bad in ("0", "256,", "a,b", "64,-1"):
+        with pytest.raises(SystemExit):
+            parser.parse_args([*train, bad])
+        assert "--hidden: expected hidden units >= 1" in capsys.readouterr().err
+
+
 def test_missing_input_is_one_clear_error(tmp_path: Path) -> None:
     missing = tmp_path / "no_such_recording"
     res = _run("prepare", str(missing), "-o", str(tmp_path / "d.parquet"), "-q")

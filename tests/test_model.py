@@ -388,7 +388,7 @@ def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
     inside = np.zeros((490, 322), dtype=bool)
     for r0, r1, c0, c1 in fm.network.skip_blocks:
         inside[r0:r1, c0:c1] = True
-    skip = fm.network.weights[1][1:491]
+    skip = fm.network.weights[-1][1:491]
     assert not skip[~inside].any() and skip[inside].any()  # trained inside its blocks only
     for w in fm.network.weights:  # no weight so small that its products with input codes are subnormal
         assert not np.any((w != 0) & (np.abs(w) < recipes.TINY_WEIGHT))

@@ -176,6 +176,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _hidden_sizes(text: str) -> int | list[int]:
+    """``--hidden``: one number of hidden units (``256``) or one per layer, comma-separated (``256,128``)."""
+    try:
+        units = [int(u) for u in text.split(",")]
+    except ValueError:
+        units = []
+    if not units or min(units) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected hidden units >= 1: one number, or one per layer separated by commas (256,128); "
+            f"got {text!r}"
+        )
+    return units[0] if len(units) == 1 else units
+
+
 def _pairs(values: Sequence[str] | None, what: str) -> dict[str, str]:
     """``NAME=VALUE`` options as a dict; a malformed one is a :class:`BodyschemaError` naming it."""
     out = {}
@@ -526,7 +540,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dataset", type=Path, help="Parquet dataset from 'prepare'")
     sp.add_argument("-o", "--output", type=Path, required=True, help="model directory to write")
     sp.add_argument("--recipe", choices=("thesis", "thesis-online", "fast", "schema"), default="thesis")
-    sp.add_argument("--hidden", type=int, help="hidden units (default: the recipe's; thesis 50, schema 256)")
+    sp.add_argument(
+        "--hidden",
+        type=_hidden_sizes,
+        help="hidden units, or one number per layer separated by commas (default: the recipe's; thesis 50, "
+        "schema 256,128,128)",
+    )
     sp.add_argument("--seed", type=int, default=1, help="weight seed (thesis: 1)")
     sp.add_argument("--epochs", type=int, help="epochs (default: the recipe's own)")
     sp.add_argument(

@@ -123,9 +123,10 @@ def train(
 
     ``recipe``: ``"thesis"``, ``"thesis-online"``, ``"fast"`` or ``"schema"`` (see
     :mod:`bodyschema.model.recipes`); ``epochs=None`` takes the recipe's default (301, 20, and at most 200
-    with early stopping). ``hidden`` (units; default 50, ``schema`` 256), ``bias`` (``"input"``, the
-    thesis's and the default; ``"both"``, ``schema``'s; or ``"none"``), ``touch_loss`` (``"mse"``, eq. 4.2,
-    the default; ``"bce"``, ``schema``'s, for ``fast``/``schema`` only): None takes the recipe's default.
+    with early stopping). ``hidden`` (units, or a list of them, one per layer; default 50, ``schema`` 256,
+    128, 128), ``bias`` (``"input"``, the thesis's and the default; ``"both"``, ``schema``'s; or
+    ``"none"``), ``touch_loss`` (``"mse"``, eq. 4.2, the default; ``"bce"``, ``schema``'s, for
+    ``fast``/``schema`` only): None takes the recipe's default.
     ``joint_target``: ``"sigmoid"`` (thesis) or ``"gaussian"`` (Fig. 4.3a). ``hours``: train on the first
     ``hours`` h of the dataset's training experience only (:func:`bodyschema.model.data.experience_subset`;
     the test pairs stay all of the dataset's); None: all of it.

@@ -79,7 +79,7 @@ FAST_DEFAULTS: dict[str, Any] = {
 HISTORY_TEST_PAIRS = 8000
 #: ``schema`` defaults: what the measurements on simulated experience support (README, "The model").
 SCHEMA_DEFAULTS: dict[str, Any] = {
-    "hidden": 256,
+    "hidden": [256, 128, 128],
     "bias": "both",
     "touch_loss": "bce",
     "skip": "joint",
