@@ -372,6 +372,7 @@ def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
     fm = model.load(tmp_path / "schema")
     hyper = fm.config["recipe"]["hyperparameters"]
     assert hyper["mirror"] is True and hyper["skip"] == "joint"
+    assert fm.network.sizes[1:-1] == [256, 128, 128] == hyper["layers"]  # three hidden layers by default
     # every fitting pair and its image; validation (and so the thresholds) on recorded pairs only
     assert (
         summary["n_mirrored"] == summary["n_fit"]
