@@ -75,6 +75,20 @@ def test_each_output_carries_its_kind(chain: dict[str, Path], tmp_path: Path) ->
     assert ".tmp" not in text.replace(".tmp_", "")
 
 
+def test_evaluate_trains_the_variants_unless_told_not_to(chain: dict[str, Path], tmp_path: Path) -> None:
+    trained = json.loads((chain["report"] / "metrics.json").read_text())["variants"]
+    assert {v["source"] for v in trained.values()} == {"trained"}
+    assert (chain["report"] / "variants").is_dir()
+    out = tmp_path / "report"
+    _ok(
+        "evaluate", str(chain["model"]), str(chain["dataset.parquet"]), "-o", str(out), *EVAL, "--no-variants"
+    )
+    skipped = json.loads((out / "metrics.json").read_text())["variants"]
+    assert set(skipped) == set(trained)
+    assert all(v == {"source": None, "error": "variants not trained"} for v in skipped.values())
+    assert not (out / "variants").exists()
+
+
 def test_commands_refuse_another_kind_of_output(chain: dict[str, Path], capsys) -> None:
     model_json = chain["model"] / "model.json"
     before = model_json.read_bytes()

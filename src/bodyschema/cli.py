@@ -228,6 +228,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         baselines=not args.no_baselines,
         render=not args.no_render,
         figures=not args.no_figures,
+        train_variants=not args.no_variants,
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
@@ -596,6 +597,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     sp.add_argument("--no-render", action="store_true", help="skip rendered postures")
     sp.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and tables only)")
+    sp.add_argument(
+        "--no-variants",
+        action="store_true",
+        help="do not train the thesis variants of Figs. 4.3/4.5 (those given with --variant are scored)",
+    )
 
     sp = add("sweep", cmd_sweep, "run a sweep of simulate-prepare-train-evaluate trials (Ray Tune)")
     sp.add_argument("spec", type=Path, help="sweep spec (TOML: [fixed], [grid], [random], samples)")
