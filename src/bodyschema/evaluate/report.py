@@ -204,9 +204,8 @@ def write_report(
         "Macro means are over the regions with positives in test "
         f"({_fmt(m.get('touch_auroc_defined_regions'))} of 42). Touch decisions use each predictor's own "
         "per-region thresholds, chosen on training data only (F1-best of those that catch "
-        f"{ONSET_RECALL:.0%} of the "
-        "region's touch onsets there). Onsets: share of per-region touch onsets "
-        "with a predicted touch within one record. Best: "
+        f"{ONSET_RECALL:.0%} of the region's touch onsets there). Onsets: share of per-region touch "
+        "onsets with a predicted touch within one record. Best: "
         f"{html.escape(str(m.get('best_rule', '')))}.</p>",
     ]
     if m.get("curve"):

@@ -77,9 +77,10 @@ FAST_DEFAULTS: dict[str, Any] = {
 #: Most test pairs whose MSE a recipe logs per epoch (:func:`history_rows`): the history of a model trained
 #: on a little experience and scored on a long run's test trajectories costs no more than its training.
 HISTORY_TEST_PAIRS = 8000
-#: ``schema`` defaults: what the measurements on simulated experience support (README, "The model").
+#: ``schema`` defaults: what the measurements on simulated experience support (README, "The model"):
+#: three logistic hidden layers (units per layer; chosen by validation AP on the reference run).
 SCHEMA_DEFAULTS: dict[str, Any] = {
-    "hidden": [256, 128, 128],
+    "hidden": (256, 128, 128),
     "bias": "both",
     "touch_loss": "bce",
     "skip": "joint",
