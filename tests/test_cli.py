@@ -111,6 +111,8 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-3000:]
     report = out / "report" / "report.html"
     assert f"report: {report}" in res.stdout
+    # the six trainings ran side by side on the two workers
+    assert "steps 3, 4, 5, 6, 7, 8 run side by side on 2 processes" in res.stderr
     for port in ("joints_leftArm", "joints_rightArm", "skin_events"):
         assert (out / "recording" / port / "data.log").stat().st_size > 0
         assert (out / "recording" / port / "info.log").is_file()

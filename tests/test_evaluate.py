@@ -365,6 +365,38 @@ def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tm
     assert (tmp_path / "out" / FIGURES["experience"][0]).read_bytes()[:4] == b"\x89PNG"
 
 
+def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, tmp_path: Path, monkeypatch):
+    """``workers=2`` hands the curve's retrainings to two processes at once, and gives the same points."""
+    import bodyschema._parallel as par
+
+    root, _, _ = synthetic_run
+    data = root / "synthetic.parquet"
+    asked: list[tuple[int, int]] = []
+    real = par.run_jobs
+
+    def spy(jobs, workers, *a, **k):
+        asked.append((len(jobs), workers))
+        return real(jobs, workers, *a, **k)
+
+    monkeypatch.setattr(par, "run_jobs", spy)
+    kw = dict(
+        curve={"fast": [0.003, 0.006]},
+        train_variants=False,
+        baselines=False,
+        render=False,
+        figures=False,
+        progress=False,
+    )
+    points = {}
+    for workers in (1, 2):
+        m = evaluate(root / "fast", data, tmp_path / f"w{workers}", workers=workers, **kw)
+        points[workers] = [{k: v for k, v in r.items() if k not in ("train_s", "path")} for r in m["curve"]]
+    assert asked == [(2, 1), (2, 2)]
+    assert len(points[1]) == 3 and points[2] == points[1]
+    with pytest.raises(EvaluateError, match="workers"):
+        evaluate(root / "fast", data, tmp_path / "w0", workers=0, **kw)
+
+
 def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthetic_run, tmp_path: Path):
     """A model trained on current touch is scored on a further dataset's current touch too, whatever that
     dataset's own metadata says ("next" here)."""

@@ -18,6 +18,7 @@ Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import os
@@ -229,6 +230,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         render=not args.no_render,
         figures=not args.no_figures,
         train_variants=not args.no_variants,
+        workers=args.workers,
         progress=not args.quiet,
         overwrite=args.overwrite,
     )
@@ -251,14 +253,32 @@ def _size_text(size: dict[str, Any]) -> str:
     return f"{size['hours']:g} h" if "hours" in size else f"{size['trajectories']} trajectories"
 
 
+@dataclasses.dataclass(frozen=True)
+class _Step:
+    """One demo step: ``fn`` makes ``path`` (an output of ``kind``) from ``settings``. Consecutive steps of
+    one ``group`` are independent of each other and may run side by side; their ``fn`` is then picklable
+    and takes ``progress=False`` (a :func:`functools.partial` of a stage's function), and ``memory_gb`` is
+    its estimated peak memory."""
+
+    key: str
+    what: str
+    path: Path
+    kind: str
+    settings: dict[str, Any]
+    fn: Callable[..., Any]
+    group: str | None = None
+    memory_gb: float = 0.0
+
+
 class _DemoSteps:
     """The demo's steps, each skipped when its output is whole and was made with the same settings
-    (``out/demo-steps.json`` records what each finished step made, written atomically after each)."""
+    (``out/demo-steps.json`` records what each finished step made, written atomically after each). A
+    group of independent steps runs on ``workers`` processes (:func:`bodyschema._parallel.run_jobs`)."""
 
-    def __init__(self, out: Path, progress: bool) -> None:
+    def __init__(self, out: Path, progress: bool, workers: int = 1) -> None:
         from bodyschema._io import write_json
 
-        self.out, self.progress, self._write = out, progress, write_json
+        self.out, self.progress, self.workers, self._write = out, progress, workers, write_json
         self.log = out / "demo-steps.json"
         try:
             done = json.loads(self.log.read_text(encoding="utf-8"))
@@ -266,29 +286,59 @@ class _DemoSteps:
             done = {}
         # a log that is not an object of steps (edited, or another file) means nothing was done: all rerun
         self.done: dict[str, Any] = done if isinstance(done, dict) else {}
-        self.steps: list[tuple[str, str, Path, str, dict[str, Any], Callable[[], Any]]] = []
+        self.steps: list[_Step] = []
 
     def add(
-        self, key: str, what: str, path: Path, kind: str, settings: dict[str, Any], fn: Callable[[], Any]
+        self,
+        key: str,
+        what: str,
+        path: Path,
+        kind: str,
+        settings: dict[str, Any],
+        fn: Callable[..., Any],
+        **kw: Any,
     ):
-        self.steps.append((key, what, path, kind, settings, fn))
+        self.steps.append(_Step(key, what, path, kind, settings, fn, **kw))
+
+    def _signature(self, step: _Step) -> Any:
+        return json.loads(json.dumps(step.settings, default=str))
+
+    def _finished(self, i: int, seconds: float) -> None:
+        """Record step ``i`` (from 1) as done."""
+        step = self.steps[i - 1]
+        self.done[step.key] = self._signature(step)
+        self._write(self.log, self.done)
+        _say(f"step {i}/{len(self.steps)} done in {seconds:.1f} s")
 
     def run(self) -> None:
         from bodyschema._io import is_complete
+        from bodyschema._parallel import Job, run_jobs
 
         t_all = time.perf_counter()
         n = len(self.steps)
-        for i, (key, what, path, kind, settings, fn) in enumerate(self.steps, 1):
-            sig = json.loads(json.dumps(settings, default=str))
-            if self.done.get(key) == sig and is_complete(path, kind):
-                _say(f"step {i}/{n}: {what}: already done, kept")
+        todo: list[tuple[int, _Step]] = []
+        for i, step in enumerate(self.steps, 1):
+            if self.done.get(step.key) == self._signature(step) and is_complete(step.path, step.kind):
+                _say(f"step {i}/{n}: {step.what}: already done, kept")
+            else:
+                todo.append((i, step))
+        while todo:
+            i, step = todo[0]
+            k = 1  # the steps to run now: this one and the rest of its group that follow it
+            while step.group is not None and k < len(todo) and todo[k][1].group == step.group:
+                k += 1
+            batch, todo = (todo[:k], todo[k:]) if self.workers > 1 else (todo[:1], todo[1:])
+            if len(batch) == 1:
+                _say(f"step {i}/{n}: {step.what}")
+                t0 = time.perf_counter()
+                step.fn()
+                self._finished(i, time.perf_counter() - t0)
                 continue
-            _say(f"step {i}/{n}: {what}")
-            t0 = time.perf_counter()
-            fn()
-            self.done[key] = sig
-            self._write(self.log, self.done)
-            _say(f"step {i}/{n} done in {time.perf_counter() - t0:.1f} s")
+            for j, s in batch:
+                _say(f"step {j}/{n}: {s.what}")
+            _say(f"steps {', '.join(str(j) for j, _ in batch)} run side by side on {self.workers} processes")
+            jobs = [Job(str(j), functools.partial(s.fn, progress=False), s.memory_gb) for j, s in batch]
+            run_jobs(jobs, self.workers, lambda job, sec: self._finished(int(job.name), sec))
         _say(f"demo finished in {time.perf_counter() - t_all:.1f} s")
 
 
@@ -319,15 +369,17 @@ def run_demo(
 
     1. simulate ``hours`` of double touch (default :data:`DEMO_HOURS`; or ``trajectories``), seed 0;
     2. prepare the dataset (every 5th record, the thesis default);
-    3. train the ``thesis`` recipe on the thesis's one hour of experience (:data:`THESIS_HOURS`), and
-       with ``variants`` its Gaussian-target and bias variants (Figs. 4.3, 4.5; :data:`VARIANT_EPOCHS`
-       epochs); ``fast`` on the same hour;
-    4. train ``schema`` on all of the run's experience;
-    5. simulate and prepare a further recording with another seed (``further_hours``, default a tenth of
+    3. train ``schema`` on all of the run's experience; the ``thesis`` recipe on the thesis's one hour of
+       experience (:data:`THESIS_HOURS`), and with ``variants`` its Gaussian-target and bias variants
+       (Figs. 4.3, 4.5; :data:`VARIANT_EPOCHS` epochs); ``fast`` on the same hour;
+    4. simulate and prepare a further recording with another seed (``further_hours``, default a tenth of
        the run, at least 0.25 h), none of whose trajectories any model sees;
-    6. evaluate: every model and baseline scored in one table, the experience curve (``curve``: schema
+    5. evaluate: every model and baseline scored in one table, the experience curve (``curve``: schema
        and thesis retrained on less experience, :func:`_demo_curve`), the models on the further recording.
 
+    ``workers`` (default 2, or one per CPU if fewer): the simulator's processes, and how many of the
+    independent trainings (step 3, and the curve's in step 5) run side by side, without progress bars;
+    the results are the same for any number.
     A rerun resumes: steps whose outputs are whole and were made with the same settings are kept.
     ``epochs`` overrides every recipe's epoch count (for tiny runs).
     """
@@ -341,7 +393,7 @@ def run_demo(
     workers = workers or min(2, os.cpu_count() or 1)
     recording, data, models = out / "recording", out / "dataset.parquet", out / "models"
     size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
-    steps = _DemoSteps(out, progress)
+    steps = _DemoSteps(out, progress, workers)
 
     def add_recording(
         prefix: str, what: str, rec: Path, prepared: Path, sim_kw: dict[str, Any], seed: int, after: Any
@@ -365,8 +417,11 @@ def run_demo(
         )
 
     add_recording("", f"simulate {_size_text(size)} with {workers} workers", recording, data, size, 0, size)
+    total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
     one_hour = {"recipe": "thesis", "hours": THESIS_HOURS}
+    # independent of each other: they run side by side, the longest (schema, on all of it) first
     trainings: dict[str, dict[str, Any]] = {
+        "schema": {"recipe": "schema"},
         "thesis": one_hour,
         **(
             {n: {**one_hour, **kw, "epochs": VARIANT_EPOCHS} for n, kw in DEMO_VARIANTS.items()}
@@ -374,7 +429,6 @@ def run_demo(
             else {}
         ),
         "fast": {**one_hour, "recipe": "fast"},
-        "schema": {"recipe": "schema"},
     }
     for name, kw in trainings.items():
         kw = {**kw, "epochs": epochs if epochs is not None else kw.get("epochs")}
@@ -384,9 +438,10 @@ def run_demo(
             models / name,
             "model",
             {**kw, "after": size},
-            lambda name=name, kw=kw: model.train(data, models / name, progress=progress, **kw),
+            functools.partial(model.train, data, models / name, progress=progress, **kw),
+            group="train",
+            memory_gb=model.training_memory_gb(min(kw.get("hours") or total_h, total_h)),
         )
-    total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
     fh = further_hours if further_hours is not None else max(0.25, round(total_h / 10.0, 2))
     further_rec, further_data = out / "further" / "recording", out / "further" / "dataset.parquet"
     what = f"simulate a further {fh:g} h with seed 1 (never trained on)"
@@ -413,6 +468,7 @@ def run_demo(
                 others=others,
                 curve=curve_hours,
                 further={f"seed 1, {fh:g} h": further_data},
+                workers=workers,
                 progress=progress,
             )
         ),
@@ -602,6 +658,12 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="do not train the thesis variants of Figs. 4.3/4.5 (those given with --variant are scored)",
     )
+    sp.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes for the experience curve's retrainings, side by side; same points for any N",
+    )
 
     sp = add("sweep", cmd_sweep, "run a sweep of simulate-prepare-train-evaluate trials (Ray Tune)")
     sp.add_argument("spec", type=Path, help="sweep spec (TOML: [fixed], [grid], [random], samples)")
@@ -620,7 +682,11 @@ def build_parser() -> argparse.ArgumentParser:
     size.add_argument("--trajectories", type=int, help="a number of trajectories instead (tiny runs)")
     sp.add_argument("--further-hours", type=float, help="hours of the further recording (seed 1)")
     sp.add_argument("--no-curve", action="store_true", help="skip the experience curve")
-    sp.add_argument("--workers", type=int, help="simulator workers (default: 2)")
+    sp.add_argument(
+        "--workers",
+        type=int,
+        help="processes for the simulator and for the trainings side by side (default: 2); same results",
+    )
     sp.add_argument("--epochs", type=int, help="override every recipe's epochs (for quick runs)")
     sp.add_argument("--no-variants", action="store_true", help="skip the variant models of Figs. 4.3/4.5")
     return p

@@ -60,7 +60,7 @@ def evaluate(
     **kw: Any,
 ) -> dict[str, Any]:
     """:func:`.core.evaluate` (its keyword arguments: variants, baselines, render, figures, progress, others,
-    train_variants, variant_epochs, mlp_max_iter, name, curve, further) into a fresh folder beside
+    train_variants, variant_epochs, mlp_max_iter, name, curve, further, workers) into a fresh folder beside
     ``out_dir``, swapped in for ``out_dir`` once every file and the report marker are written
     (:func:`bodyschema._io.output_dir`). ``out_dir`` may be missing, an empty folder or a report
     (replaced only with ``overwrite``); anything else is refused with

@@ -581,6 +581,7 @@ def evaluate(
     name: str | None = None,
     curve: Mapping[str, Sequence[float]] | None = None,
     further: Mapping[str, str | os.PathLike[str]] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Evaluate the model at ``model_path`` on the dataset at ``dataset_path``; write into ``out_dir``
     ``metrics.json``, the figures (PNG) and a self-contained ``report.html``. Returns the metrics.
@@ -591,7 +592,8 @@ def evaluate(
     models whose histories Figs. 4.3 and 4.5 plot (``gaussian``, ``bias_both``, ``bias_none``); without
     it, and with ``train_variants``, they are trained here (``variant_epochs`` epochs). ``curve``: model
     name (main or other) -> hours of training experience at which to retrain its recipe for the experience
-    curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience).
+    curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience),
+    its retrainings run on ``workers`` processes side by side (the same points for any number).
     ``further``: label -> dataset on whose test pairs every model is scored too. ``render``: render
     touching test postures with the simulator. ``figures``: draw the figures (off: the report has the
     tables and metrics only, as for a sweep's trials, whose figures are the sweep's own). What another
@@ -600,6 +602,8 @@ def evaluate(
     :class:`EvaluateError`.
     """
     t_start = time.perf_counter()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise EvaluateError(f"expected workers to be an integer >= 1; got {workers!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     unavailable: dict[str, str] = {}
@@ -655,7 +659,9 @@ def evaluate(
             from bodyschema.evaluate.curve import experience_curve
 
             models = {s.predictor.name: s for s in scored if s.predictor.kind == "model"}
-            curve_rows = run("curve", experience_curve, models, curve, data, dataset_path, out, progress)
+            curve_rows = run(
+                "curve", experience_curve, models, curve, data, dataset_path, out, progress, workers
+            )
         further_scores = (
             run("further", generalisation, scored, further, fm.codec, data.touch_target) if further else {}
         )

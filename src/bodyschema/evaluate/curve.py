@@ -11,6 +11,7 @@ Retrained models go to ``out/curve/NAME_Hh/``; the points to ``out/curve.csv``.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -62,14 +63,20 @@ def experience_curve(
     dataset_path: str | os.PathLike[str],
     out: Path,
     progress: bool = True,
+    workers: int = 1,
 ) -> list[dict[str, Any]]:
     """Curve points (:data:`COLUMNS`) of each model named in ``curve`` (name -> hours, h), as the module
-    docstring says; ``models``: name -> :class:`bodyschema.evaluate.core.Scored` of the trained models."""
+    docstring says; ``models``: name -> :class:`bodyschema.evaluate.core.Scored` of the trained models.
+    The retrainings are independent: ``workers`` > 1 runs them side by side in that many processes
+    (:func:`bodyschema._parallel.run_jobs`, most experience first, without progress bars), each scored
+    here as it finishes; the points are the same for any ``workers``."""
     from bodyschema import model
+    from bodyschema._parallel import Job, run_jobs
     from bodyschema.evaluate.core import load_model, score
     from bodyschema.evaluate.predictors import ModelPredictor
 
     rows: list[dict[str, Any]] = []
+    todo: list[tuple[str, float, Path, dict[str, Any]]] = []
     for name, hours in curve.items():
         if name not in models:
             raise EvaluateError(f"curve: no model named {name!r} among {sorted(models)}")
@@ -89,10 +96,29 @@ def experience_curve(
                 raise EvaluateError(f"curve: hours must be > 0; got {h!r} for {name!r}")
             if h >= own * 0.999:
                 continue  # the model itself is that point
-            path = Path(out) / "curve" / f"{name}_{h:g}h"
-            model.train(dataset_path, path, **{**kwargs, "hours": h, "progress": progress})
-            p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path)
-            rows.append(_point(name, p.fm, score(p, data, p.codec).metrics, h, path))
+            todo.append((name, h, Path(out) / "curve" / f"{name}_{h:g}h", kwargs))
+    todo.sort(key=lambda t: -t[1])
+    side_by_side = workers > 1 and len(todo) > 1
+    jobs = [
+        Job(
+            str(i),
+            functools.partial(
+                model.train,
+                dataset_path,
+                path,
+                **{**kwargs, "hours": h, "progress": progress and not side_by_side},
+            ),
+            model.training_memory_gb(h),
+        )
+        for i, (_, h, path, kwargs) in enumerate(todo)
+    ]
+
+    def scored(job: Job, seconds: float) -> None:
+        name, h, path, _ = todo[int(job.name)]
+        p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path)
+        rows.append(_point(name, p.fm, score(p, data, p.codec).metrics, h, path))
+
+    run_jobs(jobs, workers, scored)
     rows.sort(key=lambda r: (r["model"], r["hours"] or 0.0))
     with atomic_open(Path(out) / "curve.csv") as fh:
         pd.DataFrame(rows, columns=list(COLUMNS)).to_csv(fh, index=False, lineterminator="\n")

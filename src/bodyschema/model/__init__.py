@@ -53,8 +53,23 @@ __all__ = [
     "load",
     "recipe_config",
     "train",
+    "training_memory_gb",
     "untrained",
 ]
+
+#: Peak memory of one training, in GB per hour of training experience at the default subsampling (every
+#: 5th record), above :data:`TRAIN_BASE_GB`: ``schema`` peaked at 8.5 GB on 30 h. An estimate, for
+#: deciding which trainings may run side by side (:mod:`bodyschema._parallel`).
+TRAIN_GB_PER_HOUR = 0.3
+#: A training process's memory before its data (the interpreter and the imports), in GB.
+TRAIN_BASE_GB = 0.3
+
+
+def training_memory_gb(hours: float) -> float:
+    """Estimated peak memory (GB) of training on ``hours`` h of experience:
+    ``TRAIN_BASE_GB + TRAIN_GB_PER_HOUR * hours``."""
+    return TRAIN_BASE_GB + TRAIN_GB_PER_HOUR * max(0.0, float(hours))
+
 
 #: Settings of the codec that ``train(**kw)`` passes to :class:`bodyschema.coding.NetworkCodec`.
 CODEC_SETTINGS = ("joint_neurons", "action_neurons", "action_range", "slope")
