@@ -336,9 +336,12 @@ class _DemoSteps:
                 continue
             for j, s in batch:
                 _say(f"step {j}/{n}: {s.what}")
-            _say(f"steps {', '.join(str(j) for j, _ in batch)} run side by side on {self.workers} processes")
+            which = ", ".join(str(j) for j, _ in batch)
+            _say(f"steps {which} run side by side on {self.workers} processes")
+            t0 = time.perf_counter()
             jobs = [Job(str(j), functools.partial(s.fn, progress=False), s.memory_gb) for j, s in batch]
             run_jobs(jobs, self.workers, lambda job, sec: self._finished(int(job.name), sec))
+            _say(f"steps {which} done in {time.perf_counter() - t0:.1f} s")
         _say(f"demo finished in {time.perf_counter() - t_all:.1f} s")
 
 
