@@ -330,6 +330,21 @@ def test_fast_recipe_can_stop_on_validation_ap(tmp_path: Path, frame: pd.DataFra
     assert summary["stopped_on"] == "loss" and "val_loss" in model.load(tmp_path / "ap0").history
 
 
+def test_fast_can_weigh_the_touch_loss_at_onsets(tmp_path: Path, frame: pd.DataFrame) -> None:
+    kw = dict(recipe="fast", epochs=3, touch_loss="bce", mirror=True, progress=False)
+    model.train(frame, tmp_path / "plain", **kw)
+    model.train(frame, tmp_path / "onsets", onset_weight=10.0, **kw)
+    plain, weighted = model.load(tmp_path / "plain"), model.load(tmp_path / "onsets")
+    assert plain.config["recipe"]["hyperparameters"]["onset_weight"] == 1.0
+    assert weighted.config["recipe"]["hyperparameters"]["onset_weight"] == 10.0
+    # the same first weights and minibatches, a different loss: a different network
+    assert not np.array_equal(plain.network.weights[0], weighted.network.weights[0])
+    with pytest.raises(model.ModelError, match="onset weight"):
+        model.train(frame, tmp_path / "bad", onset_weight=0.0, **kw)
+    with pytest.raises(model.ModelError, match="unknown setting"):
+        model.train(frame, tmp_path / "bad", onset_weight=2.0, progress=False)  # the thesis recipe
+
+
 def test_validation_split_by_trajectory_or_time() -> None:
     traj = np.repeat(np.arange(10), 5)
     mask = recipes.validation_mask(traj, np.arange(50.0), 0.2, seed=1)

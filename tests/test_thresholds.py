@@ -15,6 +15,7 @@ from bodyschema.model.thresholds import (
     choose_thresholds,
     f1_over_grid,
     macro_average_precision,
+    onset_record_weights,
     touch_onsets,
 )
 from test_evaluate import synthetic_dataset
@@ -101,6 +102,19 @@ def test_touch_onsets_match_a_loop_over_records(seed: int, n: int, n_traj: int, 
                 want.append((r, rows))
     assert [(int(r), row.tolist()) for r, row in zip(region, near, strict=True)] == want
     assert near.shape == (len(want), 2 * window + 1)
+
+
+def test_onset_weights_fall_on_the_touching_records_near_each_onset() -> None:
+    # region 0: onsets at records 2 and 6 of trajectory 0; record 8 starts trajectory 1 touching (no
+    # onset); region 1 never touches
+    y = np.zeros((10, 2), dtype=bool)
+    y[[2, 3, 4, 6, 8, 9], 0] = True
+    traj = np.array([0] * 8 + [1] * 2)
+    w = onset_record_weights(y, traj, 5.0)
+    assert w.dtype == np.float32 and w.shape == y.shape
+    # within one record of an onset and touching: 2, 3 (onset 2) and 6, 7 would be, but 7 is untouched
+    assert np.flatnonzero(w[:, 0] == 5.0).tolist() == [2, 3, 6]
+    assert (w[:, 1] == 1.0).all() and (w[~np.isin(np.arange(10), [2, 3, 6]), 0] == 1.0).all()
 
 
 def test_macro_average_precision_leaves_out_regions_without_positives() -> None:

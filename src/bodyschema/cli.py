@@ -172,6 +172,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
         **({"mirror": False} if args.no_mirror else {}),
+        **({"onset_weight": args.onset_weight} if args.onset_weight is not None else {}),
     )
     _print_json(summary)
     return 0
@@ -622,6 +623,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-mirror",
         action="store_true",
         help="train on the recorded pairs only (schema also trains on their mirror images by default)",
+    )
+    sp.add_argument(
+        "--onset-weight",
+        type=float,
+        metavar="W",
+        help="fast/schema: weigh the touch loss on the records where an onset is caught W times (default 1)",
     )
 
     sp = add("evaluate", cmd_evaluate, "write metrics.json, figures and report.html for a model")

@@ -48,7 +48,7 @@ from bodyschema import body
 from bodyschema.coding import NetworkCodec
 from bodyschema.model.data import Encoded
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
-from bodyschema.model.thresholds import macro_average_precision
+from bodyschema.model.thresholds import macro_average_precision, onset_record_weights
 
 RECIPES = ("thesis", "thesis-online", "fast", "schema")
 TOUCH_LOSSES = ("mse", "bce")
@@ -384,6 +384,7 @@ def fit_fast(
     mirror: bool = False,
     callback: Callback | None = None,
     codec: NetworkCodec | None = None,
+    onset_weight: float = 1.0,
 ) -> Fit:
     """Minibatch Adam with early stopping, float32 numpy; see the module docstring.
 
@@ -391,7 +392,10 @@ def fit_fast(
     input codes to its own output code, :meth:`bodyschema.coding.NetworkCodec.joint_blocks` of ``codec``).
     ``mirror``: each epoch also goes through the mirror image of every fitting pair
     (:meth:`bodyschema.coding.NetworkCodec.mirror_layout` of ``codec``, default the thesis codec), whose
-    touch outputs without an image are left out of the loss. Validation pairs are not mirrored."""
+    touch outputs without an image are left out of the loss. Validation pairs are not mirrored.
+    ``onset_weight``: the touch loss of a region on its touching records within one record of one of its
+    onsets (:func:`bodyschema.model.thresholds.onset_record_weights`; the records on which an onset is
+    caught or missed) counts ``onset_weight`` times (1: no weighting); on a mirror image, its image's."""
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
     if stop_on not in STOP_ON:
@@ -400,6 +404,12 @@ def fit_fast(
     patience = int(patience)
     if patience < 1 or max_epochs < 1 or not lr > 0:
         raise ModelError("fast recipe: expected patience, epochs >= 1 and lr > 0")
+    try:
+        w_onset = float(onset_weight)
+    except (TypeError, ValueError):
+        w_onset = float("nan")
+    if not (np.isfinite(w_onset) and w_onset > 0):
+        raise ModelError(f"fast recipe: expected an onset weight > 0; got {onset_weight!r}")
     sizes = _sizes(enc, hidden if layers is None else layers)
     f32 = np.float32
     t0 = time.perf_counter()  # wall_s includes the warm start
@@ -441,6 +451,11 @@ def fit_fast(
     n = 2 * n0 if mirror else n0
     mirrored = layout.mirror_layout() if layout is not None and mirror else None
     m_unknown = np.flatnonzero(~mirrored[2]) if mirrored is not None else np.zeros(0, dtype=np.intp)
+    # the touch loss weights of the fit rows (None: all 1); an image's touch column j is its pair's w_image[j]
+    weights = None
+    if w_onset != 1.0:
+        weights = onset_record_weights(Yf[:, n_joint:], enc.trajectory_train[~val], w_onset)
+    w_image = mirrored[1][n_joint:] - n_joint if mirrored is not None else None
     if batch_size is None:
         batch_size = min(128, max(8, n // 16))
     batch_size = int(batch_size)
@@ -510,6 +525,11 @@ def fit_fast(
                     d[:, :n_joint] *= t[:, :n_joint]  # BCE on a logistic unit: dL/dnet = y - d
                 else:
                     d *= t
+                if weights is not None:
+                    w = weights[perm[s:e] % n0]
+                    if len(images):
+                        w[images] = w[images][:, w_image]
+                    d[:, n_joint:] *= w
                 d *= 1.0 / k
                 net.backward(acts, d, grads, scratch)
                 step += 1
@@ -568,6 +588,7 @@ def fit_fast(
             "activation": activation,
             "stop_on": stop_on,
             "mirror": bool(mirror),
+            "onset_weight": w_onset,
             "dtype": "float32",
         },
         {
@@ -689,6 +710,7 @@ RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
         "activation",
         "stop_on",
         "mirror",
+        "onset_weight",
         "callback",
     ),
 }

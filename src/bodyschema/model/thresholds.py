@@ -73,6 +73,21 @@ def touch_onsets(
     return region.astype(np.intp), near
 
 
+def onset_record_weights(
+    labels: np.ndarray, trajectory: np.ndarray, weight: float, window: int = ONSET_WINDOW
+) -> np.ndarray:
+    """Per-record, per-region loss weights (N, R), float32: ``weight`` on each touching record within
+    ``window`` records of one of its region's onsets (:func:`touch_onsets`: the records on which a
+    decision catches the onset), 1 elsewhere."""
+    y = np.asarray(labels) > 0.5
+    region, near = touch_onsets(y, trajectory, window)
+    w = np.ones(y.shape, dtype=np.float32)
+    cols = np.broadcast_to(region[:, None], near.shape)
+    touching = y[near, cols]
+    w[near[touching], cols[touching]] = weight
+    return w
+
+
 def f1_over_grid(scores: np.ndarray, labels: np.ndarray, grid: np.ndarray = GRID) -> np.ndarray:
     """F1 of "score > t" for every ``t`` in ``grid`` (NaN where TP + FP + FN = 0), from sorted scores."""
     s = np.asarray(scores, dtype=np.float64).ravel()
