@@ -384,6 +384,7 @@ def run_demo(
     ``workers`` (default 2, or one per CPU if fewer): the simulator's processes, and how many of the
     independent trainings (step 3, and the curve's in step 5) run side by side, without progress bars;
     the results are the same for any number.
+
     A rerun resumes: steps whose outputs are whole and were made with the same settings are kept.
     ``epochs`` overrides every recipe's epoch count (for tiny runs).
     """
@@ -628,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--onset-weight",
         type=float,
         metavar="W",
-        help="fast/schema: weigh the touch loss on the records where an onset is caught W times (default 1)",
+        help="fast/schema: weigh the touch loss on the first two records of each touch W times (default 1)",
     )
 
     sp = add("evaluate", cmd_evaluate, "write metrics.json, figures and report.html for a model")

@@ -393,9 +393,10 @@ def fit_fast(
     ``mirror``: each epoch also goes through the mirror image of every fitting pair
     (:meth:`bodyschema.coding.NetworkCodec.mirror_layout` of ``codec``, default the thesis codec), whose
     touch outputs without an image are left out of the loss. Validation pairs are not mirrored.
-    ``onset_weight``: the touch loss of a region on its touching records within one record of one of its
-    onsets (:func:`bodyschema.model.thresholds.onset_record_weights`; the records on which an onset is
-    caught or missed) counts ``onset_weight`` times (1: no weighting); on a mirror image, its image's."""
+    ``onset_weight``: the touch loss of a region on the first two records of each of its touches (its
+    touching records within one record of the onset, where a decision catches it:
+    :func:`bodyschema.model.thresholds.onset_record_weights`) counts ``onset_weight`` times (1: no
+    weighting); on a mirror image, its image's."""
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
     if stop_on not in STOP_ON:

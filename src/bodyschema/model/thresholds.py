@@ -77,8 +77,8 @@ def onset_record_weights(
     labels: np.ndarray, trajectory: np.ndarray, weight: float, window: int = ONSET_WINDOW
 ) -> np.ndarray:
     """Per-record, per-region loss weights (N, R), float32: ``weight`` on each touching record within
-    ``window`` records of one of its region's onsets (:func:`touch_onsets`: the records on which a
-    decision catches the onset), 1 elsewhere."""
+    ``window`` records of one of its region's onsets (:func:`touch_onsets`; with a window of 1, the first
+    two records of each touch), 1 elsewhere."""
     y = np.asarray(labels) > 0.5
     region, near = touch_onsets(y, trajectory, window)
     w = np.ones(y.shape, dtype=np.float32)
