@@ -67,7 +67,8 @@ def run_jobs(
         return
     budget = memory_budget_gb() if budget_gb is None else budget_gb
     waiting = list(jobs)
-    with mp.get_context("spawn").Pool(min(workers, len(jobs)), maxtasksperchild=1) as pool:
+    pool = mp.get_context("spawn").Pool(min(workers, len(jobs)), maxtasksperchild=1)
+    try:
         running: list[tuple[Job, Any]] = []
         while waiting or running:
             in_use = sum(job.memory_gb for job, _ in running)
@@ -82,6 +83,10 @@ def run_jobs(
             finished = [(job, res) for job, res in running if res.ready()]
             for job, res in finished:
                 running.remove((job, res))
-                done(job, res.get())  # re-raises the job's exception; leaving the pool terminates it
+                done(job, res.get())  # re-raises the job's exception
             if not finished:
                 time.sleep(POLL_S)
+        pool.close()
+    finally:  # on an error or an interrupt the running jobs are stopped; either way the workers are gone
+        pool.terminate()
+        pool.join()
