@@ -259,7 +259,7 @@ class _Step:
     """One demo step: ``fn`` makes ``path`` (an output of ``kind``) from ``settings``. Consecutive steps of
     one ``group`` are independent of each other and may run side by side; their ``fn`` is then picklable
     and takes ``progress=False`` (a :func:`functools.partial` of a stage's function), and ``memory_gb`` is
-    its estimated peak memory."""
+    its estimated peak memory in GB."""
 
     key: str
     what: str
@@ -276,10 +276,10 @@ class _DemoSteps:
     (``out/demo-steps.json`` records what each finished step made, written atomically after each). A
     group of independent steps runs on ``workers`` processes (:func:`bodyschema._parallel.run_jobs`)."""
 
-    def __init__(self, out: Path, progress: bool, workers: int = 1) -> None:
+    def __init__(self, out: Path, workers: int = 1) -> None:
         from bodyschema._io import write_json
 
-        self.out, self.progress, self.workers, self._write = out, progress, workers, write_json
+        self.workers, self._write = workers, write_json
         self.log = out / "demo-steps.json"
         try:
             done = json.loads(self.log.read_text(encoding="utf-8"))
@@ -398,7 +398,7 @@ def run_demo(
     workers = workers or min(2, os.cpu_count() or 1)
     recording, data, models = out / "recording", out / "dataset.parquet", out / "models"
     size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
-    steps = _DemoSteps(out, progress, workers)
+    steps = _DemoSteps(out, workers)
 
     def add_recording(
         prefix: str, what: str, rec: Path, prepared: Path, sim_kw: dict[str, Any], seed: int, after: Any
