@@ -177,6 +177,24 @@ def test_decode_saturated_outputs_is_finite() -> None:
     assert SigmoidCode(0.0, 10.0, 3).decode([1.0, 1.0, 1.0]) == 10.0  # then projected onto the range
 
 
+def test_decoding_on_threads_gives_the_same_joints() -> None:
+    """``decode_joints`` splits its rows into blocks of CHUNK; on two threads the result is the one
+    thread's, to the bit, for every decoder, and the lsq fit is still its own formula's: the curve
+    values it fits reproduce the codes of angles it is given (to the fit's tolerance)."""
+    from bodyschema import coding
+
+    codec = NetworkCodec()
+    rng = np.random.default_rng(3)
+    q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(2 * coding.CHUNK + 17, 14))
+    y = codec.encode_targets(q, np.zeros((len(q), 42)))
+    y[:, : codec.n_joint_out] += rng.normal(0.0, 0.01, size=(len(q), codec.n_joint_out))
+    for method in coding.DECODERS:
+        one = codec.decode_joints(y, method, threads=1)
+        np.testing.assert_array_equal(codec.decode_joints(y, method, threads=2), one)
+    exact = codec.encode_targets(q, np.zeros((len(q), 42)))
+    np.testing.assert_allclose(codec.decode_joints(exact, "lsq", threads=2), q, atol=1e-3)
+
+
 def test_bad_input_raises_coding_error() -> None:
     code = GaussianCode(body.JOINT_LO, body.JOINT_HI, 20)
     with pytest.raises(CodingError, match="NaN"):

@@ -397,6 +397,25 @@ def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, 
         evaluate(root / "fast", data, tmp_path / "w0", workers=0, **kw)
 
 
+def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run) -> None:
+    """The curve scores its retrainings without the other decoders' joints, and the numbers it keeps
+    are those of the full scoring."""
+    from bodyschema.coding import DECODERS
+    from bodyschema.evaluate import core
+    from bodyschema.evaluate.curve import COLUMNS
+    from bodyschema.evaluate.predictors import ModelPredictor
+
+    root, _, _ = synthetic_run
+    fm = model.load(root / "thesis")
+    data = core.Data.load(root / "synthetic.parquet")
+    full = core.score(ModelPredictor("m", fm), data, fm.codec)
+    own = core.score(ModelPredictor("m", fm, decodings=False), data, fm.codec)
+    assert set(full.outputs.decodings) == set(DECODERS) and own.outputs.decodings == {}
+    kept = COLUMNS[5:10]
+    assert "joint_rmse_deg_mean" in kept and "touch_ap_macro" in kept
+    assert {k: own.metrics[k] for k in kept} == {k: full.metrics[k] for k in kept}
+
+
 def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthetic_run, tmp_path: Path):
     """A model trained on current touch is scored on a further dataset's current touch too, whatever that
     dataset's own metadata says ("next" here)."""

@@ -345,6 +345,45 @@ def test_fast_can_weigh_the_touch_loss_at_onsets(tmp_path: Path, frame: pd.DataF
         model.train(frame, tmp_path / "bad", onset_weight=2.0, progress=False)  # the thesis recipe
 
 
+def test_fast_drops_its_learning_rate_once_at_the_plateau(tmp_path: Path, frame: pd.DataFrame) -> None:
+    weights: dict[int, np.ndarray] = {}
+
+    def keep(epoch: int, net: Network, row: dict[str, float]) -> None:
+        weights[epoch] = net.weights[0].copy()
+
+    kw = dict(recipe="fast", epochs=40, patience=1, lr=1e-2, batch_size=32, touch_loss="bce", progress=False)
+    summary = model.train(frame, tmp_path / "a", anneal=1e-6, callback=keep, **kw)
+    h = model.load(tmp_path / "a").history.set_index("epoch")
+    at = summary["annealed_after"]
+    assert at is not None and at > summary["lr_epochs"]  # a plateau: patience 1 epoch past the best
+    assert (h.loc[1:at, "lr"] == 1e-2).all() and np.allclose(h.loc[at + 1 :, "lr"], 1e-8)
+    # on from the best weights before the plateau (at a rate this small they barely move), not the last
+    best = summary["lr_epochs"]
+    assert np.allclose(weights[at + 1], weights[best], atol=1e-5)
+    assert not np.allclose(weights[at], weights[best], atol=1e-5)
+    assert int(h.index[-1]) in (max(summary["best_epoch"], at) + recipes.ANNEAL_PATIENCE, 40)
+    assert model.load(tmp_path / "a").config["recipe"]["hyperparameters"]["anneal"] == 1e-6
+    # without it, the first plateau ends the run
+    plain = model.train(frame, tmp_path / "b", **kw)
+    assert plain["annealed_after"] is None and plain["annealed_epochs"] == 0
+    assert plain["lr_epochs"] == plain["best_epoch"]
+    for bad in (0.0, 1.0, "fast"):
+        with pytest.raises(model.ModelError, match="anneal factor"):
+            model.train(frame, tmp_path / "bad", anneal=bad, **kw)
+
+
+def test_a_fixed_schedule_drops_the_rate_after_its_epochs(frame: pd.DataFrame) -> None:
+    enc = model.data.encode_dataset(frame, NetworkCodec(), dtype=np.float32)
+    kw = dict(epochs=4, val_fraction=0.0, patience=9, progress=False)
+    fit = recipes.fit_fast(enc, anneal=0.5, anneal_after=3, **kw)
+    lr = fit.history.set_index("epoch")["lr"]
+    assert list(lr.loc[1:]) == [3e-3, 3e-3, 3e-3, 1.5e-3]
+    assert fit.info["annealed_after"] == 3
+    assert fit.info["lr_epochs"] + fit.info["annealed_epochs"] == fit.info["best_epoch"]
+    with pytest.raises(model.ModelError, match="anneal_after"):
+        recipes.fit_fast(enc, anneal_after=3, **kw)
+
+
 def test_validation_split_by_trajectory_or_time() -> None:
     traj = np.repeat(np.arange(10), 5)
     mask = recipes.validation_mask(traj, np.arange(50.0), 0.2, seed=1)
@@ -415,7 +454,12 @@ def test_schema_learns_from_mirror_images_and_a_per_joint_direct_path(
     # the refit: the chosen epochs again, from the same first weights, on the validation pairs too
     h = fm.history
     assert list(h["stage"].unique()) == ["select", "refit"]
-    assert summary["refit_epochs"] == summary["best_epoch"] == int(h[h["stage"] == "refit"]["epoch"].max())
+    refit = h[h["stage"] == "refit"].set_index("epoch")
+    assert summary["refit_epochs"] == summary["lr_epochs"] + summary["annealed_epochs"] == refit.index.max()
+    # on the early-stopped run's schedule: its epochs at lr, then those after the drop
+    lr = hyper["lr"]
+    expected = np.where(refit.index[1:] <= summary["lr_epochs"], lr, lr * hyper["anneal"])
+    np.testing.assert_allclose(refit["lr"].iloc[1:], expected)
     assert summary["refit_n_fit"] == summary["n_train"] == summary["refit_n_mirrored"]
     assert hyper["refit"] is True and plain["epochs"] == 3
 

@@ -58,6 +58,8 @@ neurons of one joint together, joints in :data:`bodyschema.body.JOINT_NAMES` ord
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -77,6 +79,10 @@ WEIGHTED_REACH = 1
 LSQ_ITERATIONS = 12
 #: Rows per block in :class:`NetworkCodec` (keeps temporaries small: fresh memory is slow to touch).
 CHUNK = 4096
+#: Threads of :meth:`NetworkCodec.decode_joints` over its blocks of ``CHUNK`` rows (numpy releases the GIL
+#: in its array arithmetic; the least-squares decoder, 12 iterations of 20 exponentials per joint, costs
+#: more than the network that made the outputs).
+DECODE_THREADS = min(2, os.cpu_count() or 1)
 
 
 class CodingError(BodyschemaError):
@@ -194,6 +200,10 @@ class _PopulationCode:
         """Activations c_i(x) and their derivatives dc_i/dx (1/deg), x of shape (..., 1) (float64)."""
         raise NotImplementedError
 
+    def _activation(self, x: np.ndarray) -> np.ndarray:
+        """Activations c_i(x) alone, as :meth:`_curve` computes them (a new array)."""
+        raise NotImplementedError
+
     def _thesis(self, y: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
@@ -219,8 +229,9 @@ class _PopulationCode:
         return self._lsq(y.astype(np.float64, copy=False))  # no closed form for this code: the fit
 
     def _residual(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
-        c, _ = self._curve(x[..., None])
-        return np.sum((y - c) ** 2, axis=-1)
+        r = self._activation(x[..., None])
+        np.subtract(y, r, out=r)
+        return np.sum(np.square(r, out=r), axis=-1)
 
     def _lsq(self, y: np.ndarray) -> np.ndarray:
         """Damped Gauss-Newton on ``sum_i (y_i - c_i(x))^2`` with x kept in ``[lo, hi]``."""
@@ -271,10 +282,15 @@ class GaussianCode(_PopulationCode):
         return np.exp(d, out=d)
 
     def _curve(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s2 = (self.sigma**2)[..., None]
+        c = self._activation(x)
+        return c, -c * (x - self.centres) / (self.sigma**2)[..., None]
+
+    def _activation(self, x: np.ndarray) -> np.ndarray:
         d = x - self.centres
-        c = np.exp(-(d * d) / (2.0 * s2))
-        return c, -c * d / s2
+        np.multiply(d, d, out=d)
+        np.negative(d, out=d)
+        np.divide(d, 2.0 * (self.sigma**2)[..., None], out=d)
+        return np.exp(d, out=d)
 
     def _thesis(self, y: np.ndarray) -> np.ndarray:
         i = np.argmax(y, axis=-1)
@@ -322,9 +338,16 @@ class SigmoidCode(_PopulationCode):
         return np.reciprocal(d, out=d)
 
     def _curve(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        with np.errstate(over="ignore"):
-            c = 1.0 / (1.0 + np.exp(-self.slope * (x - self.centres)))
+        c = self._activation(x)
         return c, self.slope * c * (1.0 - c)
+
+    def _activation(self, x: np.ndarray) -> np.ndarray:
+        c = x - self.centres
+        np.multiply(-self.slope, c, out=c)
+        with np.errstate(over="ignore"):
+            np.exp(c, out=c)
+        c += 1.0
+        return np.divide(1.0, c, out=c)
 
     def _thesis(self, y: np.ndarray) -> np.ndarray:
         t = y - y.dtype.type(0.5)
@@ -570,14 +593,28 @@ class NetworkCodec:
             )
         return ya
 
-    def decode_joints(self, y: Any, method: str = "thesis") -> np.ndarray:
-        """Joint angles (N, 14) in deg from network outputs (N, 322) or their joint part (N, 280)."""
+    def decode_joints(self, y: Any, method: str = "thesis", threads: int | None = None) -> np.ndarray:
+        """Joint angles (N, 14) in deg from network outputs (N, 322) or their joint part (N, 280), in
+        blocks of :data:`CHUNK` rows on ``threads`` threads (default :data:`DECODE_THREADS`; the result
+        does not depend on them)."""
         ya = self._outputs(y)
         out = np.empty((len(ya), self.n_joints))
-        for s in range(0, len(ya), CHUNK):
+
+        def block(s: int) -> None:
             e = min(s + CHUNK, len(ya))
-            block = ya[s:e, : self.n_joint_out].reshape(e - s, self.n_joints, -1)
-            out[s:e] = self.joint_out.decode(block, method)
+            out[s:e] = self.joint_out.decode(
+                ya[s:e, : self.n_joint_out].reshape(e - s, self.n_joints, -1), method
+            )
+
+        starts = range(0, len(ya), CHUNK)
+        n = max(1, min(DECODE_THREADS if threads is None else int(threads), len(starts)))
+        if n == 1:
+            for s in starts:
+                block(s)
+        else:
+            with ThreadPoolExecutor(max_workers=n) as pool:
+                for f in [pool.submit(block, s) for s in starts]:
+                    f.result()
         return out
 
     def touch(self, y: Any) -> np.ndarray:

@@ -115,7 +115,8 @@ def experience_curve(
 
     def scored(job: Job, seconds: float) -> None:
         name, h, path, _ = todo[int(job.name)]
-        p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path)
+        # a point needs the model's own decoding only (the others cost more than its prediction)
+        p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path, decodings=False)
         rows.append(_point(name, p.fm, score(p, data, p.codec).metrics, h, path))
 
     run_jobs(jobs, workers, scored)

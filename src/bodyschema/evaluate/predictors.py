@@ -85,11 +85,14 @@ def _split(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ModelPredictor(Predictor):
-    """A trained forward model: :meth:`bodyschema.model.ForwardModel.predict` on both arms."""
+    """A trained forward model: :meth:`bodyschema.model.ForwardModel.predict` on both arms.
+
+    ``decodings``: whether :meth:`predict` also decodes the joints by every other decoder, by default
+    (False where only the model's own decoding is scored: the experience curve's points)."""
 
     kind = "model"
 
-    def __init__(self, name: str, fm: Any, path: Any = None) -> None:
+    def __init__(self, name: str, fm: Any, path: Any = None, *, decodings: bool = True) -> None:
         from bodyschema.model import recipe_config
 
         rc = recipe_config(fm)
@@ -99,10 +102,12 @@ class ModelPredictor(Predictor):
         self.recipe = rc["name"]
         self.codec = fm.codec
         self.thresholds = np.asarray(fm.thresholds, dtype=np.float64)
+        self.decodings = decodings
 
-    def predict(self, q: np.ndarray, action: np.ndarray, decodings: bool = True) -> Outputs:
-        """The model's outputs; ``decodings``: also the joints by every decoder (``coding.DECODERS``; the
-        model's own is ``q_next``, not decoded again)."""
+    def predict(self, q: np.ndarray, action: np.ndarray, decodings: bool | None = None) -> Outputs:
+        """The model's outputs; ``decodings`` (None: the predictor's own setting): also the joints by
+        every decoder (``coding.DECODERS``; the model's own is ``q_next``, not decoded again)."""
+        decodings = self.decodings if decodings is None else decodings
         (lq, rq), (la, ra) = _split(q), _split(action)
         p = self.fm.predict(lq, rq, la, ra)
         raw = np.asarray(p.raw, dtype=np.float64)

@@ -65,7 +65,8 @@ class ForwardModel:
         self.codec = codec
         #: The model's ``model.json`` content (recipe, hyperparameters, codec, dataset fingerprint).
         self.config: dict[str, Any] = config or {}
-        #: Per-epoch history: epoch, train_mse, test_mse, wall_s (and val_mse for ``fast``).
+        #: Per-epoch history: epoch, train_mse, test_mse, wall_s (and for ``fast`` and ``schema`` val_mse,
+        #: the learning rate ``lr`` and the stop criterion's column, val_ap or val_loss).
         self.history: pd.DataFrame = history if history is not None else pd.DataFrame()
         if decoder not in DECODERS:
             raise ModelError(f"unknown decoder {decoder!r}; expected one of {DECODERS}")

@@ -27,7 +27,8 @@ test evaluations. A tqdm bar on stderr shows progress unless ``progress=False``.
   ``val_fraction`` = 15 % of the training rows in time): training stops after ``patience`` = 10 epochs
   without a better validation MSE (``stop_on="mse"``; or its own loss, ``"loss"``, or a better validation
   touch AP, ``"ap"``, macro over the regions touched there), at most 200 epochs, and keeps the best
-  weights. ``train_mse`` is the
+  weights. With ``anneal`` (``schema``: 0.1), the first plateau does not end the run: the best weights
+  come back and the learning rate drops to ``lr * anneal`` for a last stretch of epochs. ``train_mse`` is the
   mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
   history starts with epoch 0: the initial (warm-started) network, before any update.
 """
@@ -87,8 +88,11 @@ SCHEMA_DEFAULTS: dict[str, Any] = {
     "stop_on": "ap",
     "patience": 4,
     "mirror": True,
+    "anneal": 0.1,
     "refit": True,
 }
+#: Epochs without a better criterion that end a run after its learning rate dropped (``anneal``).
+ANNEAL_PATIENCE = 2
 #: ``fast`` sets the weights below this magnitude to 0 once trained. Each changes a logit by less than
 #: 1e-7 per input (input codes are at most 1), but its products with the smallest input codes (4e-31) are
 #: subnormal floats, which the CPU computes several times slower: on the reference model, the per-joint
@@ -385,6 +389,8 @@ def fit_fast(
     callback: Callback | None = None,
     codec: NetworkCodec | None = None,
     onset_weight: float = 1.0,
+    anneal: float | None = None,
+    anneal_after: int | None = None,
 ) -> Fit:
     """Minibatch Adam with early stopping, float32 numpy; see the module docstring.
 
@@ -396,7 +402,12 @@ def fit_fast(
     ``onset_weight``: the touch loss of a region on the first two records of each of its touches (its
     touching records within one record of the onset, where a decision catches it:
     :func:`bodyschema.model.thresholds.onset_record_weights`) counts ``onset_weight`` times (1: no
-    weighting); on a mirror image, its image's."""
+    weighting); on a mirror image, its image's.
+    ``anneal`` (a factor in (0, 1); None: off): once the run reaches a plateau (``patience`` epochs
+    without a better criterion), the best weights so far come back and training goes on at
+    ``lr * anneal`` until :data:`ANNEAL_PATIENCE` epochs pass without a better one (a step decay of the
+    learning rate at the plateau, once). ``anneal_after`` (an epoch count, with ``anneal``) fixes the
+    schedule instead, as a refit needs it: ``lr`` for that many epochs, then ``lr * anneal``."""
     if touch_loss not in TOUCH_LOSSES:
         raise ModelError(f"unknown touch loss {touch_loss!r}; expected one of {TOUCH_LOSSES}")
     if stop_on not in STOP_ON:
@@ -411,6 +422,18 @@ def fit_fast(
         w_onset = float("nan")
     if not (np.isfinite(w_onset) and w_onset > 0):
         raise ModelError(f"fast recipe: expected an onset weight > 0; got {onset_weight!r}")
+    if anneal is not None:
+        try:
+            factor = float(anneal)
+        except (TypeError, ValueError):
+            factor = float("nan")
+        if not 0.0 < factor < 1.0:
+            raise ModelError(f"fast recipe: expected an anneal factor in (0, 1) or None; got {anneal!r}")
+        anneal = factor
+    if anneal_after is not None and (anneal is None or int(anneal_after) < 1):
+        raise ModelError(
+            f"fast recipe: anneal_after needs an anneal factor and >= 1 epochs; got {anneal_after!r}"
+        )
     sizes = _sizes(enc, hidden if layers is None else layers)
     f32 = np.float32
     t0 = time.perf_counter()  # wall_s includes the warm start
@@ -505,6 +528,9 @@ def fit_fast(
     ]
     del fit_eval
     best = (crit0, 0, net.copy())
+    step_lr = lr  # the learning rate of this epoch's steps
+    annealed_at: int | None = None  # the epoch after which the rate dropped (None: it has not)
+    lr_best = 0  # the epochs at ``lr`` behind the weights restored at the drop
     with _bar(max_epochs, "fast", progress) as bar:
         for epoch in range(1, max_epochs + 1):
             perm = rng.permutation(n)
@@ -535,7 +561,7 @@ def fit_fast(
                 net.backward(acts, d, grads, scratch)
                 step += 1
                 c1, c2 = 1.0 - beta1**step, 1.0 - beta2**step
-                a_t = lr * np.sqrt(c2) / c1
+                a_t = step_lr * np.sqrt(c2) / c1
                 # Adam (Kingma and Ba, 2015) on the flat parameter vector
                 mflat *= beta1
                 np.multiply(gflat, 1.0 - beta1, out=uflat)
@@ -561,13 +587,29 @@ def fit_fast(
                 train_mse=sq / (n * n_out),
                 val_mse=val_mse,
                 test_mse=test(net),
+                lr=step_lr,
                 **extra,
             )
             if crit < best[0]:
                 best = (crit, epoch, net.copy())
-            elif epoch - best[1] >= patience:
+            since = best[1] if annealed_at is None else max(best[1], annealed_at)
+            plateau = anneal_after is None and epoch - since >= patience
+            if anneal is not None and annealed_at is None and (plateau or epoch == anneal_after):
+                annealed_at, step_lr = epoch, lr * anneal
+                if anneal_after is None:  # on from the best weights so far
+                    lr_best = best[1]
+                    for w, kept in zip(net.weights, best[2].weights, strict=True):
+                        w[...] = kept
+                continue
+            if epoch - since >= (patience if annealed_at is None else ANNEAL_PATIENCE):
                 break
     net = best[2]
+    # the kept weights' epochs at lr and at lr * anneal
+    if annealed_at is None or best[1] <= annealed_at:
+        lr_epochs, annealed_epochs = best[1], 0
+    else:
+        lr_epochs = annealed_at if anneal_after is not None else lr_best
+        annealed_epochs = best[1] - annealed_at
     for w in net.weights:  # flush the tiny weights (see TINY_WEIGHT)
         w[np.abs(w) < TINY_WEIGHT] = 0.0
     return Fit(
@@ -590,6 +632,7 @@ def fit_fast(
             "stop_on": stop_on,
             "mirror": bool(mirror),
             "onset_weight": w_onset,
+            "anneal": anneal,
             "dtype": "float32",
         },
         {
@@ -601,6 +644,9 @@ def fit_fast(
             ),
             "stopped_on": stopped_on,
             "stopped_early": len(rows) - 1 < max_epochs,
+            "annealed_after": annealed_at,
+            "lr_epochs": int(lr_epochs),
+            "annealed_epochs": int(annealed_epochs),
             "n_fit": int(n0),
             "n_mirrored": int(n - n0),
             "n_val": int(val.sum()),
@@ -650,22 +696,27 @@ def fit_schema(enc: Encoded, **kw: Any) -> Fit:
     """The ``schema`` recipe: :func:`fit_fast` with :data:`SCHEMA_DEFAULTS` (module docstring); any
     setting given overrides its default.
 
-    ``refit`` (default True): once early stopping has chosen the epoch count E (the best validation AP),
-    the network is trained again from the same initial weights on all the training trajectories, the
-    validation ones too, for E epochs, and that network is the model. Its touch thresholds are still
-    chosen on the validation trajectories, by the early-stopped network, which never saw them
-    (:attr:`Fit.chooser`). The history is the early-stopping run's rows (``stage`` "select"), then the
-    refit's ("refit")."""
+    ``refit`` (default True): once early stopping has chosen the epoch count E (the best validation AP;
+    E1 epochs at ``lr`` and E2 at ``lr * anneal`` after the plateau, see :func:`fit_fast`), the network
+    is trained again from the same initial weights on all the training trajectories, the validation
+    ones too, for E epochs on that schedule (E1, then E2), and that network is the model. Its touch
+    thresholds are still chosen on the validation trajectories, by the early-stopped network, which
+    never saw them (:attr:`Fit.chooser`). The history is the early-stopping run's rows (``stage``
+    "select"), then the refit's ("refit")."""
     settings = {**SCHEMA_DEFAULTS, **kw}
     refit = bool(settings.pop("refit"))
     first = fit_fast(enc, **settings)
-    epochs = int(first.info["best_epoch"])
+    at_lr, annealed = int(first.info["lr_epochs"]), int(first.info["annealed_epochs"])
+    epochs = at_lr + annealed
     if not refit or first.held_out is None or epochs == 0:
         first.hyperparameters["refit"] = False
         return first
-    # all E epochs run (patience past them), none held out; the kept epoch is the last but for a
-    # training MSE that rose
-    again = fit_fast(enc, **{**settings, "epochs": epochs, "patience": epochs + 1, "val_fraction": 0.0})
+    # all E epochs run (patience past them), none held out, on the kept weights' schedule; the kept
+    # epoch is the last but for a training MSE that rose
+    schedule = {"anneal_after": at_lr} if annealed else {"anneal": None}
+    again = fit_fast(
+        enc, **{**settings, "epochs": epochs, "patience": epochs + 1, "val_fraction": 0.0, **schedule}
+    )
     history = pd.concat(
         [first.history.assign(stage="select"), again.history.assign(stage="refit")], ignore_index=True
     )
@@ -712,6 +763,7 @@ RECIPE_SETTINGS: dict[str, tuple[str, ...]] = {
         "stop_on",
         "mirror",
         "onset_weight",
+        "anneal",
         "callback",
     ),
 }
