@@ -380,8 +380,26 @@ def test_a_fixed_schedule_drops_the_rate_after_its_epochs(frame: pd.DataFrame) -
     assert list(lr.loc[1:]) == [3e-3, 3e-3, 3e-3, 1.5e-3]
     assert fit.info["annealed_after"] == 3
     assert fit.info["lr_epochs"] + fit.info["annealed_epochs"] == fit.info["best_epoch"]
+    # every epoch of a fixed schedule runs, even where the rate is too small to change the fit any more
+    slow = recipes.fit_fast(enc, **{**kw, "epochs": 8}, anneal=1e-9, anneal_after=2)
+    assert list(slow.history["epoch"]) == list(range(9))
     with pytest.raises(model.ModelError, match="anneal_after"):
         recipes.fit_fast(enc, anneal_after=3, **kw)
+
+
+def test_schema_refits_on_the_schedule_its_early_stopped_run_annealed_on(
+    tmp_path: Path, frame: pd.DataFrame
+) -> None:
+    # settings under which this small run's loss reaches a plateau and improves again after the drop
+    kw = dict(epochs=40, patience=1, lr=3e-2, stop_on="loss", batch_size=32, progress=False)
+    summary = model.train(frame, tmp_path / "s", recipe="schema", **kw)
+    at_lr, annealed = summary["lr_epochs"], summary["annealed_epochs"]
+    assert annealed > 0 and summary["annealed_after"] >= at_lr + 1
+    assert summary["best_epoch"] == summary["annealed_after"] + annealed
+    h = model.load(tmp_path / "s").history
+    refit = h[h["stage"] == "refit"].set_index("epoch")["lr"].iloc[1:]
+    assert summary["refit_epochs"] == at_lr + annealed == len(refit)
+    np.testing.assert_allclose(refit, [3e-2] * at_lr + [3e-3] * annealed)
 
 
 def test_validation_split_by_trajectory_or_time() -> None:

@@ -28,8 +28,8 @@ test evaluations. A tqdm bar on stderr shows progress unless ``progress=False``.
   without a better validation MSE (``stop_on="mse"``; or its own loss, ``"loss"``, or a better validation
   touch AP, ``"ap"``, macro over the regions touched there), at most 200 epochs, and keeps the best
   weights. With ``anneal`` (``schema``: 0.1), the first plateau does not end the run: the best weights
-  come back and the learning rate drops to ``lr * anneal`` for a last stretch of epochs. ``train_mse`` is the
-  mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
+  come back and the learning rate drops to ``lr * anneal`` for a last stretch of epochs. ``train_mse``
+  is the mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
   history starts with epoch 0: the initial (warm-started) network, before any update.
 """
 
@@ -601,7 +601,9 @@ def fit_fast(
                     for w, kept in zip(net.weights, best[2].weights, strict=True):
                         w[...] = kept
                 continue
-            if epoch - since >= (patience if annealed_at is None else ANNEAL_PATIENCE):
+            # past the drop, a run stops on its own plateau sooner; a fixed schedule runs on to its end
+            limit = ANNEAL_PATIENCE if annealed_at is not None and anneal_after is None else patience
+            if epoch - since >= limit:
                 break
     net = best[2]
     # the kept weights' epochs at lr and at lr * anneal
