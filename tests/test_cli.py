@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from bodyschema import body, cli
+from bodyschema.model import recipes
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -139,12 +140,14 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     data, plain = str(out / "dataset.parquet"), str(tmp_path / "plain")
     res = _run(
         "train", data, "-o", plain, "--recipe", "schema", "--epochs", "2", "--no-mirror", "--onset-weight",
-        "5", "-q",
+        "5", "--no-anneal", "-q",
     )  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     assert json.loads(res.stdout)["n_mirrored"] == 0
     hyper = json.loads((tmp_path / "plain" / "model.json").read_text())["recipe"]["hyperparameters"]
-    assert hyper["onset_weight"] == 5.0
+    assert hyper["onset_weight"] == 5.0 and hyper["anneal"] is None
+    demo_schema = json.loads((out / "models" / "schema" / "model.json").read_text())["recipe"]
+    assert demo_schema["hyperparameters"]["anneal"] == recipes.SCHEMA_DEFAULTS["anneal"]
     res = _run("train", data, "-o", str(tmp_path / "t"), "--recipe", "thesis", "--no-mirror", "-q")
     assert res.returncode == 2 and "mirror" in res.stderr and "Traceback" not in res.stderr
     # a rerun keeps every finished step; with the report gone, it redoes only the evaluation

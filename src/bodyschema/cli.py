@@ -172,6 +172,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
         **({"mirror": False} if args.no_mirror else {}),
+        **({"anneal": None} if args.no_anneal else {}),
         **({"onset_weight": args.onset_weight} if args.onset_weight is not None else {}),
     )
     _print_json(summary)
@@ -624,6 +625,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-mirror",
         action="store_true",
         help="train on the recorded pairs only (schema also trains on their mirror images by default)",
+    )
+    sp.add_argument(
+        "--no-anneal",
+        action="store_true",
+        help="schema: keep the learning rate to the end (by default it drops to a tenth at the plateau)",
     )
     sp.add_argument(
         "--onset-weight",
