@@ -64,16 +64,11 @@ def side_by_side(*, trajectories: int = 200, epochs: int = 100, work: Path | Non
             t0 = time.perf_counter()
             run_jobs(jobs, workers)
             seconds[label] = time.perf_counter() - t0
+        pairs = [(root / "one_after_another" / j.name, root / "side_by_side" / j.name) for j in jobs]
         same = all(
-            all(
-                np.array_equal(a, b)
-                for a, b in zip(
-                    _weights(root / "one_after_another" / j.name),
-                    _weights(root / "side_by_side" / j.name),
-                    strict=True,
-                )
-            )
-            for j in jobs
+            np.array_equal(a, b)
+            for first, second in pairs
+            for a, b in zip(_weights(first), _weights(second), strict=True)
         )
     ratio = seconds["side_by_side"] / seconds["one_after_another"]
     return {

@@ -11,6 +11,8 @@ With ``workers <= 1``, or a single job, everything runs in this process, in orde
 A job's callable must be picklable: a :func:`functools.partial` of a module-level function. What it
 returns is dropped; jobs write their results to files (atomically). The first job that fails stops the
 others (their workers are terminated) and its exception is raised; jobs that finished stay finished.
+
+Within one process, :func:`in_threads` spreads blocks of numpy work (which releases the GIL) over threads.
 """
 
 from __future__ import annotations
@@ -19,8 +21,11 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 #: Share of the machine's physical memory that jobs running side by side may use, by their estimates.
 MEMORY_SHARE = 0.5
@@ -44,6 +49,19 @@ def memory_budget_gb() -> float:
         return MEMORY_SHARE * os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 1e9
     except (AttributeError, ValueError, OSError):
         return float("inf")
+
+
+def in_threads(fn: Callable[[T], Any], items: Sequence[T], threads: int) -> None:
+    """``fn(item)`` for every item, on at most ``threads`` threads; in this thread, in order, when one
+    suffices. The first exception a call raises is raised here, once every call has been started."""
+    n = max(1, min(int(threads), len(items)))
+    if n == 1:
+        for item in items:
+            fn(item)
+        return
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for f in [pool.submit(fn, item) for item in items]:
+            f.result()
 
 
 def _timed(fn: Callable[[], Any]) -> float:

@@ -59,12 +59,12 @@ neurons of one joint together, joints in :data:`bodyschema.body.JOINT_NAMES` ord
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from bodyschema import body
+from bodyschema._parallel import in_threads
 from bodyschema.errors import BodyschemaError
 
 #: Activations are clipped to [EPS, 1 - EPS] before a logarithm (decode never gives inf/NaN).
@@ -197,11 +197,12 @@ class _PopulationCode:
         raise NotImplementedError
 
     def _curve(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Activations c_i(x) and their derivatives dc_i/dx (1/deg), x of shape (..., 1) (float64)."""
+        """Activations c_i(x) and their derivatives dc_i/dx (1/deg), x (deg) of shape (..., 1) (float64)."""
         raise NotImplementedError
 
     def _activation(self, x: np.ndarray) -> np.ndarray:
-        """Activations c_i(x) alone, as :meth:`_curve` computes them (a new array)."""
+        """Activations c_i(x) alone (eq. 3.8 or 3.9 of x in deg), as :meth:`_curve` computes them (a new
+        array)."""
         raise NotImplementedError
 
     def _thesis(self, y: np.ndarray) -> np.ndarray:
@@ -606,15 +607,7 @@ class NetworkCodec:
                 ya[s:e, : self.n_joint_out].reshape(e - s, self.n_joints, -1), method
             )
 
-        starts = range(0, len(ya), CHUNK)
-        n = max(1, min(DECODE_THREADS if threads is None else int(threads), len(starts)))
-        if n == 1:
-            for s in starts:
-                block(s)
-        else:
-            with ThreadPoolExecutor(max_workers=n) as pool:
-                for f in [pool.submit(block, s) for s in starts]:
-                    f.result()
+        in_threads(block, range(0, len(ya), CHUNK), DECODE_THREADS if threads is None else threads)
         return out
 
     def touch(self, y: Any) -> np.ndarray:

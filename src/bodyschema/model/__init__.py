@@ -149,8 +149,8 @@ def train(
     ``touch_target`` (passed to :func:`bodyschema.dataset.learning_pairs`), and the recipe's own
     (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast and schema: ``lr``,
     ``batch_size``, ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``, ``skip``,
-    ``activation``, ``stop_on``, ``mirror``, ``onset_weight``; any: ``callback(epoch, network, row)``,
-    called after every epoch).
+    ``activation``, ``stop_on``, ``mirror``, ``onset_weight``, ``anneal``; any:
+    ``callback(epoch, network, row)``, called after every epoch).
 
     After training, per-region touch thresholds are chosen (:mod:`bodyschema.model.thresholds`: F1-best
     among those that catch 95 % of the region's touch onsets) on the recipe's validation trajectories, or

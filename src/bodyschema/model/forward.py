@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import queue
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from bodyschema import body
+from bodyschema._parallel import in_threads
 from bodyschema.coding import DECODERS, CodingError, NetworkCodec
 from bodyschema.model.network import CHUNK, ModelError, Network, blas_threads
 
@@ -161,24 +161,19 @@ class ForwardModel:
         for _ in range(n_workers):
             free.put(np.empty((min(n, CHUNK), codec.n_inputs), dtype=dtype))
 
-        def block(s: int, e: int) -> None:
+        def block(se: tuple[int, int]) -> None:
+            s, e = se
             xbuf = free.get()
             try:
                 x = codec.encode_inputs(qc[s:e], ac[s:e], dtype, out=xbuf[: e - s], count=False)
                 self.network.forward(x, out=raw[s:e])
-                q_next[s:e] = codec.decode_joints(raw[s:e], decoder)
+                q_next[s:e] = codec.decode_joints(raw[s:e], decoder, threads=1)  # this block's thread
             finally:
                 free.put(xbuf)
 
         with blas_threads():
             try:
-                if n_workers == 1:
-                    for s, e in blocks:
-                        block(s, e)
-                else:
-                    with ThreadPoolExecutor(max_workers=n_workers) as pool:
-                        for f in [pool.submit(block, s, e) for s, e in blocks]:
-                            f.result()
+                in_threads(block, blocks, n_workers)
             except CodingError as exc:
                 raise ModelError(str(exc)) from exc
         touch = raw[:, codec.n_joint_out :]

@@ -366,6 +366,18 @@ def ridge_output_layer(net: Network, X: np.ndarray, Y: np.ndarray, ridge: float)
         net.weights[-1][b : b + net.n_skip][~net.skip_mask] = 0.0
 
 
+def _number(value: Any, ok: Callable[[float], bool], expected: str) -> float:
+    """A recipe setting as a finite float that passes ``ok``; else a :class:`ModelError` that names the
+    value as given."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = float("nan")
+    if not (np.isfinite(x) and ok(x)):
+        raise ModelError(f"fast recipe: expected {expected}; got {value!r}")
+    return x
+
+
 def fit_fast(
     enc: Encoded,
     *,
@@ -416,20 +428,9 @@ def fit_fast(
     patience = int(patience)
     if patience < 1 or max_epochs < 1 or not lr > 0:
         raise ModelError("fast recipe: expected patience, epochs >= 1 and lr > 0")
-    try:
-        w_onset = float(onset_weight)
-    except (TypeError, ValueError):
-        w_onset = float("nan")
-    if not (np.isfinite(w_onset) and w_onset > 0):
-        raise ModelError(f"fast recipe: expected an onset weight > 0; got {onset_weight!r}")
+    w_onset = _number(onset_weight, lambda w: w > 0, "an onset weight > 0")
     if anneal is not None:
-        try:
-            factor = float(anneal)
-        except (TypeError, ValueError):
-            factor = float("nan")
-        if not 0.0 < factor < 1.0:
-            raise ModelError(f"fast recipe: expected an anneal factor in (0, 1) or None; got {anneal!r}")
-        anneal = factor
+        anneal = _number(anneal, lambda f: 0.0 < f < 1.0, "an anneal factor in (0, 1) or None")
     if anneal_after is not None and (anneal is None or int(anneal_after) < 1):
         raise ModelError(
             f"fast recipe: anneal_after needs an anneal factor and >= 1 epochs; got {anneal_after!r}"
@@ -530,7 +531,7 @@ def fit_fast(
     best = (crit0, 0, net.copy())
     step_lr = lr  # the learning rate of this epoch's steps
     annealed_at: int | None = None  # the epoch after which the rate dropped (None: it has not)
-    lr_best = 0  # the epochs at ``lr`` behind the weights restored at the drop
+    at_lr = 0  # the epochs at ``lr`` behind the weights trained on after the drop
     with _bar(max_epochs, "fast", progress) as bar:
         for epoch in range(1, max_epochs + 1):
             perm = rng.permutation(n)
@@ -595,9 +596,9 @@ def fit_fast(
             since = best[1] if annealed_at is None else max(best[1], annealed_at)
             plateau = anneal_after is None and epoch - since >= patience
             if anneal is not None and annealed_at is None and (plateau or epoch == anneal_after):
-                annealed_at, step_lr = epoch, lr * anneal
+                annealed_at, step_lr, at_lr = epoch, lr * anneal, epoch
                 if anneal_after is None:  # on from the best weights so far
-                    lr_best = best[1]
+                    at_lr = best[1]
                     for w, kept in zip(net.weights, best[2].weights, strict=True):
                         w[...] = kept
                 continue
@@ -610,8 +611,7 @@ def fit_fast(
     if annealed_at is None or best[1] <= annealed_at:
         lr_epochs, annealed_epochs = best[1], 0
     else:
-        lr_epochs = annealed_at if anneal_after is not None else lr_best
-        annealed_epochs = best[1] - annealed_at
+        lr_epochs, annealed_epochs = at_lr, best[1] - annealed_at
     for w in net.weights:  # flush the tiny weights (see TINY_WEIGHT)
         w[np.abs(w) < TINY_WEIGHT] = 0.0
     return Fit(
