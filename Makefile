@@ -3,6 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+CORE := $(VENV)/.installed-core
 
 .PHONY: demo test bench lint format clean
 
@@ -10,11 +11,18 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 
+# The full set-up (the package, the test tools and Ray) for test, bench, lint and format.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e '.[test,ray]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+# The demo needs the package alone (no test tools, no Ray): a quicker first set-up; none at all after
+# the full one.
+$(CORE): pyproject.toml | $(BIN)/python
+	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ]; then :; else $(BIN)/pip install -q -e .; fi
+	touch $(CORE)
+
+demo: $(CORE)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/bodyschema demo -o runs/demo
 
 test: $(STAMP)

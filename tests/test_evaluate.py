@@ -397,6 +397,20 @@ def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, 
         evaluate(root / "fast", data, tmp_path / "w0", workers=0, **kw)
 
 
+def test_a_curve_that_cannot_be_made_is_refused_before_any_training(synthetic_run, tmp_path: Path) -> None:
+    """An unknown model or hours that are not positive: an error naming them, and nothing retrained."""
+    root, _, _ = synthetic_run
+    kw = dict(train_variants=False, baselines=False, render=False, figures=False, progress=False, workers=2)
+    data = root / "synthetic.parquet"
+    with pytest.raises(EvaluateError, match=r"no model named 'nope' among \['fast', 'thesis'\]"):
+        evaluate(
+            root / "thesis", data, tmp_path / "a", others={"fast": root / "fast"}, curve={"nope": [0.1]}, **kw
+        )
+    with pytest.raises(EvaluateError, match=r"hours must be > 0; got -1\.0 for 'fast'"):
+        evaluate(root / "fast", data, tmp_path / "b", curve={"fast": [0.003, -1]}, **kw)
+    assert not (tmp_path / "a" / "curve").exists() and not (tmp_path / "b" / "curve").exists()
+
+
 def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run) -> None:
     """The curve scores its retrainings without the other decoders' joints, and the numbers it keeps
     are those of the full scoring."""

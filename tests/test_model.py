@@ -136,6 +136,31 @@ def test_a_skip_path_in_blocks_is_the_full_path_with_zeros_outside() -> None:
     assert net.copy().skip_blocks == net.astype(np.float32).skip_blocks == tuple(blocks)
 
 
+def test_adam_updates_exactly_the_entries_a_gradient_reaches() -> None:
+    """``gradient_support``: with per-joint skip blocks, the flattened weights' entries outside its runs
+    and scattered indices are the skip rows outside the blocks, whose gradient is 0; every entry it
+    names can have one. Without blocks every entry is named, in one run."""
+    rng = np.random.default_rng(5)
+    net, full, blocks = _blocked(rng)
+    x = rng.random((40, 490))
+    grads = [np.zeros_like(w) for w in net.weights]
+    net.backward(net.forward_all(x), rng.normal(size=(40, 322)), grads, [np.empty((40, 16))])
+    flat = np.concatenate([g.ravel() for g in grads])
+    runs, scattered = recipes.gradient_support(net)
+    in_runs = np.zeros(flat.size, dtype=bool)
+    for r in runs:
+        in_runs[r] = True
+    assert not in_runs[scattered].any()  # each entry named once
+    named = in_runs.copy()
+    named[scattered] = True
+    assert not flat[~named].any()  # nothing reachable is left out
+    assert np.count_nonzero(flat[named]) == named.sum()  # every named entry has a gradient here
+    n_blocks = sum((r1 - r0) * (c1 - c0) for r0, r1, c0, c1 in blocks)
+    assert len(scattered) == n_blocks and (~named).sum() == 490 * 322 - n_blocks
+    runs_full, scattered_full = recipes.gradient_support(full)
+    assert runs_full == [slice(0, flat.size)] and len(scattered_full) == 0
+
+
 def test_bad_skip_blocks_raise_model_error() -> None:
     rng = np.random.default_rng(0)
     net, full, _ = _blocked(rng)

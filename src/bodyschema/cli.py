@@ -32,8 +32,8 @@ from bodyschema import __version__
 from bodyschema.errors import BodyschemaError
 
 #: Demo scale: hours of simulated self-touch (``--hours``; ``--trajectories`` instead for tiny runs). The
-#: default is the least experience at which the ``schema`` model beats every baseline (README).
-DEMO_HOURS = 5.0
+#: default is enough for the ``schema`` model to beat every baseline, within the demo's 10 min (README).
+DEMO_HOURS = 4.0
 #: The thesis's own experience (h): the thesis recipes and ``fast`` train on this much in the demo.
 THESIS_HOURS = 1.0
 #: Epochs of the demo's thesis variants (Figs. 4.3, 4.5): the first third of the thesis's 301, as

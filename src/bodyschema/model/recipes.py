@@ -378,6 +378,48 @@ def _number(value: Any, ok: Callable[[float], bool], expected: str) -> float:
     return x
 
 
+#: Adam's moment decay rates (beta1, beta2) and its epsilon (Kingma and Ba, 2015).
+ADAM_BETAS = (0.9, 0.999)
+ADAM_EPS = 1e-8
+
+
+def _adam_step(
+    theta: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, u: np.ndarray, a_t: float, c2: float
+) -> None:
+    """One Adam update in place (Kingma and Ba, 2015): ``m <- b1 m + (1 - b1) g``,
+    ``v <- b2 v + (1 - b2) g^2``, ``theta <- theta - a_t m / (sqrt(v) + eps sqrt(c2))``, with the bias
+    corrections folded into ``a_t = lr sqrt(c2) / c1`` (``c_i = 1 - b_i^t``); ``u``: scratch."""
+    beta1, beta2 = ADAM_BETAS
+    m *= beta1
+    np.multiply(g, 1.0 - beta1, out=u)
+    m += u
+    np.multiply(g, g, out=u)
+    u *= 1.0 - beta2
+    v *= beta2
+    v += u
+    np.sqrt(v, out=u)
+    u += ADAM_EPS * np.sqrt(c2)
+    np.divide(m, u, out=u)
+    u *= -a_t
+    theta += u
+
+
+def gradient_support(net: Network) -> tuple[list[slice], np.ndarray]:
+    """The entries of ``net``'s weights, flattened in order (``np.concatenate([w.ravel() ...])``), that a
+    gradient can reach: runs (slices), and the indices of scattered ones. Every entry is reachable, but
+    with a per-joint skip path (``skip_blocks``) the output layer's skip rows outside the blocks, whose
+    gradient is always 0 (:meth:`Network.backward`): the blocks' entries are the scattered ones."""
+    total = sum(w.size for w in net.weights)
+    if not net.skip or net.skip_blocks is None:
+        return [slice(0, total)], np.zeros(0, dtype=np.intp)
+    w = net.weights[-1]
+    n_out = w.shape[1]
+    first = total - w.size + int(net.biases[-1]) * n_out  # the first skip row's first entry
+    cols = [(r, np.arange(c0, c1)) for r0, r1, c0, c1 in net.skip_blocks for r in range(r0, r1)]
+    scattered = np.sort(np.concatenate([first + r * n_out + c for r, c in cols]))
+    return [slice(0, first), slice(first + net.n_skip * n_out, total)], scattered
+
+
 def fit_fast(
     enc: Encoded,
     *,
@@ -467,6 +509,10 @@ def fit_fast(
 
     net = Network(views(theta), init.biases, init.skip, init.hidden_activation, init.skip_blocks)
     grads = views(gflat)
+    # Adam updates only the entries a gradient reaches: runs of the flat vector, and scattered ones
+    # (moments of their own); a per-joint skip path's rows outside its blocks never move
+    runs, scattered = gradient_support(init)
+    m_sc, v_sc, u_sc = (np.zeros(len(scattered), dtype=f32) for _ in range(3))
     validate = _Evaluator(enc.X_train[val], enc.Y_train[val], f32)
     logged = history_rows(len(enc.X_test))
     test = _Evaluator(enc.X_test[logged], enc.Y_test[logged], f32)
@@ -493,7 +539,7 @@ def fit_fast(
     scratch = [np.empty((b, k), dtype=f32) for k in sizes[1:-1]]
     delta = np.empty((b, n_out), dtype=f32)
     tmp = np.empty((b, n_out), dtype=f32)
-    beta1, beta2, eps = 0.9, 0.999, 1e-8
+    beta1, beta2 = ADAM_BETAS
     step = 0
     # epoch 0: the network as initialised (after the warm start), before any update
     fit_eval = _Evaluator(Xf, Yf, f32)
@@ -563,19 +609,12 @@ def fit_fast(
                 step += 1
                 c1, c2 = 1.0 - beta1**step, 1.0 - beta2**step
                 a_t = step_lr * np.sqrt(c2) / c1
-                # Adam (Kingma and Ba, 2015) on the flat parameter vector
-                mflat *= beta1
-                np.multiply(gflat, 1.0 - beta1, out=uflat)
-                mflat += uflat
-                np.multiply(gflat, gflat, out=uflat)
-                uflat *= 1.0 - beta2
-                vflat *= beta2
-                vflat += uflat
-                np.sqrt(vflat, out=uflat)
-                uflat += eps * np.sqrt(c2)
-                np.divide(mflat, uflat, out=uflat)
-                uflat *= -a_t
-                theta += uflat
+                for r in runs:
+                    _adam_step(theta[r], gflat[r], mflat[r], vflat[r], uflat[r], a_t, c2)
+                if len(scattered):
+                    th = theta[scattered]
+                    _adam_step(th, gflat[scattered], m_sc, v_sc, u_sc, a_t, c2)
+                    theta[scattered] = th
             val_mse = validate(net) if len(validate.X) else sq / (n * n_out)
             crit, extra = criterion() if on_val else (val_mse, {})
             _log_epoch(

@@ -197,11 +197,14 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exac
 def _path_free(
     sm: SimModel, arm: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, upto: float
 ) -> bool:
-    """No contact at all along the min-jerk path from q0 to q1 before fraction ``upto`` of it."""
+    """No contact at all along the min-jerk path from q0 to q1 before fraction ``upto`` of it.
+
+    The samples are checked from the last back: a blocked path is mostly blocked near its end, where
+    the finger nears the other arm, and the answer does not depend on the order."""
     n = max(2, int(np.ceil(upto * CHECK_MOVE / CHECK_DT)))
     s = np.linspace(0.0, upto, n)
     qs = min_jerk(q0, q1, 1.0, s)
-    for q in qs:
+    for q in qs[::-1]:
         sm.set_arms(*_pair(arm, q, other))
         sm.collide()
         if sm.data.ncon:

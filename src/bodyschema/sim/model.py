@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -237,6 +238,38 @@ class Module:
         return tuple(12 * self.number + s for s in range(12) if s not in (6, 10))
 
 
+@dataclass(frozen=True)
+class _FingerGeoms:
+    """The model fields of one hand posture's finger segment capsules, one row per geom: ``pos`` (m) and
+    ``quat`` in the hand link frame, ``half`` length (m), bounding sphere radius ``rbound`` (m) and the
+    half sizes of the local bounding box ``aabb_half`` (m)."""
+
+    ids: np.ndarray
+    pos: np.ndarray
+    quat: np.ndarray
+    half: np.ndarray
+    rbound: np.ndarray
+    aabb_half: np.ndarray
+
+    @classmethod
+    def of(
+        cls, ids: Sequence[int], poses: Sequence[tuple[np.ndarray, np.ndarray, float]], hands: str
+    ) -> _FingerGeoms:
+        """From each segment's (centre, quat, half length), in ``ids`` order, for the ``hands`` geometry:
+        capsules reach one radius (:func:`tip_cap`) past their ends, cylinders do not."""
+        r = finger_radius(hands)
+        cap = tip_cap(hands)
+        half = np.array([h for _, _, h in poses])
+        return cls(
+            ids=np.asarray(ids, dtype=int),
+            pos=np.array([c for c, _, _ in poses]),
+            quat=np.array([q for _, q, _ in poses]),
+            half=half,
+            rbound=half + r if cap else np.hypot(half, r),
+            aabb_half=np.column_stack([np.full_like(half, r), np.full_like(half, r), half + cap]),
+        )
+
+
 @dataclass
 class SimModel:
     """A compiled MuJoCo model of iCub with the simulator's skin; one per process and model name."""
@@ -263,11 +296,10 @@ class SimModel:
     sim_qadr: dict[str, np.ndarray | slice] = field(default_factory=dict)
     sim_dofadr: dict[str, np.ndarray] = field(default_factory=dict)
     sim_bodies: dict[str, frozenset[int]] = field(default_factory=dict)
-    # (arm, hand angles) -> each finger segment's (centre, quat, half length): a posture's hands take one
-    # of a few hand postures, and recomputing their segments was most of the oracle's time
-    finger_poses: dict[tuple[str, bytes], list[tuple[np.ndarray, np.ndarray, float]]] = field(
-        default_factory=dict
-    )
+    # (arm, hand angles) -> the finger segment geoms' fields for that hand posture (:class:`_FingerGeoms`):
+    # a posture's hands take one of a few hand postures, and recomputing their segments was most of the
+    # oracle's time
+    finger_poses: dict[tuple[str, bytes], _FingerGeoms] = field(default_factory=dict)
 
     def hand_body(self, arm: str) -> str:
         """Name of the body that carries ``arm``'s hand geoms: the URDF's ``{l,r}_hand``, or for the
@@ -288,23 +320,21 @@ class SimModel:
         if old is not None and np.array_equal(old, hand_deg):
             return
         key = (arm, hand_deg.tobytes())
-        poses = self.finger_poses.get(key)
-        if poses is None:
+        geoms = self.finger_poses.get(key)
+        if geoms is None:
             pos0, rot = self.dh_frame[arm]
             poses = [_capsule_pose(pos0, rot, ph) for ph in segments(arm, hand_deg, self.hands)]
+            geoms = _FingerGeoms.of(self.finger_geoms[arm], poses, self.hands)
             if len(self.finger_poses) >= FINGER_POSE_CACHE:
                 self.finger_poses.clear()
-            self.finger_poses[key] = poses
-        m = self.model
-        r = finger_radius(self.hands)
-        cap = tip_cap(self.hands)  # capsules reach one radius past their ends
-        for gid, (centre, quat, half) in zip(self.finger_geoms[arm], poses, strict=True):
-            m.geom_sameframe[gid] = 0  # the segment is offset from the hand frame
-            m.geom_pos[gid] = centre
-            m.geom_quat[gid] = quat
-            m.geom_size[gid, 1] = half
-            m.geom_rbound[gid] = half + r if cap else float(np.hypot(half, r))
-            m.geom_aabb[gid, 3:] = (r, r, half + cap)
+            self.finger_poses[key] = geoms
+        m, g = self.model, geoms.ids
+        m.geom_sameframe[g] = 0  # the segments are offset from the hand frame
+        m.geom_pos[g] = geoms.pos
+        m.geom_quat[g] = geoms.quat
+        m.geom_size[g, 1] = geoms.half
+        m.geom_rbound[g] = geoms.rbound
+        m.geom_aabb[g, 3:] = geoms.aabb_half
         self.hand_deg[arm] = hand_deg.copy()
 
     def set_hands(self, touching: str | None) -> None:
@@ -321,8 +351,9 @@ class SimModel:
     def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
         """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
         d = self.data
-        d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
-        d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
+        qpos = d.qpos
+        np.deg2rad(left_deg, out=qpos[self.arm_qadr["left"]])
+        np.deg2rad(right_deg, out=qpos[self.arm_qadr["right"]])
         if self.sim_qadr:  # iCub_SIM's arm chains carry its hands
             d.qpos[self.sim_qadr["left"]] = d.qpos[self.arm_qadr["left"]]
             d.qpos[self.sim_qadr["right"]] = d.qpos[self.arm_qadr["right"]]

@@ -293,6 +293,14 @@ def contact_regions(sm: SimModel, within: float = 0.0) -> set[int]:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The cross product of two 3-vectors, the same operations as ``np.cross`` (which costs about
+    100 us a call on 3-vectors, several per simulated step)."""
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def skin_contacts(sm: SimModel) -> list[SkinContact]:
     """Skin contacts of the current collision state (call ``sm.collide()`` first), one per skin region.
 
@@ -314,7 +322,7 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
         normal /= max(np.linalg.norm(normal), 1e-12)
         force = -K_CONTACT * depths.sum() * normal  # pushes into the skin
         geo = cop if centre is None else centre
-        moment = np.cross(cop - geo, force)
+        moment = _cross(cop - geo, force)
         dmax = float(depths.max())
         pressure = 255.0 * (1.0 - np.exp(-dmax / D_PRESSURE))
         is_hand = part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND)
