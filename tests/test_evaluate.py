@@ -165,6 +165,44 @@ def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> Non
         assert (root / "report" / "variants" / name / "model.json").is_file()
 
 
+def test_variants_trained_side_by_side_are_the_same_models(
+    synthetic_run, tmp_path: Path, monkeypatch
+) -> None:
+    """With ``workers=2`` the three variants train in two processes at once: the same weights, to the bit,
+    and the same record of each as one after another (the module fixture's)."""
+    import bodyschema._parallel as par
+
+    root, out, m1 = synthetic_run
+    asked: list[tuple[int, int]] = []
+    real = par.run_jobs
+
+    def spy(jobs, workers, *a, **k):
+        asked.append((len(jobs), workers))
+        return real(jobs, workers, *a, **k)
+
+    monkeypatch.setattr(par, "run_jobs", spy)
+    m2 = evaluate(
+        root / "thesis",
+        root / "synthetic.parquet",
+        tmp_path / "out",
+        baselines=False,
+        render=False,
+        figures=False,
+        variant_epochs=5,
+        progress=False,
+        workers=2,
+    )
+    assert asked == [(3, 2)]
+    for name in ("gaussian", "bias_both", "bias_none"):
+        a, b = m1["variants"][name], m2["variants"][name]
+        assert b["trained"] and b["path"] == str(tmp_path / "out" / "variants" / name)
+        assert {k: v for k, v in a.items() if k not in ("path", "seconds")} == {
+            k: v for k, v in b.items() if k not in ("path", "seconds")
+        }
+        w1, w2 = (model.load(d / "variants" / name).network.weights for d in (out, tmp_path / "out"))
+        assert all(np.array_equal(x, y) for x, y in zip(w1, w2, strict=True))
+
+
 def test_evaluate_scores_the_no_change_baseline_by_hand(synthetic_run) -> None:
     root, _, m = synthetic_run
     pairs = dataset.learning_pairs(dataset.load(root / "synthetic.parquet"))

@@ -679,7 +679,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=1,
-        help="processes for the experience curve's retrainings, side by side; same points for any N",
+        help="processes for the variants' and the curve's trainings, side by side; same results for any N",
     )
 
     sp = add("sweep", cmd_sweep, "run a sweep of simulate-prepare-train-evaluate trials (Ray Tune)")

@@ -35,6 +35,7 @@ Choices where the thesis is silent:
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -412,14 +413,35 @@ def variant_histories(
     out: Path,
     epochs: int | None,
     progress: bool,
+    workers: int = 1,
+    hours: float = 0.0,
 ) -> tuple[dict[str, pd.DataFrame | None], dict[str, Any]]:
     """The training histories of the variant models and what is known of each: given ones are read,
-    missing ones trained here (when ``variants`` is None and ``train_variants``) or left empty."""
+    missing ones trained here (when ``variants`` is None and ``train_variants``; side by side on
+    ``workers`` processes, without progress bars, when more than one: the same models; ``hours``: the
+    training experience each sees, h, for the memory estimate) or left empty."""
+    from bodyschema import model
+    from bodyschema._parallel import Job, run_jobs
+
     cfg = recipe_config(fm)
     given = dict(variants or {})
     histories: dict[str, pd.DataFrame | None] = {}
     info: dict[str, Any] = {}
-    for name, opts in VARIANT_OPTIONS.items():
+    if variants is None and train_variants:
+        side = workers > 1
+        jobs = [
+            Job(
+                name,
+                functools.partial(
+                    _train_variant, cfg, name, opts, dataset_path, out, epochs, progress and not side
+                ),
+                model.training_memory_gb(hours),
+            )
+            for name, opts in VARIANT_OPTIONS.items()
+        ]
+        run_jobs(jobs, workers)
+        trained = {name: _read_variant_info(out, name) for name in VARIANT_OPTIONS}
+    for name in VARIANT_OPTIONS:
         histories[name] = None
         if name in given:
             info[name] = {"source": "given", "path": str(given[name])}
@@ -428,7 +450,7 @@ def variant_histories(
             except EvaluateError as exc:
                 info[name]["error"] = f"{type(exc).__name__}: {exc}"
         elif variants is None and train_variants:
-            info[name] = _train_variant(cfg, name, opts, dataset_path, out, epochs, progress)
+            info[name] = trained[name]
             if info[name].get("trained"):
                 histories[name] = _history(load_model(info[name]["path"]))
         else:
@@ -451,8 +473,29 @@ def _train_variant(
     out: Path,
     epochs: int | None,
     progress: bool,
+) -> None:
+    """Train one variant with the main model's recipe, hidden size and seed into ``out/variants/NAME``;
+    what became of it (its cost in s, or why it could not be trained) into ``out/variants/NAME.json``
+    (:func:`_read_variant_info`): a job of :func:`bodyschema._parallel.run_jobs`, which keeps no result."""
+    write_json(
+        out / "variants" / f"{name}.json", _variant(cfg, name, opts, dataset_path, out, epochs, progress)
+    )
+
+
+def _read_variant_info(out: Path, name: str) -> dict[str, Any]:
+    """What :func:`_train_variant` recorded of variant ``name``."""
+    return json.loads((out / "variants" / f"{name}.json").read_text(encoding="utf-8"))
+
+
+def _variant(
+    cfg: Mapping[str, Any],
+    name: str,
+    opts: Mapping[str, str],
+    dataset_path: str | os.PathLike[str],
+    out: Path,
+    epochs: int | None,
+    progress: bool,
 ) -> dict[str, Any]:
-    """Train one variant with the main model's recipe, hidden size and seed; record its cost (s)."""
     from bodyschema import model
 
     path = out / "variants" / name
@@ -590,7 +633,8 @@ def evaluate(
     directory of further models scored beside it. ``baselines``: also score no change, k-NN, the
     scikit-learn MLP and the simulator's oracle. ``variants``: name -> model directory of the variant
     models whose histories Figs. 4.3 and 4.5 plot (``gaussian``, ``bias_both``, ``bias_none``); without
-    it, and with ``train_variants``, they are trained here (``variant_epochs`` epochs). ``curve``: model
+    it, and with ``train_variants``, they are trained here (``variant_epochs`` epochs; side by side on
+    ``workers`` processes, the same models for any number). ``curve``: model
     name (main or other) -> hours of training experience at which to retrain its recipe for the experience
     curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience),
     its retrainings run on ``workers`` processes side by side (the same points for any number).
@@ -653,6 +697,8 @@ def evaluate(
             out,
             variant_epochs,
             progress,
+            workers,
+            float(np.ptp(data.time[data.train])) / 3600.0,  # at most the training pairs' span, h
         )
         curve_rows: list[dict[str, Any]] = []
         if curve:
