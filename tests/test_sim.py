@@ -471,3 +471,14 @@ def test_default_camera_frames_the_contact(sm):
     sm.set_arms(HOME, HOME)
     mid = (sm.data.xpos[sm.body_id["l_hand"]] + sm.data.xpos[sm.body_id["r_hand"]]) / 2
     np.testing.assert_allclose(default_camera(sm)["lookat"], mid)
+
+
+_finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+
+
+@given(st.lists(_finite, min_size=3, max_size=3), st.lists(_finite, min_size=3, max_size=3))
+@settings(max_examples=300, deadline=None)
+def test_the_skins_cross_product_is_numpys_to_the_bit(a: list[float], b: list[float]) -> None:
+    from bodyschema.sim.skin import _cross
+
+    np.testing.assert_array_equal(_cross(np.array(a), np.array(b)), np.cross(a, b))

@@ -240,7 +240,7 @@ class Module:
 
 @dataclass(frozen=True)
 class _FingerGeoms:
-    """The model fields of one hand posture's finger segment capsules, one row per geom: ``pos`` (m) and
+    """The model fields of one hand posture's finger segments, one row per geom: ``pos`` (m) and
     ``quat`` in the hand link frame, ``half`` length (m), bounding sphere radius ``rbound`` (m) and the
     half sizes of the local bounding box ``aabb_half`` (m)."""
 
@@ -351,9 +351,8 @@ class SimModel:
     def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
         """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
         d = self.data
-        qpos = d.qpos
-        np.deg2rad(left_deg, out=qpos[self.arm_qadr["left"]])
-        np.deg2rad(right_deg, out=qpos[self.arm_qadr["right"]])
+        d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
+        d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
         if self.sim_qadr:  # iCub_SIM's arm chains carry its hands
             d.qpos[self.sim_qadr["left"]] = d.qpos[self.arm_qadr["left"]]
             d.qpos[self.sim_qadr["right"]] = d.qpos[self.arm_qadr["right"]]

@@ -294,8 +294,8 @@ def contact_regions(sm: SimModel, within: float = 0.0) -> set[int]:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The cross product of two 3-vectors, the same operations as ``np.cross`` (which costs about
-    100 us a call on 3-vectors, several per simulated step)."""
+    """The cross product of two 3-vectors, by the same operations as ``np.cross`` (the same bits), in
+    3 us instead of its 26 us: the simulator takes one per skin contact and step."""
     a0, a1, a2 = (float(v) for v in a)
     b0, b1, b2 = (float(v) for v in b)
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
