@@ -114,6 +114,22 @@ def _check_artefacts(out: Path, metrics: dict[str, Any]) -> None:
     assert len(on_disk["touch_per_region"]) == 42
 
 
+@pytest.fixture
+def jobs_asked(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, int]]:
+    """(jobs, workers) of each ``run_jobs`` call from here on, the calls carried out as asked."""
+    import bodyschema._parallel as par
+
+    asked: list[tuple[int, int]] = []
+    real = par.run_jobs
+
+    def spy(jobs, workers, *a, **k):
+        asked.append((len(jobs), workers))
+        return real(jobs, workers, *a, **k)
+
+    monkeypatch.setattr(par, "run_jobs", spy)
+    return asked
+
+
 @pytest.fixture(scope="module")
 def synthetic_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, Any]]:
     root = tmp_path_factory.mktemp("evaluate")
@@ -165,22 +181,10 @@ def test_evaluate_writes_every_artefact_and_finite_metrics(synthetic_run) -> Non
         assert (root / "report" / "variants" / name / "model.json").is_file()
 
 
-def test_variants_trained_side_by_side_are_the_same_models(
-    synthetic_run, tmp_path: Path, monkeypatch
-) -> None:
+def test_variants_trained_side_by_side_are_the_same_models(synthetic_run, tmp_path: Path, jobs_asked) -> None:
     """With ``workers=2`` the three variants train in two processes at once: the same weights, to the bit,
     and the same record of each as one after another (the module fixture's)."""
-    import bodyschema._parallel as par
-
     root, out, m1 = synthetic_run
-    asked: list[tuple[int, int]] = []
-    real = par.run_jobs
-
-    def spy(jobs, workers, *a, **k):
-        asked.append((len(jobs), workers))
-        return real(jobs, workers, *a, **k)
-
-    monkeypatch.setattr(par, "run_jobs", spy)
     m2 = evaluate(
         root / "thesis",
         root / "synthetic.parquet",
@@ -192,7 +196,7 @@ def test_variants_trained_side_by_side_are_the_same_models(
         progress=False,
         workers=2,
     )
-    assert asked == [(3, 2)]
+    assert jobs_asked == [(3, 2)]
     for name in ("gaussian", "bias_both", "bias_none"):
         a, b = m1["variants"][name], m2["variants"][name]
         assert b["trained"] and b["path"] == str(tmp_path / "out" / "variants" / name)
@@ -403,20 +407,10 @@ def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tm
     assert (tmp_path / "out" / FIGURES["experience"][0]).read_bytes()[:4] == b"\x89PNG"
 
 
-def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, tmp_path: Path, monkeypatch):
+def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, tmp_path: Path, jobs_asked):
     """``workers=2`` hands the curve's retrainings to two processes at once, and gives the same points."""
-    import bodyschema._parallel as par
-
     root, _, _ = synthetic_run
     data = root / "synthetic.parquet"
-    asked: list[tuple[int, int]] = []
-    real = par.run_jobs
-
-    def spy(jobs, workers, *a, **k):
-        asked.append((len(jobs), workers))
-        return real(jobs, workers, *a, **k)
-
-    monkeypatch.setattr(par, "run_jobs", spy)
     kw = dict(
         curve={"fast": [0.003, 0.006]},
         train_variants=False,
@@ -429,7 +423,7 @@ def test_the_curve_is_the_same_with_its_retrainings_side_by_side(synthetic_run, 
     for workers in (1, 2):
         m = evaluate(root / "fast", data, tmp_path / f"w{workers}", workers=workers, **kw)
         points[workers] = [{k: v for k, v in r.items() if k not in ("train_s", "path")} for r in m["curve"]]
-    assert asked == [(2, 1), (2, 2)]
+    assert jobs_asked == [(2, 1), (2, 2)]
     assert len(points[1]) == 3 and points[2] == points[1]
     with pytest.raises(EvaluateError, match="workers"):
         evaluate(root / "fast", data, tmp_path / "w0", workers=0, **kw)

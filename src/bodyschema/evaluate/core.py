@@ -477,25 +477,6 @@ def _train_variant(
     """Train one variant with the main model's recipe, hidden size and seed into ``out/variants/NAME``;
     what became of it (its cost in s, or why it could not be trained) into ``out/variants/NAME.json``
     (:func:`_read_variant_info`): a job of :func:`bodyschema._parallel.run_jobs`, which keeps no result."""
-    write_json(
-        out / "variants" / f"{name}.json", _variant(cfg, name, opts, dataset_path, out, epochs, progress)
-    )
-
-
-def _read_variant_info(out: Path, name: str) -> dict[str, Any]:
-    """What :func:`_train_variant` recorded of variant ``name``."""
-    return json.loads((out / "variants" / f"{name}.json").read_text(encoding="utf-8"))
-
-
-def _variant(
-    cfg: Mapping[str, Any],
-    name: str,
-    opts: Mapping[str, str],
-    dataset_path: str | os.PathLike[str],
-    out: Path,
-    epochs: int | None,
-    progress: bool,
-) -> dict[str, Any]:
     from bodyschema import model
 
     path = out / "variants" / name
@@ -513,25 +494,26 @@ def _variant(
     if cfg.get("touch_target"):
         kw["touch_target"] = cfg["touch_target"]
     kw.update(opts)
+    info: dict[str, Any] = {"source": "trained", "path": str(path)}
     t0 = time.perf_counter()
     try:
         model.train(dataset_path, path, **kw)
     except BodyschemaError as exc:  # a variant that cannot be trained leaves its panel empty
-        return {
-            "source": "trained",
-            "trained": False,
-            "path": str(path),
-            "error": f"{type(exc).__name__}: {exc}",
-        }
-    return {
-        "source": "trained",
-        "trained": True,
-        "path": str(path),
-        "options": dict(opts),
-        "recipe": kw["recipe"],
-        "requested_epochs": epochs,
-        "seconds": round(time.perf_counter() - t0, 2),
-    }
+        info.update(trained=False, error=f"{type(exc).__name__}: {exc}")
+    else:
+        info.update(
+            trained=True,
+            options=dict(opts),
+            recipe=kw["recipe"],
+            requested_epochs=epochs,
+            seconds=round(time.perf_counter() - t0, 2),
+        )
+    write_json(out / "variants" / f"{name}.json", info)
+
+
+def _read_variant_info(out: Path, name: str) -> dict[str, Any]:
+    """What :func:`_train_variant` recorded of variant ``name``."""
+    return json.loads((out / "variants" / f"{name}.json").read_text(encoding="utf-8"))
 
 
 # ---------------------------------------------------------------------------------------------------
