@@ -57,6 +57,7 @@ from bodyschema.evaluate import predictors as pr
 from bodyschema.evaluate.metrics import EvaluateError
 from bodyschema.evaluate.report import write_report
 from bodyschema.model import recipe_config
+from bodyschema.model.data import training_hours
 
 T = TypeVar("T")
 
@@ -419,7 +420,7 @@ def variant_histories(
     """The training histories of the variant models and what is known of each: given ones are read,
     missing ones trained here (when ``variants`` is None and ``train_variants``; side by side on
     ``workers`` processes, without progress bars, when more than one: the same models; ``hours``: the
-    training experience each sees, h, for the memory estimate) or left empty."""
+    dataset's training experience, h, that each sees, for the memory estimate) or left empty."""
     from bodyschema import model
     from bodyschema._parallel import Job, run_jobs
 
@@ -427,7 +428,8 @@ def variant_histories(
     given = dict(variants or {})
     histories: dict[str, pd.DataFrame | None] = {}
     info: dict[str, Any] = {}
-    if variants is None and train_variants:
+    train_here = variants is None and train_variants
+    if train_here:
         side = workers > 1
         jobs = [
             Job(
@@ -449,7 +451,7 @@ def variant_histories(
                 histories[name] = _history(load_model(given[name]))
             except EvaluateError as exc:
                 info[name]["error"] = f"{type(exc).__name__}: {exc}"
-        elif variants is None and train_variants:
+        elif train_here:
             info[name] = trained[name]
             if info[name].get("trained"):
                 histories[name] = _history(load_model(info[name]["path"]))
@@ -680,7 +682,7 @@ def evaluate(
             variant_epochs,
             progress,
             workers,
-            float(np.ptp(data.time[data.train])) / 3600.0,  # at most the training pairs' span, h
+            training_hours(data.df),
         )
         curve_rows: list[dict[str, Any]] = []
         if curve:

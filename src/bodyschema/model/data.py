@@ -71,6 +71,11 @@ def trajectory_hours(df: pd.DataFrame) -> pd.Series:
     return (span + step) / 3600.0
 
 
+def training_hours(df: pd.DataFrame) -> float:
+    """Robot time (h) of a dataset's training trajectories (``split`` "train"; :func:`trajectory_hours`)."""
+    return float(trajectory_hours(df[df["split"].astype(str) == "train"]).sum()) if len(df) else 0.0
+
+
 def experience_subset(df: pd.DataFrame, hours: float) -> tuple[pd.DataFrame, float]:
     """The dataset with only the first ``hours`` h of training experience, and that experience (h).
 
@@ -116,7 +121,7 @@ def encode_dataset(
     at a time: ``store=np.float32`` with ``dtype=np.float64`` gives float64 codes rounded to float32, in
     half the memory, with no float64 copy of the whole set."""
     df, source = read_dataset(dataset)
-    experience = float(trajectory_hours(df[df["split"].astype(str) == "train"]).sum()) if len(df) else 0.0
+    experience = training_hours(df)
     if hours is not None:
         df, experience = experience_subset(df, hours)
         source = f"{source}, first {experience:.3g} h of training experience"

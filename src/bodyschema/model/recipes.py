@@ -384,11 +384,12 @@ ADAM_EPS = 1e-8
 
 
 def _adam_step(
-    theta: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, u: np.ndarray, a_t: float, c2: float
+    theta: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, u: np.ndarray, a_t: float, eps_t: float
 ) -> None:
     """One Adam update in place (Kingma and Ba, 2015): ``m <- b1 m + (1 - b1) g``,
-    ``v <- b2 v + (1 - b2) g^2``, ``theta <- theta - a_t m / (sqrt(v) + eps sqrt(c2))``, with the bias
-    corrections folded into ``a_t = lr sqrt(c2) / c1`` (``c_i = 1 - b_i^t``); ``u``: scratch."""
+    ``v <- b2 v + (1 - b2) g^2``, ``theta <- theta - a_t m / (sqrt(v) + eps_t)``, with the bias
+    corrections folded into ``a_t = lr sqrt(c2) / c1`` and ``eps_t = eps sqrt(c2)`` (``c_i = 1 - b_i^t``
+    at step t); ``u``: scratch."""
     beta1, beta2 = ADAM_BETAS
     m *= beta1
     np.multiply(g, 1.0 - beta1, out=u)
@@ -398,7 +399,7 @@ def _adam_step(
     v *= beta2
     v += u
     np.sqrt(v, out=u)
-    u += ADAM_EPS * np.sqrt(c2)
+    u += eps_t
     np.divide(m, u, out=u)
     u *= -a_t
     theta += u
@@ -608,12 +609,12 @@ def fit_fast(
                 net.backward(acts, d, grads, scratch)
                 step += 1
                 c1, c2 = 1.0 - beta1**step, 1.0 - beta2**step
-                a_t = step_lr * np.sqrt(c2) / c1
+                a_t, eps_t = step_lr * np.sqrt(c2) / c1, ADAM_EPS * np.sqrt(c2)
                 for r in runs:
-                    _adam_step(theta[r], gflat[r], mflat[r], vflat[r], uflat[r], a_t, c2)
+                    _adam_step(theta[r], gflat[r], mflat[r], vflat[r], uflat[r], a_t, eps_t)
                 if len(scattered):
                     th = theta[scattered]
-                    _adam_step(th, gflat[scattered], m_sc, v_sc, u_sc, a_t, c2)
+                    _adam_step(th, gflat[scattered], m_sc, v_sc, u_sc, a_t, eps_t)
                     theta[scattered] = th
             val_mse = validate(net) if len(validate.X) else sq / (n * n_out)
             crit, extra = criterion() if on_val else (val_mse, {})
