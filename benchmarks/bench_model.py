@@ -31,11 +31,17 @@ Measurements (all on one dataset, in one run, BLAS limited to 1 thread for every
   records, best of 3: the fast model (float32) with the default worker threads and with one thread, and the
   thesis model (float64), and the ``schema`` model (its own ``weighted`` decoder with the default threads and
   with one, and with the ``thesis`` decoder). Target >= 200,000.
+* ``schema_arithmetic_bound``: the peer that says how much of that a host allows. Records/s of the
+  ``schema`` network's arithmetic alone, in numpy, in the blocks and threads ``predict`` uses: its dense
+  matrix products and one ``np.exp`` over every value predict exponentiates (the 490 input codes and every
+  logistic unit), and nothing else (no direct path, bias, decoding or input checks). ``predict`` can be no
+  faster than this on the host that runs it; ``schema_predict_vs_bound`` is the share it reaches.
 """
 
 from __future__ import annotations
 
 import json
+import queue
 import sys
 import tempfile
 import time
@@ -47,8 +53,9 @@ import numpy as np
 import pandas as pd
 
 from bodyschema import body, dataset, model, sim
+from bodyschema._parallel import in_threads
 from bodyschema.model.forward import PREDICT_WORKERS
-from bodyschema.model.network import blas_threads
+from bodyschema.model.network import CHUNK, blas_threads
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL_RECORDING = ROOT.parent / "shared" / "icub-logs" / "icubsim-double-touch-2015"
@@ -167,6 +174,51 @@ def _throughput(
     return n / best
 
 
+def _arithmetic_bound(fm: model.ForwardModel, n: int = PREDICT_RECORDS, repeats: int = 3) -> float:
+    """Records/s of ``fm``'s matrix products and exponentials alone (``schema_arithmetic_bound`` in the
+    module docstring), on :data:`PREDICT_WORKERS` threads over blocks of :data:`CHUNK` rows, best of
+    ``repeats``.
+
+    The operands are the model's own: one block of random postures and actions (as in
+    :func:`_throughput`) is encoded and run through the network once, and every block then multiplies
+    those activations by the negated dense weights of each layer (no bias row, no direct path) and
+    exponentiates the products in place, ``exp(-z)`` as the logistic units do; the input codes'
+    exponentials are those of their own arguments (``log`` of the codes).
+    """
+    net, codec = fm.network, fm.codec
+    m = min(CHUNK, n)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(body.JOINT_LO, body.JOINT_HI, size=(m, len(body.JOINTS)))  # deg
+    a = rng.uniform(-5, 5, size=(m, len(body.JOINTS)))  # deg
+    with blas_threads():
+        acts = net.forward_all(codec.encode_inputs(q, a, net.dtype))
+    args = np.log(acts[0])  # the exponents of the input codes
+    layers = []  # (input activations, negated dense weights) per layer
+    for li, w in enumerate(net.weights):
+        skip = net.n_skip if li == len(net.weights) - 1 else 0
+        layers.append((acts[li], -w[int(net.biases[li]) + skip :]))
+    blocks = [(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
+    free: queue.SimpleQueue[list[np.ndarray]] = queue.SimpleQueue()
+    for _ in range(PREDICT_WORKERS):
+        free.put([np.empty((m, k), dtype=net.dtype) for k in net.sizes])
+
+    def block(se: tuple[int, int]) -> None:
+        k = se[1] - se[0]
+        bufs = free.get()
+        np.exp(args[:k], out=bufs[0][:k])
+        for (act, w), buf in zip(layers, bufs[1:], strict=True):
+            np.exp(np.matmul(act[:k], w, out=buf[:k]), out=buf[:k])
+        free.put(bufs)
+
+    best = np.inf
+    with blas_threads(), np.errstate(over="ignore"):
+        for _ in range(repeats):
+            t = time.perf_counter()
+            in_threads(block, blocks, PREDICT_WORKERS)
+            best = min(best, time.perf_counter() - t)
+    return n / best
+
+
 def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
     """All measurements on one dataset (see the module docstring)."""
     thesis = model.train(df, work / f"{name}-thesis", recipe="thesis", progress=False)
@@ -181,6 +233,7 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
     reach = None if first is None else float(first["wall_s"])
     (X_tr, Y_tr), (X_te, Y_te) = model.learning_arrays(df)
     sk = _sklearn(X_tr, Y_tr, X_te, Y_te, target)
+    schema_rate, bound = _throughput(fm_schema), _arithmetic_bound(fm_schema)
     return {
         "dataset": name,
         "n_train": thesis["n_train"],
@@ -202,9 +255,11 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
         "predict_records_per_s_fast": _throughput(fm_fast),
         "predict_records_per_s_fast_1_thread": _throughput(fm_fast, workers=1),
         "predict_records_per_s_thesis": _throughput(fm_thesis),
-        "predict_records_per_s_schema": _throughput(fm_schema),
+        "predict_records_per_s_schema": schema_rate,
         "predict_records_per_s_schema_1_thread": _throughput(fm_schema, workers=1),
         "predict_records_per_s_schema_thesis_decoder": _throughput(fm_schema, decoder="thesis"),
+        "schema_arithmetic_bound": bound,
+        "schema_predict_vs_bound": schema_rate / bound,
         "schema_decoder": fm_schema.decoder,
         "schema_layers": fm_schema.network.sizes,
     }
