@@ -193,10 +193,8 @@ def _arithmetic_bound(fm: model.ForwardModel, n: int = PREDICT_RECORDS, repeats:
     with blas_threads():
         acts = net.forward_all(codec.encode_inputs(q, a, net.dtype))
     args = np.log(acts[0])  # the exponents of the input codes
-    layers = []  # (input activations, negated dense weights) per layer
-    for li, w in enumerate(net.weights):
-        skip = net.n_skip if li == len(net.weights) - 1 else 0
-        layers.append((acts[li], -w[int(net.biases[li]) + skip :]))
+    # (input activations, negated dense weights) per layer
+    layers = [(acts[li], -net.path_weights(li)) for li in range(len(net.weights))]
     blocks = [(s, min(s + CHUNK, n)) for s in range(0, n, CHUNK)]
     free: queue.SimpleQueue[list[np.ndarray]] = queue.SimpleQueue()
     for _ in range(PREDICT_WORKERS):

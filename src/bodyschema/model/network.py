@@ -214,6 +214,12 @@ class Network:
             [w.copy() for w in self.weights], self.biases, self.skip, self.hidden_activation, self.skip_blocks
         )
 
+    def path_weights(self, li: int) -> np.ndarray:
+        """The rows of weight layer ``li`` that multiply the previous layer's activations: a view of
+        ``weights[li]`` without its bias row and, on the output layer of a skip network, its skip rows."""
+        skip = self.n_skip if li == len(self.weights) - 1 else 0
+        return self.weights[li][int(self.biases[li]) + skip :]
+
     def _layer(
         self, li: int, a: np.ndarray, out: np.ndarray | None = None, x: np.ndarray | None = None
     ) -> np.ndarray:
@@ -222,7 +228,7 @@ class Network:
         b = int(self.biases[li])
         if x is not None and self.skip and li == len(self.weights) - 1:
             k = self.n_skip
-            z = np.matmul(a, w[b + k :], out=out)
+            z = np.matmul(a, self.path_weights(li), out=out)
             if self.skip_blocks is None:
                 z += x @ w[b : b + k]
             else:
