@@ -445,6 +445,8 @@ def fig_experience_curve(
             ax.yaxis.set_minor_formatter(
                 FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "25" else "")
             )
+        else:  # scores in [0, 1]: room above 1, so that a reference line there (the oracle) shows
+            ax.set_ylim(top=1.02)
         ax.set_xlabel("training experience (h of robot time, log scale)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
