@@ -150,14 +150,23 @@ def test_max_staleness_sets_the_bound(rec: Path, capsys) -> None:
     _one_error_line(code, err, "max_staleness")
 
 
-def test_duplicated_lines(rec: Path, capsys) -> None:
+def test_repeated_lines_are_counted_and_repeated_envelopes_kept(rec: Path, capsys) -> None:
     path = rec / "skin_events" / "data.log"
+    clean = dataset.prepare(rec, rec.parent / "clean.parquet", progress=False, every=1)
     lines = _lines(path)
-    path.write_bytes(b"".join(lines[:100] + lines[99:]))
-    code, _, err = _prepare(rec, capsys=capsys)
-    _one_error_line(code, err, str(path), "line 101", "duplicated line")
-    code, out, err = _prepare(rec, "--skip-bad", capsys=capsys)
-    assert code == 0 and "skipped lines: skin 1" in out
+    # line 100 again, byte for byte; then line 200's envelope with another payload (a second message)
+    head = b" ".join(lines[199].split()[:3])
+    twice = head + b" " + lines[200].split(b" ", 3)[3]
+    path.write_bytes(b"".join(lines[:100] + lines[99:200] + [twice] + lines[200:]))
+    code, out, err = _prepare(rec, "--every", "1", capsys=capsys)
+    assert code == 0, err
+    assert "repeated lines (the line before, again; dropped): skin 1" in out and "skipped lines" not in out
+    meta = dataset.load(rec.parent / "d.parquet").attrs["bodyschema"]
+    assert meta["repeated_lines"] == {"left": 0, "right": 0, "skin": 1}
+    assert meta["skin_lines"] == clean["skin_lines"] + 1  # the second message of line 200's envelope
+    info = dataset.inspect_path(rec / "skin_events", progress=False)
+    assert info["repeated"] == 1 and info["repeated_lines"] == [101] and info["skipped"] == 0
+    assert info["lines"] == len(lines) + 2 and info["parsed_lines"] == len(lines) + 1
 
 
 def test_stream_from_another_recording(rec: Path, clean: Path, capsys) -> None:

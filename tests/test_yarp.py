@@ -616,11 +616,13 @@ def _same_vector(a: yarp.VectorDump, b: yarp.VectorDump) -> None:
         x, y = getattr(a, s), getattr(b, s)
         assert (x is None and y is None) or np.array_equal(x, y)
     assert a.skipped_lines == b.skipped_lines and a.stamps == b.stamps and a.stamp == b.stamp
+    assert a.repeated_lines == b.repeated_lines
 
 
 def _same_skin(a: yarp.SkinDump, b: yarp.SkinDump) -> None:
     assert a.seq.tolist() == b.seq.tolist() and a.line_numbers.tolist() == b.line_numbers.tolist()
     assert np.array_equal(a.time(), b.time()) and a.skipped_lines == b.skipped_lines
+    assert a.repeated_lines == b.repeated_lines
     assert a.events == b.events and a.n_contacts.tolist() == b.n_contacts.tolist()
     assert a.taxel_line.tolist() == b.taxel_line.tolist()
 
@@ -661,7 +663,7 @@ def test_block_reads_of_irregular_and_truncated_files(tmp_path: Path) -> None:
         _same_skin(yarp.skin._concat_skin(list(yarp.iter_skin_dump(tmp_path / "s", block_bytes=bb))), whole_s)
 
 
-def test_blocks_check_order_and_duplicates_across_block_edges(tmp_path: Path) -> None:
+def test_blocks_check_order_and_repeats_across_block_edges(tmp_path: Path) -> None:
     lines = _arm_lines(30)
     lines[15] = lines[15].replace(lines[15].split()[2], "9.000000")  # rx jumps back
     _dump(tmp_path / "a", lines)
@@ -673,18 +675,55 @@ def test_blocks_check_order_and_duplicates_across_block_edges(tmp_path: Path) ->
     lines.insert(11, lines[10])
     _dump(tmp_path / "b", lines)
     for bb in (1, 64, 1 << 20):
-        with pytest.raises(YarpError, match="duplicated line") as err:
-            list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb))
-        assert err.value.line == 12 and str(tmp_path / "b" / "data.log") in str(err.value)
-        d = yarp.vectors._concat_vectors(
-            list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb, skip_bad=True))
-        )
-        assert d.skipped_lines == [12] and d.seq.tolist() == list(range(30))
+        for skip_bad in (False, True):
+            d = yarp.vectors._concat_vectors(
+                list(yarp.iter_vector_dump(tmp_path / "b", block_bytes=bb, skip_bad=skip_bad))
+            )
+            assert d.repeated_lines == [12] and d.skipped_lines == [] and d.seq.tolist() == list(range(30))
     skin = [f"{i} {1.0 + i:.6f} {1.001 + i:.6f} {CONTACT_TEXT}" for i in range(10)]
     skin.insert(5, skin[4])
     _dump(tmp_path / "s", skin)
-    with pytest.raises(YarpError, match="duplicated line") as err:
-        yarp.read_skin_dump(tmp_path / "s")
-    assert err.value.line == 6
-    d = yarp.read_skin_dump(tmp_path / "s", skip_bad=True)
-    assert d.skipped_lines == [6] and len(d) == 10 and len(d.pressure) == 10
+    for bb in (1, 200, 1 << 20):
+        d = yarp.skin._concat_skin(list(yarp.iter_skin_dump(tmp_path / "s", block_bytes=bb)))
+        assert d.repeated_lines == [6] and d.skipped_lines == [] and len(d) == 10 and len(d.pressure) == 10
+
+
+# skinManager on the robot writes each skinContactList it builds; two written before its envelope's
+# stamp moves carry one envelope (seq, tx, rx) with different contacts. Lines of that shape, with the
+# 2015 recording's contacts (body part 4, skin part 4: the right forearm; body part 3, skin part 1: the
+# left hand):
+SKIN_MANAGER_LINES = [
+    f"4810 1589962021.254601 1589962021.254770 {CONTACT_TEXT}",
+    f"4810 1589962021.254601 1589962021.254770 {FAKE_CONTACT_TEXT}",  # the same envelope, a new payload
+    f"4810 1589962021.254601 1589962021.254770 {FAKE_CONTACT_TEXT}",  # the line before, again
+    f"4811 1589962021.304650 1589962021.304801 {CONTACT_TEXT} {FAKE_CONTACT_TEXT}",
+    "4811 1589962021.304650 1589962021.304801 ",  # the same envelope, the contacts gone
+    f"4812 1589962021.354712 1589962021.354893 {CONTACT_TEXT}",
+]
+
+
+def test_repeated_envelopes_of_skin_manager_are_messages(tmp_path: Path) -> None:
+    _dump(tmp_path, SKIN_MANAGER_LINES, info="Type: Bottle;\nStamp: tx+rx;\n")
+    c1 = yarp.parse_skin_payload(CONTACT_TEXT)[0]
+    c2 = yarp.parse_skin_payload(FAKE_CONTACT_TEXT)[0]
+    d = yarp.read_skin_dump(tmp_path)
+    assert d.line_numbers.tolist() == [1, 2, 4, 5, 6] and d.repeated_lines == [3] and d.skipped == 0
+    assert d.seq.tolist() == [4810, 4810, 4811, 4811, 4812]
+    assert d.events == [(c1,), (c2,), (c1, c2), (), (c1,)]
+    rx = [1589962021.25477, 1589962021.25477, 1589962021.304801, 1589962021.304801, 1589962021.354893]
+    assert d.time().tolist() == rx
+    # a whole repeat is dropped in the line path too (irregular spacing sends the block there)
+    _dump(tmp_path / "irregular", [line.replace(" ((", "  ((", 1) for line in SKIN_MANAGER_LINES])
+    assert yarp.read_skin_dump(tmp_path / "irregular").repeated_lines == [3]
+
+
+def test_repeated_envelopes_of_arm_states_are_messages(tmp_path: Path) -> None:
+    lines = _arm_lines(5)
+    head = " ".join(lines[2].split()[:3])
+    lines.insert(3, head + " " + " ".join(["7.5"] * 16))  # the envelope of line 3, other values
+    lines.insert(4, lines[3])  # and that line again
+    lines += ["9 10.500000 10.500500" + " nan" * 16] * 2  # a repeat with NaN values (NaN equals NaN)
+    _dump(tmp_path, lines)
+    d = yarp.read_vector_dump(tmp_path)
+    assert d.line_numbers.tolist() == [1, 2, 3, 4, 6, 7, 8] and d.repeated_lines == [5, 9]
+    assert d.values[3].tolist() == [7.5] * 16 and d.skipped == 0

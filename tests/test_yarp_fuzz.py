@@ -25,6 +25,11 @@ VALID_LINE = (
     "(166.265873 -67.992315 12.126566) (-1.872899 -1.26136 7.393757) (-0.056906 -0.019599 -0.006548) "
     "(-0.730163 0.123835 -0.943604) (10000) 180.799847)"
 )
+FAKE_LINE = (
+    "((10368 3 6 1) (-0.056906 -0.019599 -0.006548) (166.265873 -67.992315 12.126566) "
+    "(-1.872899 -1.26136 7.393757) (-0.056906 -0.019599 -0.006548) (-0.730163 0.123835 -0.943604) "
+    "(10000) 180.799847)"
+)
 SKIN_ALPHABET = st.sampled_from(list("()  0123456789.-+eE\n\tnaifx")) | st.characters()
 
 
@@ -184,12 +189,13 @@ def test_readers_raise_only_yarp_errors_on_any_file(content: bytes | str) -> Non
 
 
 def _outcome(read, *args, **kw):
-    """What a read gives: ("error", line, message) or ("ok", line numbers, skipped lines, times, stamps)."""
+    """What a read gives: ("error", line, message) or ("ok", line numbers, skipped lines, repeated lines,
+    times, stamps)."""
     try:
         d = read(*args, **kw)
     except YarpError as exc:
         return ("error", exc.line, exc.message)
-    return ("ok", d.line_numbers.tolist(), d.skipped_lines, d.time().tolist(), d.stamps)
+    return ("ok", d.line_numbers.tolist(), d.skipped_lines, d.repeated_lines, d.time().tolist(), d.stamps)
 
 
 def _same_outcome(blocks: tuple, whole: tuple) -> None:
@@ -258,7 +264,9 @@ def test_vector_blocks_read_as_the_whole_file(
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    st.lists(st.sampled_from(["ok", "empty", "bad", "back", "dup", "blank"]), min_size=1, max_size=25),
+    st.lists(
+        st.sampled_from(["ok", "empty", "bad", "back", "dup", "twice", "blank"]), min_size=1, max_size=25
+    ),
     st.integers(1, 900),
     st.booleans(),
 )
@@ -274,6 +282,8 @@ def test_skin_blocks_read_as_the_whole_file(kinds: list[str], block: int, skip_b
                 "bad": head + VALID_LINE[:-9],
                 "back": f"{i} 1.000000 1.001000 " + VALID_LINE,
                 "dup": lines[-1] if lines else head,
+                # the envelope of the line before with another payload: a second message
+                "twice": (lines[-1].split("(", 1)[0] if lines and lines[-1] else head) + FAKE_LINE,
                 "blank": "",
             }[k]
         )
@@ -287,3 +297,44 @@ def test_skin_blocks_read_as_the_whole_file(kinds: list[str], block: int, skip_b
             )
         )
     _same_outcome(blocks, whole)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.sampled_from(["new", "same_envelope", "repeat"]), min_size=1, max_size=30),
+    st.integers(1, 700),
+)
+def test_repeated_envelopes_are_messages_and_whole_repeats_are_counted(kinds: list[str], block: int) -> None:
+    """skinManager's pattern: a new envelope, the same envelope with another payload (a message), or the
+    line before again byte for byte (a repeat). Every message is kept in order, every repeat counted, for
+    any block size; the arm-state reader follows the same rule."""
+    payloads = [VALID_LINE, FAKE_LINE, ""]
+    skin, arm, messages, repeats = [], [], [], []
+    seq, t, p = 0, 5.0, 0
+    for no, kind in enumerate(["new", *kinds], start=1):
+        if kind == "repeat":
+            skin.append(skin[-1])
+            arm.append(arm[-1])
+            repeats.append(no)
+            continue
+        if kind == "new":
+            seq, t = seq + 1, t + 0.01
+        p += 1
+        head = f"{seq} {t:.6f} {t + 0.0005:.6f}"
+        skin.append(f"{head} {payloads[p % 3]}")
+        arm.append(f"{head} {p}.5 -2.0 3.25")
+        messages.append(no)
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "s").mkdir()
+        (Path(tmp) / "a").mkdir()
+        (Path(tmp) / "s" / "data.log").write_text("\n".join(skin) + "\n")
+        (Path(tmp) / "a" / "data.log").write_text("\n".join(arm) + "\n")
+        for info in ("s", "a"):
+            (Path(tmp) / info / "info.log").write_text("Type: Bottle;\nStamp: tx+rx;\n")
+        d = yarp.skin._concat_skin(list(yarp.iter_skin_dump(Path(tmp) / "s", block_bytes=block)))
+        v = yarp.vectors._concat_vectors(list(yarp.iter_vector_dump(Path(tmp) / "a", block_bytes=block)))
+    for dump in (d, v):
+        assert dump.line_numbers.tolist() == messages
+        assert dump.repeated_lines == repeats and dump.skipped_lines == []
+    assert d.n_contacts.tolist() == [(2, 1, 0)[(i + 1) % 3] for i in range(len(messages))]
+    assert v.values[:, 0].tolist() == [i + 1.5 for i in range(len(messages))]

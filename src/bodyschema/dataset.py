@@ -253,6 +253,7 @@ class _SkinScan:
     stamp: str
     skipped: int
     skipped_lines: list[int]
+    repeated: int  # lines dropped as repeats of the line before (bodyschema.yarp)
     contacts: int
     fake_taxel_contacts: int
     ignored_skin_part_contacts: int
@@ -274,6 +275,7 @@ class _ArmScan:
     lines: int
     skipped: int
     skipped_lines: list[int]
+    repeated: int  # lines dropped as repeats of the line before (bodyschema.yarp)
     out_of_range_lines: int
 
 
@@ -316,10 +318,11 @@ def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) 
     """Stream a skin dump: per kept line its time, touch bits and line number, and the counts."""
     times, bits, lines = [], [], []
     skipped: list[int] = []
-    contacts = fake = ignored = unknown = 0
+    contacts = fake = ignored = unknown = repeated = 0
     d: yarp.SkinDump | None = None
     for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
         skipped.extend(d.skipped_lines)
+        repeated += len(d.repeated_lines)
         contacts += len(d.pressure)
         fake += int(_fake_contacts(d).sum())
         ignored += _ignored_part_contacts(d)
@@ -341,6 +344,7 @@ def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) 
         stamp=d.stamp,
         skipped=len(skipped),
         skipped_lines=sorted(skipped),
+        repeated=repeated,
         contacts=contacts,
         fake_taxel_contacts=fake,
         ignored_skin_part_contacts=ignored,
@@ -379,15 +383,16 @@ def _scan_arm(
     state_time = np.full(n, -np.inf)
     times: list[np.ndarray] = []
     skipped: list[int] = []
-    out_of_range = lines = 0
+    out_of_range = lines = repeated = 0
     pos = 0  # first skin event not yet paired
     carry: tuple[np.ndarray, np.ndarray] | None = None  # the last state so far: (time (1,), q (1, 7))
     d: yarp.VectorDump | None = None
     for d in yarp.iter_vector_dump(
         folder, stamp=stamp, expected_size=body.ARM_STATE_SIZE, skip_bad=skip_bad, progress=progress
     ):
-        lines += len(d) + d.skipped
+        lines += len(d) + d.skipped + len(d.repeated_lines)
         skipped.extend(d.skipped_lines)
+        repeated += len(d.repeated_lines)
         ok = _in_range(d, skip_bad)
         if not ok.all():
             out_of_range += int((~ok).sum())
@@ -420,18 +425,20 @@ def _scan_arm(
         lines=lines,
         skipped=len(skipped),
         skipped_lines=sorted(skipped),
+        repeated=repeated,
         out_of_range_lines=out_of_range,
     )
 
 
 def _scan_torso(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
-    """Lines and joints per line of the (optional) torso dump, streamed."""
-    lines = skipped = width = 0
+    """Lines, joints per line, skipped and repeated lines of the (optional) torso dump, streamed."""
+    lines = skipped = repeated = width = 0
     for d in yarp.iter_vector_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
         lines += len(d)
         skipped += d.skipped
+        repeated += len(d.repeated_lines)
         width = int(d.values.shape[1])
-    return {"lines": lines, "joints_per_line": width, "skipped": skipped}
+    return {"lines": lines, "joints_per_line": width, "skipped": skipped, "repeated": repeated}
 
 
 def _median_period(t: np.ndarray) -> float | None:
@@ -634,6 +641,11 @@ def prepare(
             **{k: s.skipped for k, s in streams.items()},
             **({"torso": torso["skipped"]} if torso is not None else {}),
         },
+        # lines that repeat the line before whole, dropped (the same envelope with a new payload is kept)
+        "repeated_lines": {
+            **{k: s.repeated for k, s in streams.items()},
+            **({"torso": torso["repeated"]} if torso is not None else {}),
+        },
         "bad_lines": {
             "left_out_of_range": left.out_of_range_lines,
             "right_out_of_range": right.out_of_range_lines,
@@ -710,6 +722,12 @@ def summary(meta: dict[str, Any], out: str | os.PathLike[str] | None = None) -> 
             "skipped lines: "
             + (", ".join(f"{k} {v}" for k, v in skipped.items()) or "none")
             + (f" (of which {', '.join(f'{k} {v}' for k, v in bad.items())})" if bad else "")
+        )
+    repeated = {k: v for k, v in meta.get("repeated_lines", {}).items() if v}
+    if repeated:
+        lines.append(
+            "repeated lines (the line before, again; dropped): "
+            + ", ".join(f"{k} {v}" for k, v in repeated.items())
         )
     if meta.get("missing_info_log"):
         lines.append(
@@ -881,6 +899,7 @@ def _is_skin(folder: Path) -> bool:
 def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
     parsed = with_contacts = contacts = fake = ignored = 0
     skipped: list[int] = []
+    repeated: list[int] = []
     parts: Counter[int] = Counter()
     regions = np.zeros(body.N_REGIONS, dtype=np.int64)
     span: list[float] = []
@@ -888,6 +907,7 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
     for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
         parsed += len(d)
         skipped.extend(d.skipped_lines)
+        repeated.extend(d.repeated_lines)
         with_contacts += int((d.n_contacts > 0).sum())
         contacts += len(d.pressure)
         p, c = np.unique(d.skin_part, return_counts=True)
@@ -902,7 +922,7 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
     return {
         "kind": "skin_events",
         "path": d.path,
-        "lines": parsed + len(skipped),  # non-empty lines: each is parsed or skipped
+        "lines": parsed + len(skipped) + len(repeated),  # non-empty lines: parsed, skipped or repeated
         "parsed_lines": parsed,
         "stamps": list(d.stamps),
         "stamp": d.stamp,
@@ -914,6 +934,8 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
         "ignored_skin_part_contacts": ignored,
         "skipped": len(skipped),
         "skipped_lines": skipped,
+        "repeated": len(repeated),
+        "repeated_lines": repeated,
         "time_span_s": span or None,
     }
 
@@ -921,11 +943,13 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
 def _inspect_vector(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> dict[str, Any]:
     parsed = width = 0
     skipped: list[int] = []
+    repeated: list[int] = []
     span: list[float] = []
     d: yarp.VectorDump | None = None
     for d in yarp.iter_vector_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
         parsed += len(d)
         skipped.extend(d.skipped_lines)
+        repeated.extend(d.repeated_lines)
         width = int(d.values.shape[1])
         t = d.time()
         if len(t):
@@ -934,7 +958,7 @@ def _inspect_vector(folder: Path, stamp: str | None, skip_bad: bool, progress: b
     return {
         "kind": "vector",
         "path": d.path,
-        "lines": parsed + len(skipped),  # non-empty lines: each is parsed or skipped
+        "lines": parsed + len(skipped) + len(repeated),  # non-empty lines: parsed, skipped or repeated
         "parsed_lines": parsed,
         "joints_per_line": width,
         "stamps_per_line": len(d.stamps),
@@ -944,6 +968,8 @@ def _inspect_vector(folder: Path, stamp: str | None, skip_bad: bool, progress: b
         "duration_s": span[1] - span[0] if span else 0.0,
         "skipped": len(skipped),
         "skipped_lines": skipped,
+        "repeated": len(repeated),
+        "repeated_lines": repeated,
     }
 
 

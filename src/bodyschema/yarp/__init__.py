@@ -27,8 +27,13 @@ Rewriting a parsed YARP 2 dump with ``float_style="yarp2"`` reproduces it byte f
 
 Bad lines raise :class:`YarpError` naming the file, the 1-based line and what was expected;
 ``skip_bad=True`` skips and counts them instead. A truncated last line (no trailing newline, or a payload
-cut short) is always a counted skip: it is what a dumper killed mid-write leaves behind. A line with
-the same seq and time stamps as the line before is a duplicated line (a dumper writes each message once).
+cut short) is always a counted skip: it is what a dumper killed mid-write leaves behind.
+
+Repeated envelopes. A sender that writes twice before its envelope's stamp moves gives two lines with the
+same seq and stamps: iCub's skinManager does this on ``skin_events:o``. When the payloads differ, both
+lines are messages and both are kept. A line that repeats the line before it whole (the same envelope,
+and the same values or payload text) is a *repeated line*: dropped, its number kept in the dump's
+``repeated_lines``, and never an error.
 
 Memory. :func:`iter_vector_dump` and :func:`iter_skin_dump` read a dump in blocks of whole lines
 (:data:`BLOCK_BYTES` of text each), so a long recording is read in constant memory; the checks hold

@@ -1,6 +1,6 @@
 """The parts that the Vector and skin dump readers and writers share: the error type, the dump records,
-YARP's float formats, ``info.log``, reading a dump in blocks of whole lines, the time-order and duplicate
-checks, and the writer of a dump folder. The formats themselves are described in :mod:`bodyschema.yarp`."""
+YARP's float formats, ``info.log``, reading a dump in blocks of whole lines, the time-order check, the rule
+for repeated lines, and the writer of a dump folder. The formats are described in :mod:`bodyschema.yarp`."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import functools
 import os
 import re
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,8 +122,10 @@ def _time(tx: np.ndarray | None, rx: np.ndarray | None, stamp: str | None, path:
 class VectorDump:
     """A dump of Vector messages: per kept line ``seq`` (int64), ``tx``/``rx`` stamps (s, float64, or None
     when the dump lacks them), ``values`` (n, m) float64 (deg for joint states) and ``line_numbers``
-    (1-based); ``skipped`` lines (1-based numbers in ``skipped_lines``); ``stamps`` present, in line
-    order; ``stamp`` the one the reader checked for order, which :meth:`time` returns by default."""
+    (1-based); ``skipped`` lines (1-based numbers in ``skipped_lines``); ``repeated_lines``, the line
+    numbers of lines dropped as repeats of the line before (:mod:`bodyschema.yarp`); ``stamps`` present,
+    in line order; ``stamp`` the one the reader checked for order, which :meth:`time` returns by
+    default."""
 
     path: str
     seq: np.ndarray
@@ -136,6 +138,7 @@ class VectorDump:
     stamp: str = "rx"
     line_numbers: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     info: DumpInfo | None = None
+    repeated_lines: list[int] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.seq)
@@ -150,7 +153,8 @@ class SkinDump:
     """A dump of ``skinContactList`` messages, as flat arrays (one row per kept line, per contact, per
     taxel) with :attr:`events` (a tuple of :class:`Contact` per line) built from them on first use.
 
-    Per line: ``seq``, ``tx``/``rx`` (s), ``line_numbers`` (1-based), ``n_contacts``.
+    Per line: ``seq``, ``tx``/``rx`` (s), ``line_numbers`` (1-based), ``n_contacts``; the numbers of the
+    ``skipped_lines`` and of the ``repeated_lines`` (dropped as repeats of the line before).
     Per contact (in line order): ``contact_line`` (row index of its line), ``contact_ids`` (C, 4) int64
     as ``(contactId, bodyPart, linkNumber, skinPart)``, ``contact_vectors`` (C, 5, 3) float64 as CoP, F,
     M, geoCenter, normal, ``pressure`` (C,), ``taxel_offsets`` (C + 1,) into ``taxels``.
@@ -174,6 +178,7 @@ class SkinDump:
     taxel_offsets: np.ndarray
     taxels: np.ndarray
     info: DumpInfo | None = None
+    repeated_lines: list[int] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.seq)
@@ -405,7 +410,7 @@ def _resolve_stamps(info: DumpInfo | None, ns: int, path: Path, line: int | None
     raise YarpError(f"{ns} time stamps", path=path, line=line, expected="1 or 2 stamps after seq")
 
 
-# ------------------------------------------------------------------ blocks of lines, order, duplicates
+# ------------------------------------------------------------------ blocks of lines, order, repeats
 
 
 def _blocks(path: Path, block_bytes: int) -> Iterator[tuple[bytes, bool]]:
@@ -462,40 +467,42 @@ def _empty_error(path: Path) -> YarpError:
     return YarpError("empty file", path=path, expected="at least one line 'seq stamp [stamp] payload'")
 
 
-def _duplicates(seq: np.ndarray, cols: dict[str, np.ndarray], prev: tuple[float, ...] | None) -> np.ndarray:
-    """(n,) bool: rows whose seq and every stamp equal the row before (``prev``: the last row of the
-    previous block, as ``(seq, *stamps)``). A dumper writes each envelope once: such a row is a
-    duplicated line."""
+def _same_envelope(
+    seq: np.ndarray, cols: dict[str, np.ndarray], prev: tuple[float, ...] | None
+) -> np.ndarray:
+    """(n,) bool: rows whose envelope (seq and every stamp) equals the row before (``prev``: the envelope
+    of the previous block's last row, as ``(seq, *stamps)``, None when there is none)."""
     n = len(seq)
     if n == 0:
         return np.zeros(0, dtype=bool)
     keys = [seq.astype(np.float64), *cols.values()]
-    dup = np.ones(n, dtype=bool)
+    same = np.ones(n, dtype=bool)
     for i, k in enumerate(keys):
         before = np.concatenate([[np.nan if prev is None else prev[i]], k[:-1]])
-        dup &= k == before
-    return dup
+        same &= k == before
+    return same
 
 
-def _drop_duplicates(
+def _repeats(
     seq: np.ndarray,
     cols: dict[str, np.ndarray],
     lines: np.ndarray,
     prev: tuple[float, ...] | None,
-    path: Path,
-    skip_bad: bool,
+    same_payload: Callable[[np.ndarray], np.ndarray],
 ) -> tuple[np.ndarray, list[int]]:
-    """(Indices of rows to keep, line numbers of duplicated lines); raises on one unless ``skip_bad``."""
-    dup = _duplicates(seq, cols, prev)
-    if dup.any() and not skip_bad:
-        i = int(np.flatnonzero(dup)[0])
-        raise YarpError(
-            "duplicated line: the same seq and time stamps as the line before",
-            path=path,
-            line=int(lines[i]),
-            expected="each message once (a new seq or stamp on every line)",
-        )
-    return np.flatnonzero(~dup), [int(x) for x in lines[dup]]
+    """(Indices of rows to keep, line numbers of repeated lines).
+
+    A repeated line repeats the line before it whole: the same envelope and the same payload. A sender
+    that writes twice before its envelope's stamp moves (iCub's skinManager does) gives lines with one
+    envelope and new payloads: those are messages, and are kept. ``same_payload(i)`` takes the indices
+    of the rows whose envelope repeats and says, for each, whether its payload equals the row before's
+    (row 0: the previous block's last). Never an error: a repeat is dropped and counted.
+    """
+    rep = _same_envelope(seq, cols, prev)
+    if rep.any():
+        idx = np.flatnonzero(rep)
+        rep[idx] = same_payload(idx)
+    return np.flatnonzero(~rep), [int(x) for x in lines[rep]]
 
 
 def _last_key(seq: np.ndarray, cols: dict[str, np.ndarray]) -> tuple[float, ...] | None:
@@ -507,10 +514,11 @@ def _last_key(seq: np.ndarray, cols: dict[str, np.ndarray]) -> tuple[float, ...]
 def _joined(blocks: Sequence[VectorDump] | Sequence[SkinDump]) -> tuple[list[Any], dict[str, Any]]:
     """Consecutive blocks of one dump (:class:`VectorDump` or :class:`SkinDump`): those with lines (or
     the last, when none has) and the fields that both kinds share, joined: path, seq, stamps, skipped
-    lines, line numbers, info."""
+    and repeated lines, line numbers, info."""
     last = blocks[-1]
     full = [b for b in blocks if len(b)] or [last]
     skipped = [x for b in blocks for x in b.skipped_lines]
+    repeated = [x for b in blocks for x in b.repeated_lines]
     shared = {
         "path": last.path,
         "seq": _cat([b.seq for b in full]),
@@ -518,6 +526,7 @@ def _joined(blocks: Sequence[VectorDump] | Sequence[SkinDump]) -> tuple[list[Any
         "rx": _cat([b.rx for b in full]),
         "skipped": len(skipped),
         "skipped_lines": skipped,
+        "repeated_lines": repeated,
         "stamps": last.stamps,
         "stamp": last.stamp,
         "line_numbers": _cat([b.line_numbers for b in full]),

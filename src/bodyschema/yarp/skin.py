@@ -28,7 +28,6 @@ from bodyschema.yarp.core import (
     _cat,
     _check_order,
     _data_path,
-    _drop_duplicates,
     _float,
     _format_many,
     _headers,
@@ -37,6 +36,7 @@ from bodyschema.yarp.core import (
     _joined,
     _last_key,
     _line_blocks,
+    _repeats,
     _resolve_stamps,
     _seq_problem,
     _show,
@@ -149,6 +149,7 @@ class _SkinParts:
     """Collected per-line results before they become flat arrays."""
 
     rows: list[tuple[int, int, tuple[float, ...]]] = field(default_factory=list)  # (line no, seq, stamps)
+    payloads: list[str] = field(default_factory=list)  # per row, its payload text
     fast: list[tuple[int, str]] = field(default_factory=list)  # (row, payload)
     slow: list[tuple[int, tuple[Contact, ...]]] = field(default_factory=list)
 
@@ -202,6 +203,7 @@ def _skin_lines(
             if len(stamps) == ns_expected:
                 parts.fast.append((len(parts.rows), m.group(4)))
                 parts.rows.append((no, int(m.group(1)), stamps))
+                parts.payloads.append(m.group(4))
                 continue
         if not line.strip():
             continue
@@ -230,6 +232,7 @@ def _skin_lines(
             continue
         parts.slow.append((len(parts.rows), contacts))
         parts.rows.append((no, seq, stamps))
+        parts.payloads.append(payload.strip())
     return parts, ns_expected
 
 
@@ -252,7 +255,7 @@ def iter_skin_dump(
     ns_expected = len(info.stamps) if info is not None and info.stamps is not None else None
     base = 0
     runmax = -np.inf
-    prev: tuple[float, ...] | None = None
+    prev: tuple[tuple[float, ...], str] | None = None
     with _line_blocks(path, block_bytes, progress) as blocks:
         for raw, end, truncated, last in blocks:
             lines = raw[:end].decode("utf-8", errors="replace").split("\n")[:-1]
@@ -313,11 +316,11 @@ def _skin_arrays(
     skip_bad: bool,
     ns_expected: int | None = None,
     before: float = -np.inf,
-    prev: tuple[float, ...] | None = None,
-) -> tuple[SkinDump, float, tuple[float, ...] | None]:
-    """The flat arrays of one block of parsed lines, with the order and duplicate checks (``before``,
-    ``prev``: the latest stamp and the last ``(seq, *stamps)`` of the blocks before). Returns the dump,
-    the latest stamp and the last key so far."""
+    prev: tuple[tuple[float, ...], str] | None = None,
+) -> tuple[SkinDump, float, tuple[tuple[float, ...], str] | None]:
+    """The flat arrays of one block of parsed lines, with the order check and the repeats dropped
+    (``before``, ``prev``: the latest stamp, and the last kept line's envelope ``(seq, *stamps)`` and
+    payload, of the blocks before). Returns the dump, the latest stamp and the last line so far."""
     n = len(parts.rows)
     ns = len(parts.rows[0][2]) if n else (ns_expected or (len(info.stamps) if info and info.stamps else 2))
     stamps = _resolve_stamps(info, ns, path, parts.rows[0][0] if n else None)
@@ -376,12 +379,21 @@ def _skin_arrays(
     cols = {s: st[:, i] for i, s in enumerate(stamps)}
     chosen, keep, back, before = _check_order(cols, stamp, line_numbers, path, skip_bad, before)
     skipped.extend(back)
-    kept, dups = _drop_duplicates(
-        seq[keep], {k: v[keep] for k, v in cols.items()}, line_numbers[keep], prev, path, skip_bad
+    prev_key, prev_payload = prev if prev is not None else (None, None)
+
+    def same_payload(idx: np.ndarray) -> np.ndarray:
+        text = parts.payloads
+        return np.array(
+            [text[keep[i]] == (text[keep[i - 1]] if i else prev_payload) for i in idx], dtype=bool
+        )
+
+    kept, repeated = _repeats(
+        seq[keep], {k: v[keep] for k, v in cols.items()}, line_numbers[keep], prev_key, same_payload
     )
-    skipped.extend(dups)
     keep = keep[kept]
-    prev = _last_key(seq[keep], {k: v[keep] for k, v in cols.items()}) or prev
+    if len(keep):
+        last_key = _last_key(seq[keep], {k: v[keep] for k, v in cols.items()})
+        prev = (last_key, parts.payloads[int(keep[-1])]) if last_key is not None else prev
     d = SkinDump(
         path=str(path),
         seq=seq,
@@ -405,6 +417,7 @@ def _skin_arrays(
         d = _select_lines(d, keep)
     d.skipped_lines = sorted(skipped)
     d.skipped = len(skipped)
+    d.repeated_lines = repeated
     return d, before, prev
 
 
@@ -438,6 +451,7 @@ def _select_lines(d: SkinDump, keep: np.ndarray) -> SkinDump:
         rx=None if d.rx is None else d.rx[keep],
         skipped=d.skipped,
         skipped_lines=d.skipped_lines,
+        repeated_lines=d.repeated_lines,
         stamps=d.stamps,
         stamp=d.stamp,
         line_numbers=d.line_numbers[keep],

@@ -5,6 +5,7 @@ The layout and its checks are described in :mod:`bodyschema.yarp`.
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 from collections.abc import Iterator, Sequence
@@ -26,13 +27,13 @@ from bodyschema.yarp.core import (
     _cat,
     _check_order,
     _data_path,
-    _drop_duplicates,
     _format_many,
     _headers,
     _info_for,
     _joined,
     _last_key,
     _line_blocks,
+    _repeats,
     _resolve_stamps,
     _seq_problem,
 )
@@ -106,8 +107,8 @@ def iter_vector_dump(
     Each yielded :class:`VectorDump` holds the next lines (``line_numbers`` of the whole file) and the
     lines skipped among them. The checks are those of :func:`read_vector_dump`, across blocks: the
     field and stamp counts are settled on the first block with a parsed line, time stamps must not go
-    backwards from one block to the next, and a line repeating the previous one's seq and stamps is a
-    duplicated line (an error, or a counted skip with ``skip_bad``).
+    backwards from one block to the next, and a line that repeats the line before it whole (the same
+    seq, stamps and values) is dropped and counted in ``repeated_lines``.
     """
     path = _data_path(folder_or_data_path)
     info = _info_for(path)
@@ -117,7 +118,8 @@ def iter_vector_dump(
     stamps: tuple[str, ...] = ()
     all_bad = False
     runmax = -np.inf
-    prev: tuple[float, ...] | None = None
+    prev: tuple[float, ...] | None = None  # the envelope of the last kept line so far
+    prev_values: np.ndarray | None = None  # and its values
     with _line_blocks(path, block_bytes, progress) as blocks:
         for raw, end, truncated, last in blocks:
             n_lines = raw.count(b"\n", 0, end)
@@ -168,12 +170,14 @@ def iter_vector_dump(
             if len(keep) != len(mat):
                 mat, line_numbers = mat[keep], line_numbers[keep]
                 cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
-            keep, dups = _drop_duplicates(mat[:, 0], cols, line_numbers, prev, path, skip_bad)
-            if dups:
-                skipped.extend(dups)
+            values = mat[:, 1 + ns :]
+            same = functools.partial(_same_rows, values, first_before=prev_values)
+            keep, repeated = _repeats(mat[:, 0], cols, line_numbers, prev, same)
+            if repeated:
                 mat, line_numbers = mat[keep], line_numbers[keep]
                 cols = {s: mat[:, 1 + i] for i, s in enumerate(stamps)}
-            prev = _last_key(mat[:, 0], cols) or prev
+            if len(mat):
+                prev, prev_values = _last_key(mat[:, 0], cols), mat[-1, 1 + ns :]
             yield VectorDump(
                 path=str(path),
                 seq=mat[:, 0].astype(np.int64),
@@ -186,7 +190,18 @@ def iter_vector_dump(
                 stamp=chosen,
                 line_numbers=line_numbers,
                 info=info,
+                repeated_lines=repeated,
             )
+
+
+def _same_rows(values: np.ndarray, idx: np.ndarray, first_before: np.ndarray | None) -> np.ndarray:
+    """Whether row ``i`` of ``values`` equals the row before (row 0: ``first_before``), for each ``i`` in
+    ``idx``; NaN equals NaN (a dumper writes both ``nan``)."""
+    if first_before is None:
+        first_before = np.full(values.shape[1], np.nan)
+    rows = values[idx]
+    before = np.where((idx > 0)[:, None], values[np.maximum(idx - 1, 0)], first_before[None, :])
+    return np.all((rows == before) | (np.isnan(rows) & np.isnan(before)), axis=1)
 
 
 def read_vector_dump(
