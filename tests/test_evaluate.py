@@ -22,7 +22,8 @@ import pytest
 
 from bodyschema import body, dataset, model
 from bodyschema.evaluate import FIGURES, EvaluateError, evaluate, load_metrics
-from bodyschema.evaluate.core import recipe_config, untrained_network
+from bodyschema.evaluate.figures_run import untrained_network
+from bodyschema.model import recipe_config
 
 REQUIRED = (
     "test_mse",
@@ -356,19 +357,20 @@ def test_evaluate_wraps_bad_model_and_dataset_files(tmp_path: Path, synthetic_ru
 
 
 def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tmp_path: Path, monkeypatch):
-    """The table, the experience curve and the further dataset: each row is made by ``core.score``."""
-    from bodyschema.evaluate import core
+    """The table, the experience curve and the further dataset: each row is made by ``scoring.score``,
+    looked up on its module by every caller, so that this one spy sees them all."""
+    from bodyschema.evaluate import scoring
 
     root, _, _ = synthetic_run
     data = root / "synthetic.parquet"
     calls: list[tuple[str, str]] = []
-    real = core.score
+    real = scoring.score
 
     def spy(predictor, d, codec):
         calls.append((predictor.name, d.path))
         return real(predictor, d, codec)
 
-    monkeypatch.setattr(core, "score", spy)
+    monkeypatch.setattr(scoring, "score", spy)
     m = evaluate(
         root / "thesis",
         data,
@@ -447,15 +449,16 @@ def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run)
     """The curve scores its retrainings without the other decoders' joints, and the numbers it keeps
     are those of the full scoring."""
     from bodyschema.coding import DECODERS
-    from bodyschema.evaluate import core
+    from bodyschema.evaluate import scoring
     from bodyschema.evaluate.curve import COLUMNS
+    from bodyschema.evaluate.loading import Data
     from bodyschema.evaluate.predictors import ModelPredictor
 
     root, _, _ = synthetic_run
     fm = model.load(root / "thesis")
-    data = core.Data.load(root / "synthetic.parquet")
-    full = core.score(ModelPredictor("m", fm), data, fm.codec)
-    own = core.score(ModelPredictor("m", fm, decodings=False), data, fm.codec)
+    data = Data.load(root / "synthetic.parquet")
+    full = scoring.score(ModelPredictor("m", fm), data, fm.codec)
+    own = scoring.score(ModelPredictor("m", fm, decodings=False), data, fm.codec)
     assert set(full.outputs.decodings) == set(DECODERS) and own.outputs.decodings == {}
     kept = COLUMNS[5:10]
     assert "joint_rmse_deg_mean" in kept and "touch_ap_macro" in kept
@@ -465,7 +468,8 @@ def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run)
 def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthetic_run, tmp_path: Path):
     """A model trained on current touch is scored on a further dataset's current touch too, whatever that
     dataset's own metadata says ("next" here)."""
-    from bodyschema.evaluate import core
+    from bodyschema.evaluate import scoring
+    from bodyschema.evaluate.loading import Data
     from bodyschema.evaluate.predictors import ModelPredictor
 
     root, _, _ = synthetic_run
@@ -474,22 +478,22 @@ def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthet
     fm = model.load(tmp_path / "cur")
     assert model.recipe_config(fm)["touch_target"] == "current"
     p = ModelPredictor("cur", fm)
-    main = core.score(p, core.Data.load(data, "current"), fm.codec)
+    main = scoring.score(p, Data.load(data, "current"), fm.codec)
     metric = "touch_auroc_macro"
     # the two targets give different scores on this data, so the check below can tell them apart
-    nxt = core.summary(core.score(p, core.Data.load(data, "next"), fm.codec).metrics)[metric]
-    assert nxt != core.summary(main.metrics)[metric]
+    nxt = scoring.summary(scoring.score(p, Data.load(data, "next"), fm.codec).metrics)[metric]
+    assert nxt != scoring.summary(main.metrics)[metric]
     m = evaluate(
         tmp_path / "cur", data, tmp_path / "out", further={"again": data}, baselines=False,
         train_variants=False, render=False, figures=False, progress=False,
     )  # fmt: skip
     name = m["model"]["name"]
-    assert m["further"]["again"]["predictors"][name][metric] == core.summary(main.metrics)[metric]
+    assert m["further"]["again"]["predictors"][name][metric] == scoring.summary(main.metrics)[metric]
     assert m["further"]["again"]["predictors"][name][metric] == m["predictors"][name][metric]
 
 
 def test_best_predictor_is_the_best_mean_rank() -> None:
-    from bodyschema.evaluate.core import best_predictor
+    from bodyschema.evaluate.scoring import best_predictor
 
     def row(kind, rmse, auc, ap, f1):
         return {"available": True, "kind": kind, "joint_rmse_deg_mean": rmse, "touch_auroc_macro": auc,

@@ -6,7 +6,11 @@ self-contained ``report.html``, all in a fresh folder beside ``out_dir`` that is
 complete, with the report marker (:data:`bodyschema._io.REPORT_MARKER`) listing its files. The metric
 functions (:mod:`bodyschema.evaluate.metrics`) work on plain arrays; every predictor
 (:mod:`bodyschema.evaluate.predictors`: models, baselines, the oracle) is scored by one function,
-:func:`score`, into one table.
+:func:`score` (:mod:`bodyschema.evaluate.scoring`), into one table. The steps of one evaluation are
+:mod:`bodyschema.evaluate.core`'s: loading (:mod:`~bodyschema.evaluate.loading`), scoring, the variants
+(:mod:`~bodyschema.evaluate.variants`), the experience curve (:mod:`~bodyschema.evaluate.curve`), figures
+(:mod:`~bodyschema.evaluate.figures_run`, drawn by :mod:`~bodyschema.evaluate.figures`), ``metrics.json``
+(:mod:`~bodyschema.evaluate.metrics_file`) and the report (:mod:`~bodyschema.evaluate.report`).
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from typing import Any
 
 from bodyschema import _io
 from bodyschema.evaluate import core
-from bodyschema.evaluate.core import FIGURES, METRICS_FORMAT, VARIANT_EPOCHS, load_metrics, score
+from bodyschema.evaluate.figures_run import FIGURES
 from bodyschema.evaluate.metrics import (
     EvaluateError,
     auroc,
@@ -30,6 +34,9 @@ from bodyschema.evaluate.metrics import (
     touch_onset_leads,
     zero_action_metrics,
 )
+from bodyschema.evaluate.metrics_file import METRICS_FORMAT, load_metrics
+from bodyschema.evaluate.scoring import score
+from bodyschema.evaluate.variants import VARIANT_EPOCHS
 
 __all__ = [
     "FIGURES",

@@ -5,7 +5,8 @@ named in ``curve``, its recipe is retrained, with the very settings that made it
 ``train_kwargs``), on the first H hours of the evaluated dataset's training experience
 (:func:`bodyschema.model.data.experience_subset`: training trajectories in recorded order; every test
 trajectory kept), for each H below the model's own experience; the model itself is the point at its own
-experience. Every point is scored by :func:`bodyschema.evaluate.core.score` on the same test pairs.
+experience. Every point is scored by :func:`bodyschema.evaluate.scoring.score` on the same test pairs
+(looked up on that module at each call, as every scorer's caller does).
 Retrained models go to ``out/curve/NAME_Hh/``; the points to ``out/curve.csv``.
 """
 
@@ -20,7 +21,10 @@ from typing import Any
 import pandas as pd
 
 from bodyschema._io import atomic_open
+from bodyschema.evaluate import scoring
+from bodyschema.evaluate.loading import Data, load_model
 from bodyschema.evaluate.metrics import EvaluateError
+from bodyschema.evaluate.predictors import ModelPredictor
 
 #: Columns of a curve point (``curve.csv``): hours in h, RMSE in deg, wall time in s.
 COLUMNS = (
@@ -57,23 +61,21 @@ def _point(
 
 
 def experience_curve(
-    models: Mapping[str, Any],
+    models: Mapping[str, scoring.Scored],
     curve: Mapping[str, Sequence[float]],
-    data: Any,
+    data: Data,
     dataset_path: str | os.PathLike[str],
     out: Path,
     progress: bool = True,
     workers: int = 1,
 ) -> list[dict[str, Any]]:
     """Curve points (:data:`COLUMNS`) of each model named in ``curve`` (name -> hours, h), as the module
-    docstring says; ``models``: name -> :class:`bodyschema.evaluate.core.Scored` of the trained models.
+    docstring says; ``models``: name -> :class:`bodyschema.evaluate.scoring.Scored` of the trained models.
     The retrainings are independent: ``workers`` > 1 runs them side by side in that many processes
     (:func:`bodyschema._parallel.run_jobs`, most experience first, without progress bars), each scored
     here as it finishes; the points are the same for any ``workers``."""
     from bodyschema import model
     from bodyschema._parallel import Job, run_jobs
-    from bodyschema.evaluate.core import load_model, score
-    from bodyschema.evaluate.predictors import ModelPredictor
 
     rows: list[dict[str, Any]] = []
     todo: list[tuple[str, float, Path, dict[str, Any]]] = []
@@ -117,7 +119,7 @@ def experience_curve(
         name, h, path, _ = todo[int(job.name)]
         # a point needs the model's own decoding only (the others cost more than its prediction)
         p = ModelPredictor(f"{name} ({h:g} h)", load_model(path), path, decodings=False)
-        rows.append(_point(name, p.fm, score(p, data, p.codec).metrics, h, path))
+        rows.append(_point(name, p.fm, scoring.score(p, data, p.codec).metrics, h, path))
 
     run_jobs(jobs, workers, scored)
     rows.sort(key=lambda r: (r["model"], r["hours"] or 0.0))

@@ -3,8 +3,8 @@
 A :class:`Predictor` has a ``name``, a ``kind`` (``"model"``, ``"baseline"`` or ``"oracle"``) and one
 method, ``predict(q, action) -> Outputs``: from (N, 14) joint angles and actions (deg, thesis order) to the
 next joint angles (deg), touch scores in [0, 1] and touch decisions at the predictor's own per-region
-thresholds. :func:`bodyschema.evaluate.core.score` scores every predictor the same way. Baselines that learn
-are fitted on the training pairs when they are made; so are their thresholds
+thresholds. :func:`bodyschema.evaluate.scoring.score` scores every predictor the same way. Baselines that
+learn are fitted on the training pairs when they are made; so are their thresholds
 (:func:`bodyschema.model.thresholds.choose_thresholds`, on training pairs only, as a model's are).
 
 * :class:`ModelPredictor`: a trained :class:`bodyschema.model.ForwardModel` (its own decoder and stored
@@ -14,20 +14,28 @@ are fitted on the training pairs when they are made; so are their thresholds
 * :class:`KNearest`: k-nearest neighbours on standardised (q, action), deg.
 * :class:`SklearnMLP`: scikit-learn's ``MLPRegressor`` of the thesis shape on the encoded arrays.
 * :class:`Oracle`: the simulator's geometry on the true next posture (touch only; an upper bound).
+
+:func:`make_predictors` makes one evaluation's line-up of them (the main model first); :func:`safely`
+records, instead of raising, what an optional one (or its scores) cannot be made for.
 """
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from bodyschema import body
 from bodyschema.coding import DECODERS
+from bodyschema.evaluate.loading import Data, load_model
 from bodyschema.evaluate.metrics import EvaluateError
+
+T = TypeVar("T")
 
 #: Neighbours of the k-NN baseline.
 KNN_K = 10
@@ -274,3 +282,62 @@ class Oracle(Predictor):
                 f"the oracle returned shape {touch.shape}; expected {(len(q), body.N_REGIONS)}"
             )
         return Outputs(q_next=None, touch=touch, touched=touch > 0.5)
+
+
+# ---------------------------------------------------------------------------------------------------
+# one evaluation's line-up
+
+
+def safely(name: str, make: Callable[[], T], unavailable: dict[str, str]) -> T | None:
+    """``make()``, or None with the reason recorded under ``name`` when another stage cannot provide it
+    (an optional predictor, or its scores)."""
+    try:
+        return make()
+    except Exception as exc:  # an optional predictor (simulator, further model) is reported, not fatal
+        unavailable[name] = f"{type(exc).__name__}: {exc}"
+        return None
+
+
+def make_predictors(
+    main: tuple[str, Any, Any],
+    others: Mapping[str, str | os.PathLike[str]],
+    data: Data,
+    *,
+    baselines: bool,
+    mlp_max_iter: int,
+    unavailable: dict[str, str],
+) -> list[Predictor]:
+    """The main model (``(name, ForwardModel, path)``), the further models, and with ``baselines`` the
+    no-change, k-NN, scikit-learn MLP and oracle predictors (fitted on ``data``'s training pairs; the MLP
+    with the main model's first hidden layer size). One that cannot be made is left out, its reason in
+    ``unavailable``."""
+    from bodyschema.model import recipe_config
+
+    name, fm, path = main
+    out: list[Predictor | None] = [ModelPredictor(name, fm, path)]
+    for other, opath in others.items():
+        out.append(
+            safely(
+                other,
+                lambda opath=opath, other=other: ModelPredictor(other, load_model(opath), opath),
+                unavailable,
+            )
+        )
+    if baselines:
+        tr = data.train
+        hidden = recipe_config(fm)["hidden"]
+        hidden = int(hidden if np.isscalar(hidden) else hidden[0])
+        q, a, qn, t, traj = data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr], data.trajectory[tr]
+        out.append(NoChange())
+        out.append(safely("knn", lambda: KNearest(q, a, qn, t, trajectory=traj), unavailable))
+        out.append(
+            safely(
+                "sklearn_mlp",
+                lambda: SklearnMLP(
+                    fm.codec, q, a, qn, t, hidden=hidden, max_iter=mlp_max_iter, trajectory=traj
+                ),
+                unavailable,
+            )
+        )
+        out.append(Oracle(data.hands))
+    return [p for p in out if p is not None]

@@ -183,9 +183,25 @@ def write_report(
     """
     out = Path(out_dir)
     m = metrics
+    parts: list[str] = [
+        *_header(m),
+        *_tables(m),
+        *_figures(m, out, figures),
+        *_renders(m, out),
+        *_variants(m),
+        *_closing(m),
+    ]
+    path = Path(path)
+    with atomic_open(path) as fh:
+        fh.write("\n".join(parts))
+    return path
+
+
+def _header(m: Mapping[str, Any]) -> list[str]:
+    """The page's head, what was evaluated on what, and the summary table of every predictor."""
     ds = m.get("dataset") or {}
     model = m.get("model") or {}
-    parts: list[str] = [
+    return [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         "<title>bodyschema evaluation</title>",
         f"<style>{_CSS}</style></head><body>",
@@ -208,6 +224,12 @@ def write_report(
         "onsets with a predicted touch within one record. Best: "
         f"{html.escape(str(m.get('best_rule', '')))}.</p>",
     ]
+
+
+def _tables(m: Mapping[str, Any]) -> list[str]:
+    """The experience curve, the further datasets' tables, the main model's touch onsets, anticipation
+    (ms) and zero-action touch, and its next-joint errors per joint (deg)."""
+    parts: list[str] = []
     if m.get("curve"):
         parts += ["<h2>Experience curve</h2>", _curve_table(m["curve"])]
     for label, g in (m.get("further") or {}).items():
@@ -217,11 +239,16 @@ def write_report(
             f"{_fmt(g.get('test_trajectories'))} trajectories, none seen in training.</p>",
             summary_table(g.get("predictors") or {}, None),
         ]
-    # anticipation, onsets and zero action
+    return [*parts, *_touch_table(m), *_joint_table(m)]
+
+
+def _touch_table(m: Mapping[str, Any]) -> list[str]:
+    """The main model's touch onsets, anticipation (lead, ms) and touch with zero action."""
+    model = m.get("model") or {}
     a = m.get("anticipation") or {}
     z = m.get("zero_action") or {}
     o = m.get("onsets") or {}
-    parts += [
+    return [
         f"<h2>Touch onsets, anticipation and touch from posture ({html.escape(str(model.get('name')))})</h2>",
         _table(
             ["measure", "value"],
@@ -249,22 +276,29 @@ def write_report(
             ],
         ),
     ]
-    # joints
+
+
+def _joint_table(m: Mapping[str, Any]) -> list[str]:
+    """The main model's decoded next-joint MAE and RMSE (deg) per joint and mean, by each decoder."""
     dec = m.get("joint_errors_by_decoder") or {}
     names = list(((dec.get("thesis") or {}).get("rmse_deg") or {}).keys())
 
     def _je(e: Mapping[str, Any], kind: str, n: str) -> Any:
         return e.get(f"{kind}_mean") if n == "mean" else (e.get(f"{kind}_deg") or {}).get(n)
 
-    parts += [
+    return [
         "<h2>Decoded next joint state: error per joint (deg, test pairs)</h2>",
         _table(
             ["joint", *(f"{k} {d}" for d in dec for k in ("MAE", "RMSE"))],
             [[n, *(_je(dec[d], k, n) for d in dec for k in ("mae", "rmse"))] for n in [*names, "mean"]],
         ),
     ]
-    # figures
-    parts.append("<h2>Figures</h2>")
+
+
+def _figures(m: Mapping[str, Any], out: Path, figures: Mapping[str, tuple[str, str]]) -> list[str]:
+    """Each figure drawn (embedded, with its caption) or the reason it is not; the per-region table
+    after the skin map."""
+    parts = ["<h2>Figures</h2>"]
     figs = m.get("figures") or {}
     unavailable = m.get("unavailable") or {}
     for key, (_fname, caption) in figures.items():
@@ -280,59 +314,72 @@ def write_report(
             parts.append(f'<p class="na">{html.escape(caption)}: not available ({html.escape(str(why))})</p>')
         if key == "skin_map":
             parts.append(_region_table(m.get("touch_per_region") or []))
-    # renders
-    parts.append("<h2>Touch postures rendered by the simulator</h2>")
+    return parts
+
+
+def _renders(m: Mapping[str, Any], out: Path) -> list[str]:
+    """The simulator's renders, one touching test posture a row (each hand geometry in it), or why
+    there are none."""
+    parts = ["<h2>Touch postures rendered by the simulator</h2>"]
     renders = m.get("renders") or []
-    if renders:
-        parts.append(
-            "<p>One touching test posture per row, drawn with each hand geometry of the simulator: "
-            "<code>urdf</code> (the icub-models hands) and <code>icub_sim</code> (iCub_SIM's boxes and "
-            "cylinders). The touching regions are the dataset's labels.</p>"
-        )
-        by_pair: dict[int, list[Mapping[str, Any]]] = {}
-        for r in renders:
-            by_pair.setdefault(int(r["pair"]), []).append(r)
-        for row in by_pair.values():
-            parts.append('<div class="renders">')
-            for r in row:
-                f = out / r["file"]
-                if f.is_file():
-                    hands = r.get("hands", "urdf")
-                    own = " (the dataset's)" if r.get("dataset_hands") else ""
-                    cap = (
-                        f"test pair {r['pair']} (trajectory {r['trajectory']}), {hands} hands{own}: "
-                        f"{', '.join(r.get('touching_regions') or []) or 'no region'}"
-                    )
-                    parts.append(
-                        f"<figure>{_img(f, cap)}<figcaption>{html.escape(cap)}</figcaption></figure>"
-                    )
-            parts.append("</div>")
-    else:
-        parts.append(
-            f'<p class="na">not available ({html.escape(str(unavailable.get("renders", "none")))})</p>'
-        )
-    # variants, unavailable, notes, timing
+    if not renders:
+        why = (m.get("unavailable") or {}).get("renders", "none")
+        return [*parts, f'<p class="na">not available ({html.escape(str(why))})</p>']
+    parts.append(
+        "<p>One touching test posture per row, drawn with each hand geometry of the simulator: "
+        "<code>urdf</code> (the icub-models hands) and <code>icub_sim</code> (iCub_SIM's boxes and "
+        "cylinders). The touching regions are the dataset's labels.</p>"
+    )
+    by_pair: dict[int, list[Mapping[str, Any]]] = {}
+    for r in renders:
+        by_pair.setdefault(int(r["pair"]), []).append(r)
+    for row in by_pair.values():
+        parts.append('<div class="renders">')
+        for r in row:
+            f = out / r["file"]
+            if f.is_file():
+                hands = r.get("hands", "urdf")
+                own = " (the dataset's)" if r.get("dataset_hands") else ""
+                cap = (
+                    f"test pair {r['pair']} (trajectory {r['trajectory']}), {hands} hands{own}: "
+                    f"{', '.join(r.get('touching_regions') or []) or 'no region'}"
+                )
+                parts.append(f"<figure>{_img(f, cap)}<figcaption>{html.escape(cap)}</figcaption></figure>")
+        parts.append("</div>")
+    return parts
+
+
+def _variants(m: Mapping[str, Any]) -> list[str]:
+    """The variant models of Figs. 4.3/4.5: source, epochs, final MSE (eq. 4.2), training time (s)."""
     var = m.get("variants") or {}
-    if var:
-        parts.append("<h2>Variant models (Figs. 4.3, 4.5)</h2>")
-        parts.append(
-            _table(
-                ["variant", "source", "epochs", "final train MSE", "final test MSE", "training (s)", "note"],
+    if not var:
+        return []
+    return [
+        "<h2>Variant models (Figs. 4.3, 4.5)</h2>",
+        _table(
+            ["variant", "source", "epochs", "final train MSE", "final test MSE", "training (s)", "note"],
+            [
                 [
-                    [
-                        k,
-                        str(v.get("source")),
-                        v.get("epochs"),
-                        v.get("final_train_mse"),
-                        v.get("final_test_mse"),
-                        v.get("seconds"),
-                        str(v.get("error") or ""),
-                    ]
-                    for k, v in var.items()
-                ],
-                left=2,
-            )
-        )
+                    k,
+                    str(v.get("source")),
+                    v.get("epochs"),
+                    v.get("final_train_mse"),
+                    v.get("final_test_mse"),
+                    v.get("seconds"),
+                    str(v.get("error") or ""),
+                ]
+                for k, v in var.items()
+            ],
+            left=2,
+        ),
+    ]
+
+
+def _closing(m: Mapping[str, Any]) -> list[str]:
+    """What was not available in this run, the notes, the evaluation's wall time per step (s), and the
+    page's end."""
+    parts: list[str] = []
+    unavailable = m.get("unavailable") or {}
     if unavailable:
         parts.append("<h2>Not available in this run</h2><ul>")
         parts += [f"<li><b>{html.escape(k)}</b>: {html.escape(str(v))}</li>" for k, v in unavailable.items()]
@@ -348,10 +395,7 @@ def write_report(
             + "</p>"
         )
     parts.append("</body></html>\n")
-    path = Path(path)
-    with atomic_open(path) as fh:
-        fh.write("\n".join(parts))
-    return path
+    return parts
 
 
 def _region_table(rows: Sequence[Mapping[str, Any]]) -> str:
