@@ -2,14 +2,14 @@
 
 Method: simulate ``trajectories`` double touches (seed 0, 2 workers) and ``prepare`` them (thesis
 defaults); then train the demo's four thesis-recipe models on that dataset, ``epochs`` epochs each (the
-thesis model and its Gaussian-target and bias variants, :data:`bodyschema.cli.DEMO_VARIANTS`): first
-one after another in this process, then side by side with
-:func:`bodyschema._parallel.run_jobs` on 2 workers, as ``bodyschema demo`` runs them. Both wall times
-count every training from its start to the last one's end, the workers' start-up included. The two
-sets of weights must be equal to the bit. Target: ratio ≤ 0.75 on two cores. 0.5 would be perfect,
-but the thesis recipe's full-batch epochs are bound by memory bandwidth, and two of them share the
-memory bus: in the demo each took up to 15 % longer beside another, and about 25 % here. Each worker
-process also starts its interpreter and imports (about 1 s).
+thesis model and its Gaussian-target and bias variants,
+:data:`bodyschema.pipeline.defaults.DEMO_VARIANTS`): first one after another in this process, then side by
+side with :func:`bodyschema._parallel.run_jobs` on 2 workers, as ``bodyschema demo`` runs them. Both wall
+times count every training from its start to the last one's end, the workers' start-up included. The two
+sets of weights must be equal to the bit. Target: ratio ≤ 0.75 on two cores. 0.5 would be perfect, but the
+thesis recipe's full-batch epochs are bound by memory bandwidth, and two of them share the memory bus: in
+the demo each took up to 15 % longer beside another, and about 25 % here. Each worker process also starts
+its interpreter and imports (about 1 s).
 
 ``run()`` returns one record; run as a script to print it as JSON:
 ``python benchmarks/bench_parallel.py [--trajectories N] [--epochs E]``.
@@ -28,7 +28,7 @@ import numpy as np
 
 from bodyschema import dataset, model
 from bodyschema._parallel import Job, run_jobs
-from bodyschema.cli import DEMO_VARIANTS
+from bodyschema.pipeline.defaults import DEMO_VARIANTS
 from bodyschema.sim import simulate
 
 TARGET = 0.75

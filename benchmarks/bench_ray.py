@@ -18,7 +18,7 @@ Records (all on this machine's 2 cores, in one run):
 2. A sweep of 8 small trials (the ``fast`` recipe at its own epochs and early stopping on 400 trajectories,
    2 h of experience, hidden 16/32/48/64 x seed 1/2; about 20 s each, most of it training, as a sweep's
    trials draw no figures) on a local Ray of 2 CPUs, against the same 8 trials run one after another in
-   one process (:func:`bodyschema.sweep.run_trial`, no Ray at all). Both start from the same recording
+   one process (:func:`bodyschema.pipeline.run_trial`, no Ray at all). Both start from the same recording
    and dataset, made beforehand (the trials' shared input; a sweep makes it once). The sweep's wall time
    includes starting and stopping Ray (about 5.5 s) and Ray Tune's start of the first trials (about 2 s):
    with 1 h trials (about 10 s each) these fixed costs alone were a tenth of the sequential time, and
@@ -132,18 +132,20 @@ def _sweep(base: Path) -> list[dict]:
     import ray
 
     from bodyschema import sweep
+    from bodyschema.pipeline.chain import shared_inputs
 
     base.mkdir(parents=True, exist_ok=True)
     spec = base / "spec.toml"
     spec.write_text(SWEEP_SPEC)
     s = sweep.load_spec(spec)
     seed_dir = base / "inputs"
-    sweep.shared_inputs(seed_dir, s.trials[0]["settings"])  # the shared recording and dataset, made once
+    shared_inputs(seed_dir, s.trials[0]["settings"])  # the shared recording and dataset, made once
 
     def fresh(name: str) -> Path:
         d = base / name
         for sub in ("recordings", "datasets"):
             shutil.copytree(seed_dir / sub, d / sub)
+        shutil.copy(seed_dir / "steps.json", d / "steps.json")  # the index that says they are made
         return d
 
     seq = fresh("sequential")

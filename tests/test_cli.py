@@ -15,6 +15,7 @@ import pytest
 
 from bodyschema import body, cli
 from bodyschema.model import recipes
+from bodyschema.pipeline.defaults import DEMO_VARIANTS
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -122,7 +123,7 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     df = pd.read_parquet(out / "dataset.parquet")
     assert list(df.columns[3:17]) == list(body.JOINT_NAMES)
     assert set(df["trajectory"]) == {0, 1, 2, 3}
-    for name in ("thesis", "fast", "schema", *cli.DEMO_VARIANTS):
+    for name in ("thesis", "fast", "schema", *DEMO_VARIANTS):
         assert (out / "models" / name / "model.json").is_file()
         assert (out / "models" / name / "history.csv").is_file()
     metrics = json.loads((out / "report" / "metrics.json").read_text())
@@ -153,7 +154,9 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     # a rerun keeps every finished step; with the report gone, it redoes only the evaluation
     res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
     assert res.returncode == 0, res.stderr[-3000:]
-    assert res.stderr.count("already done, kept") == len(json.loads((out / "demo-steps.json").read_text()))
+    assert res.stderr.count("already done, kept") == len(
+        json.loads((out / "steps.json").read_text())["outputs"]
+    )
     (out / "report" / "metrics.json").unlink()
     res = _run("demo", "-o", str(out), "--trajectories", "4", "--workers", "2", "--epochs", "3", "-q")
     assert res.returncode == 0, res.stderr[-3000:]

@@ -9,7 +9,7 @@ Each sub-command is a thin wrapper over one stage's Python API::
     bodyschema train DATA -o MODEL        -> bodyschema.model.train
     bodyschema evaluate MODEL DATA -o DIR -> bodyschema.evaluate.evaluate
     bodyschema sweep SPEC -o DIR          -> bodyschema.sweep.sweep (Ray Tune)
-    bodyschema demo [-o runs/demo]        -> all of the above, in order
+    bodyschema demo [-o runs/demo]        -> bodyschema.pipeline.run_demo (all of the above)
 
 Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised on purpose by a stage
 (:class:`bodyschema.BodyschemaError`) are printed as one line, ``bodyschema: error: ...``, with exit status 2.
@@ -18,41 +18,17 @@ Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import functools
 import json
 import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from bodyschema import __version__
 from bodyschema.errors import BodyschemaError
-
-#: Demo scale: hours of simulated self-touch (``--hours``; ``--trajectories`` instead for tiny runs). The
-#: default is enough for the ``schema`` model to beat every baseline, within the demo's 10 min (README).
-DEMO_HOURS = 4.0
-#: The thesis's own experience (h): the thesis recipes and ``fast`` train on this much in the demo.
-THESIS_HOURS = 1.0
-#: Epochs of the demo's thesis variants (Figs. 4.3, 4.5): the first third of the thesis's 301, as
-#: ``evaluate`` trains them itself; they show where each variant's curve is headed, at a third of the cost.
-VARIANT_EPOCHS = 100
-#: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe: one
-#: point below its hour (it gains nothing from more: AP 0.14, 0.13, 0.08 at 0.25, 0.5, 1 h in the reference
-#: run), since each costs 301 full-batch epochs (the 0.5 h one took 36 s of a 10 min demo).
-CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
-THESIS_CURVE_MAX_HOURS = 0.25
-#: Every how many skin events the demo's datasets keep one (``prepare --every``).
-DEMO_EVERY = 5
-#: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
-DEMO_VARIANTS: dict[str, dict[str, str]] = {
-    "gaussian": {"joint_target": "gaussian"},
-    "bias_both": {"bias": "both"},
-    "bias_none": {"bias": "none"},
-}
-
+from bodyschema.pipeline.defaults import DEMO_HOURS
 
 #: The commands that write an output, and what they write; each refuses to replace it without --overwrite.
 OUTPUT_COMMANDS = {
@@ -241,112 +217,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo_curve(hours: float) -> dict[str, list[float]]:
-    """Experience-curve points (h) of the demo: :data:`CURVE_HOURS` below the run's own experience for
-    ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose full-batch epochs
-    grow with the data)."""
-    return {
-        "schema": [h for h in CURVE_HOURS if h < hours],
-        "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS],
-    }
-
-
-def _size_text(size: dict[str, Any]) -> str:
-    return f"{size['hours']:g} h" if "hours" in size else f"{size['trajectories']} trajectories"
-
-
-@dataclasses.dataclass(frozen=True)
-class _Step:
-    """One demo step: ``fn`` makes ``path`` (an output of ``kind``) from ``settings``. Consecutive steps of
-    one ``group`` are independent of each other and may run side by side; their ``fn`` is then picklable
-    and takes ``progress=False`` (a :func:`functools.partial` of a stage's function), and ``memory_gb`` is
-    its estimated peak memory in GB."""
-
-    key: str
-    what: str
-    path: Path
-    kind: str
-    settings: dict[str, Any]
-    fn: Callable[..., Any]
-    group: str | None = None
-    memory_gb: float = 0.0
-
-
-class _DemoSteps:
-    """The demo's steps, each skipped when its output is whole and was made with the same settings
-    (``out/demo-steps.json`` records what each finished step made, written atomically after each). A
-    group of independent steps runs on ``workers`` processes (:func:`bodyschema._parallel.run_jobs`)."""
-
-    def __init__(self, out: Path, workers: int = 1) -> None:
-        from bodyschema._io import write_json
-
-        self.workers, self._write = workers, write_json
-        self.log = out / "demo-steps.json"
-        try:
-            done = json.loads(self.log.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            done = {}
-        # a log that is not an object of steps (edited, or another file) means nothing was done: all rerun
-        self.done: dict[str, Any] = done if isinstance(done, dict) else {}
-        self.steps: list[_Step] = []
-
-    def add(
-        self,
-        key: str,
-        what: str,
-        path: Path,
-        kind: str,
-        settings: dict[str, Any],
-        fn: Callable[..., Any],
-        **kw: Any,
-    ):
-        self.steps.append(_Step(key, what, path, kind, settings, fn, **kw))
-
-    def _signature(self, step: _Step) -> Any:
-        return json.loads(json.dumps(step.settings, default=str))
-
-    def _finished(self, i: int, seconds: float) -> None:
-        """Record step ``i`` (from 1) as done."""
-        step = self.steps[i - 1]
-        self.done[step.key] = self._signature(step)
-        self._write(self.log, self.done)
-        _say(f"step {i}/{len(self.steps)} done in {seconds:.1f} s")
-
-    def run(self) -> None:
-        from bodyschema._io import is_complete
-        from bodyschema._parallel import Job, run_jobs
-
-        t_all = time.perf_counter()
-        n = len(self.steps)
-        todo: list[tuple[int, _Step]] = []
-        for i, step in enumerate(self.steps, 1):
-            if self.done.get(step.key) == self._signature(step) and is_complete(step.path, step.kind):
-                _say(f"step {i}/{n}: {step.what}: already done, kept")
-            else:
-                todo.append((i, step))
-        while todo:
-            i, step = todo[0]
-            k = 1  # the steps to run now: this one and the rest of its group that follow it
-            while step.group is not None and k < len(todo) and todo[k][1].group == step.group:
-                k += 1
-            batch, todo = (todo[:k], todo[k:]) if self.workers > 1 else (todo[:1], todo[1:])
-            if len(batch) == 1:
-                _say(f"step {i}/{n}: {step.what}")
-                t0 = time.perf_counter()
-                step.fn()
-                self._finished(i, time.perf_counter() - t0)
-                continue
-            for j, s in batch:
-                _say(f"step {j}/{n}: {s.what}")
-            which = ", ".join(str(j) for j, _ in batch)
-            _say(f"steps {which} run side by side on {self.workers} processes")
-            t0 = time.perf_counter()
-            jobs = [Job(str(j), functools.partial(s.fn, progress=False), s.memory_gb) for j, s in batch]
-            run_jobs(jobs, self.workers, lambda job, sec: self._finished(int(job.name), sec))
-            _say(f"steps {which} done in {time.perf_counter() - t0:.1f} s")
-        _say(f"demo finished in {time.perf_counter() - t_all:.1f} s")
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
     from bodyschema import sweep
 
@@ -358,136 +228,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_demo(
-    out: Path,
-    *,
-    hours: float | None = None,
-    trajectories: int | None = None,
-    workers: int | None = None,
-    epochs: int | None = None,
-    variants: bool = True,
-    curve: bool = True,
-    further_hours: float | None = None,
-    progress: bool = True,
-) -> Path:
-    """Run the whole chain into ``out`` and return the path of the HTML report.
-
-    1. simulate ``hours`` of double touch (default :data:`DEMO_HOURS`; or ``trajectories``), seed 0;
-    2. prepare the dataset (every 5th record, the thesis default);
-    3. train ``schema`` on all of the run's experience; the ``thesis`` recipe on the thesis's one hour of
-       experience (:data:`THESIS_HOURS`), and with ``variants`` its Gaussian-target and bias variants
-       (Figs. 4.3, 4.5; :data:`VARIANT_EPOCHS` epochs); ``fast`` on the same hour;
-    4. simulate and prepare a further recording with another seed (``further_hours``, default a tenth of
-       the run, at least 0.25 h), none of whose trajectories any model sees;
-    5. evaluate: every model and baseline scored in one table, the experience curve (``curve``: schema
-       and thesis retrained on less experience, :func:`_demo_curve`), the models on the further recording.
-
-    ``workers`` (default 2, or one per CPU if fewer): the simulator's processes, and how many of the
-    independent trainings (step 3, and the curve's in step 5) run side by side, without progress bars;
-    the results are the same for any number.
-
-    A rerun resumes: steps whose outputs are whole and were made with the same settings are kept.
-    ``epochs`` overrides every recipe's epoch count (for tiny runs).
-    """
-    from bodyschema import dataset, evaluate, model, sim
-    from bodyschema.evaluate.report import text_table
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    if hours is None and trajectories is None:
-        hours = DEMO_HOURS
-    workers = workers or min(2, os.cpu_count() or 1)
-    recording, data, models = out / "recording", out / "dataset.parquet", out / "models"
-    size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
-    steps = _DemoSteps(out, workers)
-
-    def add_recording(
-        prefix: str, what: str, rec: Path, prepared: Path, sim_kw: dict[str, Any], seed: int, after: Any
-    ) -> None:
-        """The steps that simulate ``rec`` (``sim_kw``, ``seed``) and prepare it into ``prepared``."""
-        steps.add(
-            f"{prefix}simulate",
-            what,
-            rec,
-            "recording",
-            {**sim_kw, "seed": seed},
-            lambda: sim.simulate(rec, **sim_kw, seed=seed, workers=workers, progress=progress),
-        )
-        steps.add(
-            f"{prefix}prepare",
-            f"prepare the {prefix}dataset",
-            prepared,
-            "dataset",
-            {"every": DEMO_EVERY, "seed": seed, "after": after},
-            lambda: dataset.prepare(rec, prepared, every=DEMO_EVERY, seed=seed, progress=progress),
-        )
-
-    add_recording("", f"simulate {_size_text(size)} with {workers} workers", recording, data, size, 0, size)
-    total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
-    one_hour = {"recipe": "thesis", "hours": THESIS_HOURS}
-    # independent of each other: they run side by side, the longest (schema, on all of it) first
-    trainings: dict[str, dict[str, Any]] = {
-        "schema": {"recipe": "schema"},
-        "thesis": one_hour,
-        **(
-            {n: {**one_hour, **kw, "epochs": VARIANT_EPOCHS} for n, kw in DEMO_VARIANTS.items()}
-            if variants
-            else {}
-        ),
-        "fast": {**one_hour, "recipe": "fast"},
-    }
-    for name, kw in trainings.items():
-        kw = {**kw, "epochs": epochs if epochs is not None else kw.get("epochs")}
-        steps.add(
-            f"train {name}",
-            f"train {name} ({kw['recipe']} recipe, {_size_text(kw) if 'hours' in kw else 'all'} of it)",
-            models / name,
-            "model",
-            {**kw, "after": size},
-            functools.partial(model.train, data, models / name, progress=progress, **kw),
-            group="train",
-            memory_gb=model.training_memory_gb(min(kw.get("hours") or total_h, total_h)),
-        )
-    fh = further_hours if further_hours is not None else max(0.25, round(total_h / 10.0, 2))
-    further_rec, further_data = out / "further" / "recording", out / "further" / "dataset.parquet"
-    what = f"simulate a further {fh:g} h with seed 1 (never trained on)"
-    add_recording("further ", what, further_rec, further_data, {"hours": fh}, 1, fh)
-    report_dir = out / "report"
-    variant_dirs = {name: models / name for name in DEMO_VARIANTS} if variants else None
-    others = {n: models / n for n in ("schema", "fast", *(variant_dirs or {}))}
-    curve_hours = _demo_curve(total_h) if curve else None
-    result: dict[str, Any] = {}
-    steps.add(
-        "evaluate",
-        "evaluate every model and baseline in one table" + (", with the experience curve" if curve else ""),
-        report_dir,
-        "report",
-        {"curve": curve_hours, "after": [size, trainings, fh, epochs]},
-        lambda: result.update(
-            evaluate.evaluate(
-                models / "thesis",
-                data,
-                report_dir,
-                name="thesis",
-                variants=variant_dirs,
-                train_variants=variants,
-                others=others,
-                curve=curve_hours,
-                further={f"seed 1, {fh:g} h": further_data},
-                workers=workers,
-                progress=progress,
-            )
-        ),
-    )
-    steps.run()
-    if not result:
-        result.update(evaluate.load_metrics(report_dir / "metrics.json"))
-    print(text_table(result))
-    return report_dir / "report.html"
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
-    report = run_demo(
+    from bodyschema.evaluate.report import text_table
+    from bodyschema.pipeline import run_demo
+
+    report, metrics = run_demo(
         args.output,
         hours=args.hours,
         trajectories=args.trajectories,
@@ -498,6 +243,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         further_hours=args.further_hours,
         progress=not args.quiet,
     )
+    print(text_table(metrics))
     print(f"report: {report}")
     return 0
 

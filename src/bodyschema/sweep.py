@@ -21,10 +21,12 @@ A spec (``bodyschema sweep SPEC -o DIR``) names settings, each of one stage (:da
 Trials: every combination of ``[grid]`` (in the order written) times ``samples`` draws of ``[random]``
 (one trial when there is neither), each the settings ``[fixed]`` + its grid point + its draw. A trial's id
 is a hash of its settings, so a rerun of the same spec finds its finished trials (``DIR/trials/ID/
-result.json``) and skips them; only the rest go to Ray. Each trial simulates its recording, or reuses
-the one of the same simulator settings (``DIR/recordings/KEY``, KEY a hash of those settings), likewise
-its dataset (``DIR/datasets/KEY.parquet``), then trains into ``DIR/trials/ID/model`` and evaluates into
-``DIR/trials/ID/report`` (no baselines, renders or figures). Results: ``DIR/results.parquet`` and
+result.json``) and skips them; only the rest go to Ray. Each trial is a plan of the pipeline's steps
+(:func:`bodyschema.pipeline.chain.trial_plan`), run by its one rule of reuse: its recording
+(``DIR/recordings/KEY``) and dataset (``DIR/datasets/KEY.parquet``), KEY the step's key, are made once
+for every trial of the same simulator and dataset settings; it trains into ``DIR/trials/ID/model`` and
+evaluates into ``DIR/trials/ID/report`` (no baselines, renders or figures), unless an output of the
+same key is already in the folder (``DIR/steps.json``). Results: ``DIR/results.parquet`` and
 ``DIR/results.csv``, one row per trial (its settings, :data:`METRICS`, ``train_hours``, ``wall_s``), and
 ``DIR/figures/``: each metric against each swept setting, and the experience curve (each metric against
 the hours of training experience) when ``hours`` or ``trajectories`` is swept.
@@ -37,18 +39,15 @@ finished trials finished, and rerunning the command completes it.
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import itertools
 import json
-import math
 import numbers
 import os
 import re
 import time
 import tomllib
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,99 +55,19 @@ import numpy as np
 import pandas as pd
 
 from bodyschema import _io, _ray
-from bodyschema.coding import JOINT_TARGETS
-from bodyschema.dataset import TOUCH_TARGETS
 from bodyschema.errors import BodyschemaError
 from bodyschema.model import CODEC_SETTINGS
-from bodyschema.model.network import BIAS_MODES
-from bodyschema.model.recipes import RECIPES, TOUCH_LOSSES
-from bodyschema.sim.hand import HANDS
+from bodyschema.pipeline.chain import metric_values, run_trial
+from bodyschema.pipeline.defaults import METRICS
+from bodyschema.pipeline.settings import SETTINGS, TRAIN_ARGS, integer, positive
+
+__all__ = ["METRICS", "SETTINGS", "Spec", "SweepError", "load_spec", "metric_values", "run_trial", "sweep"]
 
 
 class SweepError(BodyschemaError):
     """A sweep spec is invalid, or a sweep could not run or finish every trial."""
 
 
-def _int(least: int) -> Callable[[Any], str | None]:
-    def check(v: Any) -> str | None:
-        ok = isinstance(v, numbers.Integral) and not isinstance(v, bool) and v >= least
-        return None if ok else f"an integer >= {least}"
-
-    return check
-
-
-def _finite(v: Any) -> bool:
-    """A finite real number (not a bool)."""
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _pos(v: Any) -> str | None:
-    return None if _finite(v) and v > 0 else "a number > 0"
-
-
-def _range(v: Any) -> str | None:
-    ok = isinstance(v, list) and len(v) == 2 and all(map(_finite, v)) and v[0] < v[1]
-    return None if ok else "a range [lo, hi] of two finite numbers with lo < hi (deg)"
-
-
-def _unit(v: Any) -> str | None:
-    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and 0 <= v < 1
-    return None if ok else "a number in [0, 1)"
-
-
-def _one_of(*names: str) -> Callable[[Any], str | None]:
-    return lambda v: None if v in names else f"one of {list(names)}"
-
-
-def _hidden(v: Any) -> str | None:
-    units = v if isinstance(v, list) else [v]
-    ok = bool(units) and all(_int(1)(u) is None for u in units)
-    return None if ok else "a number of hidden units >= 1, or a list of them (one per layer)"
-
-
-#: Every setting a spec may name: its stage and the check of its value. Simulator (``simulate``):
-#: ``trajectories``, ``sim_seed``, ``hands``; dataset (``prepare``): ``every``, ``split_seed``,
-#: ``touch_target``; training (``train``): the rest, with ``hours`` the hours of training experience
-#: (the first ``hours`` h of the dataset's training trajectories), and the codec's settings.
-SETTINGS: dict[str, tuple[str, Callable[[Any], str | None]]] = {
-    "trajectories": ("simulate", _int(1)),
-    "sim_seed": ("simulate", _int(0)),
-    "hands": ("simulate", _one_of(*HANDS)),
-    "every": ("prepare", _int(1)),
-    "split_seed": ("prepare", _int(0)),
-    "touch_target": ("prepare", _one_of(*TOUCH_TARGETS)),
-    "recipe": ("train", _one_of(*RECIPES)),
-    "hidden": ("train", _hidden),
-    "seed": ("train", _int(0)),
-    "epochs": ("train", _int(1)),
-    "hours": ("train", _pos),
-    "bias": ("train", _one_of(*BIAS_MODES)),
-    "joint_target": ("train", _one_of(*JOINT_TARGETS)),
-    "touch_loss": ("train", _one_of(*TOUCH_LOSSES)),
-    "lr": ("train", _pos),
-    "batch_size": ("train", _int(1)),
-    "patience": ("train", _int(1)),
-    "alpha": ("train", _pos),
-    "momentum": ("train", _unit),
-    "joint_neurons": ("train", _int(2)),
-    "action_neurons": ("train", _int(2)),
-    "action_range": ("train", _range),
-    "slope": ("train", _pos),
-}
-#: Simulator settings that a trial does not name: 200 trajectories (the thesis's scale), seed 0.
-SIM_DEFAULTS = {"trajectories": 200, "sim_seed": 0, "hands": "urdf"}
-#: Dataset settings that a trial does not name (the thesis's every 5th record; split seed 0).
-PREPARE_DEFAULTS = {"every": 5, "split_seed": 0, "touch_target": "next"}
-#: The result columns of each trial: column -> key of the model's row in ``metrics.json``'s
-#: ``predictors`` (joint RMSE in deg; touch AUROC, AP and F1 macro-averaged over the 42 regions, F1 at
-#: the model's own thresholds; test MSE per output neuron, eq. 4.2).
-METRICS = {
-    "test_mse": "test_mse",
-    "joint_rmse_deg": "joint_rmse_deg_mean",
-    "touch_auroc": "touch_auroc_macro",
-    "touch_ap": "touch_ap_macro",
-    "touch_f1": "touch_f1_macro",
-}
 TOP_KEYS = ("samples", "sample_seed", "max_failures", "fixed", "grid", "random")
 DISTRIBUTIONS = ("uniform", "log_uniform", "choice")
 
@@ -270,21 +189,21 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
         else:
             if SETTINGS[k][1](0.5) is not None:
                 raise fail("random", k, f"{kind}: not a real-valued setting; it takes {{choice = [...]}}")
-            if len(arg) != 2 or not all(_pos(x) is None for x in arg) or arg[0] > arg[1]:
+            if len(arg) != 2 or not all(positive(x) is None for x in arg) or arg[0] > arg[1]:
                 raise fail("random", k, f"{kind}: expected [lo, hi] with 0 < lo <= hi, got {arg!r}")
             for x in arg:
                 check("random", k, x, f"{kind} bounds: ")
     samples = doc.get("samples", 0)
-    if _int(0)(samples) is not None:
+    if integer(0)(samples) is not None:
         raise fail("", "samples", f"expected an integer >= 0, got {samples!r}")
     if bool(samples) != bool(tables["random"]):
         what = "samples > 0 needs a [random] table" if samples else "[random] needs samples >= 1"
         raise fail("", "samples", what) if samples else fail("random", None, what)
     sample_seed = doc.get("sample_seed", 0)
-    if _int(0)(sample_seed) is not None:
+    if integer(0)(sample_seed) is not None:
         raise fail("", "sample_seed", f"expected an integer >= 0, got {sample_seed!r}")
     max_failures = doc.get("max_failures", 2)
-    if _int(0)(max_failures) is not None:
+    if integer(0)(max_failures) is not None:
         raise fail("", "max_failures", f"expected an integer >= 0, got {max_failures!r}")
 
     rng = np.random.default_rng(sample_seed)
@@ -297,7 +216,7 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
             settings = {**tables["fixed"], **dict(zip(grid, point, strict=True)), **draw}
             recipe = settings.get("recipe", "thesis")
             for k in settings:
-                own = SETTINGS[k][0] == "train" and k not in _TRAIN_ARGS and k not in CODEC_SETTINGS
+                own = SETTINGS[k][0] == "train" and k not in TRAIN_ARGS and k not in CODEC_SETTINGS
                 if own and k not in RECIPE_SETTINGS[recipe]:
                     sec = next(s for s in ("fixed", "grid", "random") if k in tables[s])
                     takes = sorted(set(RECIPE_SETTINGS[recipe]) - {"callback"})
@@ -311,114 +230,6 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
                 trials.append({"id": tid, "settings": settings})
     swept = [k for k in (*grid, *tables["random"]) if len({json.dumps(t["settings"][k]) for t in trials}) > 1]
     return Spec(trials, swept, int(max_failures), text)
-
-
-#: ``model.train``'s own keyword arguments among :data:`SETTINGS` (the rest go to the recipe or codec).
-_TRAIN_ARGS = ("recipe", "hidden", "seed", "epochs", "hours", "bias", "joint_target", "touch_loss")
-
-
-# ---------------------------------------------------------------------------------------------------
-# one trial (runs in a Ray worker)
-
-
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """An exclusive lock on ``path`` (created), held for the ``with`` block: trials on one machine that
-    need the same recording or dataset make it once."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def _stage(settings: Mapping[str, Any], stage: str, defaults: Mapping[str, Any]) -> dict[str, Any]:
-    return {**defaults, **{k: v for k, v in settings.items() if SETTINGS[k][0] == stage}}
-
-
-def shared_inputs(root: Path, settings: Mapping[str, Any]) -> tuple[Path, Path]:
-    """The recording and dataset of a trial's settings under ``root``, made if missing (a recording is
-    keyed by the hash of its simulator settings, a dataset by those and its own); each made once."""
-    from bodyschema import dataset, sim
-
-    sim_kw = _stage(settings, "simulate", SIM_DEFAULTS)
-    prep_kw = _stage(settings, "prepare", PREPARE_DEFAULTS)
-    rec = root / "recordings" / trial_id(sim_kw)  # the same hash, of the simulator settings
-    with _locked(root / "recordings" / f".{rec.name}.lock"):
-        if not _io.is_complete(rec, "recording"):
-            sim.simulate(
-                rec, trajectories=sim_kw["trajectories"], seed=sim_kw["sim_seed"], hands=sim_kw["hands"],
-                progress=False, overwrite=True,
-            )  # fmt: skip
-    data = root / "datasets" / f"{trial_id({**sim_kw, **prep_kw})}.parquet"
-    with _locked(root / "datasets" / f".{data.name}.lock"):
-        if not _io.is_complete(data, "dataset"):
-            dataset.prepare(
-                rec, data, every=prep_kw["every"], seed=prep_kw["split_seed"],
-                touch_target=prep_kw["touch_target"], progress=False, overwrite=True,
-            )  # fmt: skip
-    return rec, data
-
-
-def metric_values(metrics: Mapping[str, Any]) -> dict[str, float]:
-    """The :data:`METRICS` of a ``metrics.json``: from the main model's row of ``predictors`` (by
-    ``model.name``; the only row if there is one; else the top level), NaN where a value is missing;
-    ``test_mse`` is the MSE of all outputs when it is given per output group."""
-    preds = metrics.get("predictors")
-    preds = preds if isinstance(preds, Mapping) else {}
-    model = metrics.get("model")
-    name = model.get("name") if isinstance(model, Mapping) else None
-    if name in preds:
-        row = preds[name]
-    elif len(preds) == 1:
-        row = next(iter(preds.values()))
-    else:
-        row = metrics
-    out = {}
-    for col, key in METRICS.items():
-        v = row.get(key, metrics.get(key)) if isinstance(row, Mapping) else None
-        if isinstance(v, Mapping):
-            v = v.get("all")
-        out[col] = float(v) if isinstance(v, numbers.Real) and not isinstance(v, bool) else math.nan
-    return out
-
-
-def _cell(v: Any) -> Any:
-    """A settings value as a table cell: a list of hidden sizes as ``"32x16"``."""
-    return "x".join(str(x) for x in v) if isinstance(v, list) else v
-
-
-def run_trial(
-    trial: Mapping[str, Any], root: str | os.PathLike[str], on_start: Callable[[str], None] | None = None
-) -> dict[str, Any]:
-    """Run one trial (simulate or reuse, prepare or reuse, train, evaluate) under ``root``; return its
-    result row: ``trial`` (id), its settings, :data:`METRICS`, ``train_hours`` and ``wall_s`` (s).
-    ``on_start(trial_id)`` is called first, where the trial runs (for instrumentation)."""
-    from bodyschema import evaluate, model
-
-    t0 = time.perf_counter()
-    tid, settings = trial["id"], dict(trial["settings"])
-    if on_start is not None:
-        on_start(tid)
-    root = Path(root)
-    _, data = shared_inputs(root, settings)
-    train_kw = {k: v for k, v in settings.items() if SETTINGS[k][0] == "train"}
-    tdir = root / "trials" / tid
-    summary = model.train(data, tdir / "model", progress=False, overwrite=True, **train_kw)
-    metrics = evaluate.evaluate(
-        tdir / "model", data, tdir / "report", baselines=False, render=False, figures=False,
-        train_variants=False, progress=False, overwrite=True,
-    )  # fmt: skip
-    return {
-        "trial": tid,
-        **{k: _cell(v) for k, v in settings.items()},
-        **metric_values(metrics),
-        "train_hours": float(summary.get("train_hours", math.nan)),
-        "epochs_run": int(summary.get("epochs", 0)),
-        "wall_s": round(time.perf_counter() - t0, 3),
-    }
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -588,7 +399,7 @@ def sweep(
     if root.exists() and not root.is_dir():
         raise SweepError(f"{root}: expected a sweep folder (or nothing) there, found a file")
     root.mkdir(parents=True, exist_ok=True)
-    if max_concurrent is not None and _int(1)(max_concurrent) is not None:
+    if max_concurrent is not None and integer(1)(max_concurrent) is not None:
         raise SweepError(f"max_concurrent: expected an integer >= 1, got {max_concurrent!r}")
 
     def say(msg: str) -> None:

@@ -1,0 +1,56 @@
+"""The chain's defaults, in one place: the demo's scale, curve and variants, and the stage defaults of a
+sweep's trials. This module imports nothing, so that the command line's help can show them at once.
+"""
+
+from __future__ import annotations
+
+# ---------------------------------------------------------------------------------------------------
+# the demo
+
+#: Demo scale: hours of simulated self-touch (``--hours``; ``--trajectories`` instead for tiny runs). The
+#: default is enough for the ``schema`` model to beat every baseline, within the demo's 10 min (README).
+DEMO_HOURS = 4.0
+#: The thesis's own experience (h): the thesis recipes and ``fast`` train on this much in the demo.
+THESIS_HOURS = 1.0
+#: Epochs of the demo's thesis variants (Figs. 4.3, 4.5): the first third of the thesis's 301, as
+#: ``evaluate`` trains them itself; they show where each variant's curve is headed, at a third of the cost.
+VARIANT_EPOCHS = 100
+#: Experience-curve points (h) below the run's own experience, and the largest for the thesis recipe: one
+#: point below its hour (it gains nothing from more: AP 0.14, 0.13, 0.08 at 0.25, 0.5, 1 h in the reference
+#: run), since each costs 301 full-batch epochs (the 0.5 h one took 36 s of a 10 min demo).
+CURVE_HOURS = (0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+THESIS_CURVE_MAX_HOURS = 0.25
+#: Every how many skin events the demo's datasets keep one (``prepare --every``).
+DEMO_EVERY = 5
+#: Joint-target and bias variants that the demo trains for thesis Figs. 4.3 and 4.5.
+DEMO_VARIANTS: dict[str, dict[str, str]] = {
+    "gaussian": {"joint_target": "gaussian"},
+    "bias_both": {"bias": "both"},
+    "bias_none": {"bias": "none"},
+}
+
+
+def demo_curve(hours: float) -> dict[str, list[float]]:
+    """Experience-curve points (h) of a demo of ``hours`` h: :data:`CURVE_HOURS` below the run's own
+    experience for ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose
+    full-batch epochs grow with the data)."""
+    return {
+        "schema": [h for h in CURVE_HOURS if h < hours],
+        "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS],
+    }
+
+
+#: Simulator settings that a trial does not name: 200 trajectories (the thesis's scale), seed 0.
+SIM_DEFAULTS = {"trajectories": 200, "sim_seed": 0, "hands": "urdf"}
+#: Dataset settings that a trial does not name (the thesis's every 5th record; split seed 0).
+PREPARE_DEFAULTS = {"every": DEMO_EVERY, "split_seed": 0, "touch_target": "next"}
+#: The result columns of each trial: column -> key of the model's row in ``metrics.json``'s
+#: ``predictors`` (joint RMSE in deg; touch AUROC, AP and F1 macro-averaged over the 42 regions, F1 at
+#: the model's own thresholds; test MSE per output neuron, eq. 4.2).
+METRICS = {
+    "test_mse": "test_mse",
+    "joint_rmse_deg": "joint_rmse_deg_mean",
+    "touch_auroc": "touch_auroc_macro",
+    "touch_ap": "touch_ap_macro",
+    "touch_f1": "touch_f1_macro",
+}
