@@ -351,6 +351,7 @@ def test_no_penetration_deeper_than_5_mm(sm, records):
     worst = 0.0
     for rec in records:
         p = rec.plan
+        sm.set_hands(p.touching_arm)  # the hands as the trajectory had them (other tests move them)
         t = np.arange(0.0, p.duration, 0.005)
         target_home = p.segments[-1].t0  # the target arm's return starts once the finger is off
         for tt, a, b in zip(t, p.joints("left", t), p.joints("right", t), strict=True):
@@ -482,3 +483,25 @@ def test_the_skins_cross_product_is_numpys_to_the_bit(a: list[float], b: list[fl
     from bodyschema.sim.skin import _cross
 
     np.testing.assert_array_equal(_cross(np.array(a), np.array(b)), np.cross(a, b))
+
+
+@pytest.mark.parametrize("hands", ["urdf", "icub_sim"])
+def test_link_poses_of_many_postures_are_mujocos(hands: str) -> None:
+    """``SimModel.link_poses``: the forward kinematics of many postures at once agree with MuJoCo's, one
+    posture at a time, to 1e-14 (m and rotation entries), whatever the other arm does."""
+    from bodyschema.sim import ik
+
+    sm = get_model(hands=hands)
+    rng = np.random.default_rng(3)
+    for arm, other in (("left", "right"), ("right", "left")):
+        qs = rng.uniform(*ik.arm_limits(arm), size=(25, 7))
+        q_other = rng.uniform(*ik.arm_limits(other))
+        sm.set_arms(*((qs[0], q_other) if arm == "left" else (q_other, qs[0])))
+        for link in (f"{arm[0]}_forearm", sm.hand_body(arm)):
+            pos, rot = sm.link_poses(arm, qs, link)
+            assert pos.shape == (25, 3) and rot.shape == (25, 3, 3)
+            b = sm.body_id[link]
+            for k, q in enumerate(qs):
+                sm.set_arms(*((q, q_other) if arm == "left" else (q_other, q)))
+                assert np.abs(sm.data.xpos[b] - pos[k]).max() < 1e-14
+                assert np.abs(sm.data.xmat[b].reshape(3, 3) - rot[k]).max() < 1e-14

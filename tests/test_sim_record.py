@@ -101,11 +101,36 @@ def test_a_run_written_in_batches_is_the_same_bytes_as_in_one(tmp_path, monkeypa
     monkeypatch.setattr(record, "WRITE_BATCH", 2)
     record.simulate(tmp_path / "two", trajectories=5, workers=2, **kw)
     assert record.simulate(tmp_path / "two_h", hours=0.02, **kw) == hours
+    assert record.simulate(tmp_path / "two_h2", hours=0.02, workers=2, **kw) == hours
     assert _same_files(tmp_path / "one", tmp_path / "two") == 7
     assert _same_files(tmp_path / "one_h", tmp_path / "two_h") == 7
+    assert _same_files(tmp_path / "one_h", tmp_path / "two_h2") == 7
     skin = yarp.read_skin_dump(tmp_path / "two" / "skin_events")  # strict: seq and rx in order
     ids = skin.contact_ids[:, 0]  # numbered on from batch to batch
     assert np.all(np.diff(skin.seq) == 1) and len(ids) > 0 and np.array_equal(ids, np.arange(len(ids)))
+
+
+def test_the_next_batch_is_handed_over_before_a_batch_is_taken(tmp_path, monkeypatch):
+    """The workers never wait for the writer: batch k + 1 goes to the executor before the first record
+    of batch k is taken (and so before batch k is written); no more than two batches are out at once."""
+    events: list[tuple[str, int]] = []
+
+    def executor(jobs):
+        events.append(("handed", jobs[0][0]))
+
+        def records():
+            for job in jobs:
+                events.append(("taken", job[0]))
+                yield record.run_trajectory(*job)
+
+        return records()
+
+    monkeypatch.setattr(record, "WRITE_BATCH", 2)
+    record.simulate(tmp_path / "r", trajectories=5, seed=1, executor=executor, progress=False)
+    assert events == [
+        ("handed", 0), ("handed", 2), ("taken", 0), ("taken", 1),
+        ("handed", 4), ("taken", 2), ("taken", 3), ("taken", 4),
+    ]  # fmt: skip
 
 
 def test_hours_gives_the_fewest_trajectories_that_reach_it(tmp_path):

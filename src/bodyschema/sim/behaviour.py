@@ -32,6 +32,7 @@ longer than ``MAX_TRAJECTORY`` s is rejected.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -267,14 +268,9 @@ def _present(
     hi = np.minimum(np.minimum(PRESENT_HI, hi), home + MAX_EXCURSION)
     qs = rng.uniform(lo, hi, size=(PRESENT_SAMPLES, 7))
     shoulder = sm.body_id[f"{ARM_PREFIX[toucher]}_shoulder_3"]
-    link = sm.body_id[site.link]
     d = sm.data
-    pos = np.empty((len(qs), 3))
-    rot = np.empty((len(qs), 3, 3))
-    for k, q in enumerate(qs):
-        sm.set_arms(*_pair(tarm, q, home))
-        pos[k] = d.xpos[link]
-        rot[k] = d.xmat[link].reshape(3, 3)
+    sm.set_arms(*_pair(tarm, qs[-1], home))  # the touching arm home (its shoulder below), as a scan leaves it
+    pos, rot = sm.link_poses(tarm, qs, site.link)  # every candidate at once
     s = d.xpos[shoulder].copy()  # the touching arm stays home: its shoulder does not move
     p = pos + rot @ site.centre
     n = rot @ site.normal
@@ -324,15 +320,11 @@ def _reach_seed(
         np.maximum(lo, home - MAX_EXCURSION), np.minimum(hi, home + MAX_EXCURSION), (REACH_SEEDS, 7)
     )
     qs[0] = _Q_REACH
-    best, best_cost = qs[0], np.inf
-    for q in qs:
-        sm.set_arms(*_pair(arm, q, other))
-        tip = sm.to_world(link, tip_p)
-        a = sm.rot(link) @ tip_u
-        cost = float(np.linalg.norm(tip - goal)) + SEED_ANGLE_WEIGHT * (1.0 - float(a @ goal_dir))
-        if cost < best_cost:
-            best, best_cost = q, cost
-    return best
+    sm.set_arms(*_pair(arm, qs[-1], other))  # the data as a scan of the candidates leaves it
+    pos, rot = sm.link_poses(arm, qs, link)  # every candidate at once
+    tip = pos + rot @ tip_p
+    cost = np.linalg.norm(tip - goal, axis=1) + SEED_ANGLE_WEIGHT * (1.0 - (rot @ tip_u) @ goal_dir)
+    return qs[int(np.argmin(cost))]  # the first of the least
 
 
 def plan_trajectory(sm: SimModel, target: int, rng: np.random.Generator) -> Plan:
@@ -422,14 +414,16 @@ def _search(
         )
         if not reach.ok(REACH_POS_TOL, ALIGN_ANGLE) or np.max(np.abs(reach.q - home)) > MAX_REACH_EXCURSION:
             continue
-        legs = _approach(sm, toucher, q_pres, reach.q, hand_link, tip_p, tip_u, goal, n)
+
+        def touches(q_end: np.ndarray, q_pres: np.ndarray = q_pres) -> bool:
+            sm.set_arms(*_pair(toucher, q_end, q_pres))
+            return _final_ok(sm, toucher, target, strict, exact)
+
+        legs = _approach(sm, toucher, q_pres, reach.q, hand_link, tip_p, tip_u, goal, n, touches)
         if legs is None:
             continue
         qa, qb, cut = legs[-1]
         q_end = min_jerk(qa, qb, 1.0, np.array([cut]))[0]
-        sm.set_arms(*_pair(toucher, q_end, q_pres))
-        if not _final_ok(sm, toucher, target, strict, exact):
-            continue
         release = _release_fraction(sm, toucher, q_end, q_pres)
         plan = _timeline(toucher, target, q_pres, [(x, y) for x, y, _ in legs], cut, rng, attempt, release)
         if plan.duration <= MAX_TRAJECTORY:
@@ -453,23 +447,31 @@ FOLLOW_LAG = (0.1, 0.3)
 
 def _approach(
     sm: SimModel, toucher: str, other: np.ndarray, q_reach: np.ndarray, link: str, tip_p: np.ndarray,
-    tip_u: np.ndarray, goal: np.ndarray, n: np.ndarray,
+    tip_u: np.ndarray, goal: np.ndarray, n: np.ndarray, touches: Callable[[np.ndarray], bool],
 ) -> list[tuple[np.ndarray, np.ndarray, float]] | None:  # fmt: skip
     """Legs (q0, q1, cut) of the touching arm's approach: home -> reach directly when that path is free of
-    contact until the touch, else home -> a via posture ``STANDOFF`` in front of the target -> reach."""
+    contact until the touch, else home -> a via posture ``STANDOFF`` in front of the target -> reach;
+    None when neither is free, or when ``touches(q)`` rejects the posture ``q`` (deg) where it ends.
+
+    The tests that decide are the same whatever their order, none draws a random number, and each is
+    made only when the ones before it pass: on the via route the touch posture (one collision check) is
+    tested before the paths' scans (up to 300)."""
     home = body.HOME_DEG[:7]
     cut = _approach_cut(sm, toucher, home, q_reach, other, DIRECT_SCAN_START)
     if _path_free(sm, toucher, home, q_reach, other, max(0.0, cut - DIRECT_MARGIN)):
-        return [(home.copy(), q_reach, cut)]
+        legs = [(home.copy(), q_reach, cut)]
+        return legs if touches(min_jerk(home, q_reach, 1.0, np.array([cut]))[0]) else None
     via_goal = goal + STANDOFF * n
     via = ik.solve(
         sm, toucher, other, link, tip_p, tip_u, via_goal, -n, q_reach, iterations=VIA_ITERATIONS, rest=home
     )
     if not via.ok(VIA_POS_TOL, ALIGN_ANGLE):
         return None
+    cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
+    if not touches(min_jerk(via.q, q_reach, 1.0, np.array([cut]))[0]):
+        return None
     if not _path_free(sm, toucher, home, via.q, other, 1.0):
         return None
-    cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
     if not _path_free(sm, toucher, via.q, q_reach, other, max(0.0, cut - VIA_MARGIN)):
         return None
     return [(home.copy(), via.q, 1.0), (via.q, q_reach, cut)]

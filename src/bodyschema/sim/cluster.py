@@ -27,17 +27,16 @@ RAY_CHUNK = 2
 
 def ray_executor(ray: Any, chunk: int = RAY_CHUNK) -> record.Executor:
     """The executor that runs ``chunk`` jobs per Ray task on the connected cluster (``ray.init`` done).
-    Every chunk of a call (one batch of :data:`.record.WRITE_BATCH` jobs) is submitted at once (Ray
-    schedules them on the free CPUs, one CPU each); records come back in job order as their chunks
+    Every chunk of a call (one batch of :data:`.record.WRITE_BATCH` jobs) is submitted when it is made
+    (Ray schedules them on the free CPUs, one CPU each); records come back in job order as their chunks
     finish."""
     if not isinstance(chunk, int) or chunk < 1:
         raise SimError(f"chunk: expected an integer >= 1 trajectories per task, got {chunk!r}")
     task = ray.remote(num_cpus=1, max_retries=3)(record.run_chunk)
 
     def execute(jobs: list[record.Job]) -> Iterator[record.TrajectoryRecord]:
-        refs = [task.remote(jobs[i : i + chunk]) for i in range(0, len(jobs), chunk)]
-        for ref in refs:
-            yield from ray.get(ref)
+        refs = [task.remote(jobs[i : i + chunk]) for i in range(0, len(jobs), chunk)]  # submitted now
+        return (rec for ref in refs for rec in ray.get(ref))
 
     return execute
 

@@ -300,6 +300,8 @@ class SimModel:
     # a posture's hands take one of a few hand postures, and recomputing their segments was most of the
     # oracle's time
     finger_poses: dict[tuple[str, bytes], _FingerGeoms] = field(default_factory=dict)
+    # (arm, body name) -> the chain :meth:`link_poses` walks
+    chains: dict[tuple[str, str], _Chain] = field(default_factory=dict)
 
     def hand_body(self, arm: str) -> str:
         """Name of the body that carries ``arm``'s hand geoms: the URDF's ``{l,r}_hand``, or for the
@@ -357,6 +359,40 @@ class SimModel:
             d.qpos[self.sim_qadr["left"]] = d.qpos[self.arm_qadr["left"]]
             d.qpos[self.sim_qadr["right"]] = d.qpos[self.arm_qadr["right"]]
         mujoco.mj_kinematics(self.model, d)
+
+    def link_poses(self, arm: str, qs_deg: np.ndarray, body_name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (n, 3; m) and rotations (n, 3, 3) of ``body_name`` for n postures ``qs_deg``
+        (n, 7; deg) of ``arm``'s joints, every other joint as the data holds it: forward kinematics of
+        many postures at once, down the chain from the last body that no arm joint moves, as
+        ``mj_kinematics`` computes one. For body b with parent p, offset ``t_b`` and rotation ``Q_b``
+        (the model's ``body_pos``, ``body_quat``) and each hinge j of b (axis ``a_j`` and anchor ``c_j``
+        in b's frame, angle ``theta_j = q_j - q0_j``)::
+
+            x_b = x_p + R_p t_b,   R_b = R_p Q_b,
+            R_b <- R_b Rot(a_j, theta_j),   x_b <- x_b + R_b_before c_j - R_b c_j
+
+        with ``Rot(a, theta) = I + sin(theta) [a]x + (1 - cos(theta)) [a]x^2`` (Rodrigues). The result
+        agrees with ``set_arms`` then ``data.xpos``/``data.xmat`` to about 1e-15 (tested)."""
+        key = (arm, body_name)
+        if key not in self.chains:
+            self.chains[key] = _Chain.of(self, arm, body_name)
+        chain = self.chains[key]
+        d = self.data
+        qs = np.deg2rad(np.asarray(qs_deg, dtype=np.float64).reshape(-1, 7))
+        n = len(qs)
+        pos = np.repeat(d.xpos[chain.root][None, :], n, axis=0)
+        rot = np.repeat(d.xmat[chain.root].reshape(1, 3, 3), n, axis=0)
+        for offset, turn, hinges in chain.links:
+            pos = pos + rot @ offset
+            rot = rot @ turn
+            for anchor, k, k2, col, adr, q0 in hinges:
+                theta = (qs[:, col] if col >= 0 else np.full(n, d.qpos[adr])) - q0
+                at = pos + rot @ anchor
+                rot = rot @ (
+                    np.eye(3) + np.sin(theta)[:, None, None] * k + (1.0 - np.cos(theta))[:, None, None] * k2
+                )
+                pos = at - rot @ anchor
+        return pos, rot
 
     def collide(self) -> None:
         """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
@@ -703,6 +739,52 @@ def _add_icub_sim_hand(
     )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class _Chain:
+    """The kinematic chain from the last body that no joint of an arm moves (``root``) down to a body:
+    per body its offset and rotation in its parent (``body_pos``, ``body_quat`` as a matrix) and its
+    hinges ``(anchor, [a]x, [a]x^2, column of the arm's 7 joints or -1, qpos address, qpos0)``."""
+
+    root: int
+    links: list[
+        tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray, int, int, float]]]
+    ]
+
+    @classmethod
+    def of(cls, sm: SimModel, arm: str, body_name: str) -> _Chain:
+        m = sm.model
+        column = {}  # qpos address -> column of the arm's joints (and of iCub_SIM's chain that copies them)
+        for qadr in (sm.arm_qadr[arm], sm.sim_qadr.get(arm)):
+            if qadr is not None:
+                column.update({int(a): k for k, a in enumerate(np.arange(m.nq)[qadr])})
+        bodies = []
+        b = sm.body_id[body_name]
+        while b > 0:
+            bodies.append(b)
+            b = int(m.body_parentid[b])
+        bodies.reverse()
+
+        def joints(b: int) -> range:
+            return range(int(m.body_jntadr[b]), int(m.body_jntadr[b]) + int(m.body_jntnum[b]))
+
+        moved = [any(int(m.jnt_qposadr[j]) in column for j in joints(b)) for b in bodies]
+        first = moved.index(True) if any(moved) else len(bodies)
+        links = []
+        for b in bodies[first:]:
+            hinges = []
+            for j in joints(b):
+                if int(m.jnt_type[j]) != mujoco.mjtJoint.mjJNT_HINGE:
+                    raise SimError(f"body {m.body(b).name}: only hinge joints are supported on an arm chain")
+                a = m.jnt_axis[j] / np.linalg.norm(m.jnt_axis[j])
+                k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+                adr = int(m.jnt_qposadr[j])
+                hinges.append((m.jnt_pos[j].copy(), k, k @ k, column.get(adr, -1), adr, float(m.qpos0[adr])))
+            turn = np.empty(9)
+            mujoco.mju_quat2Mat(turn, m.body_quat[b])
+            links.append((m.body_pos[b].copy(), turn.reshape(3, 3), hinges))
+        return cls(bodies[first - 1] if first > 0 else 0, links)
+
+
 def _frame_from_z(z: np.ndarray) -> np.ndarray:
     z = np.asarray(z, float) / np.linalg.norm(z)
     x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -710,8 +792,12 @@ def _frame_from_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-@functools.cache
 def get_model(name: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS) -> SimModel:
     """The simulator's compiled model of ``name`` (an icub-models robot) with the ``hands`` geometry
-    (:data:`.hand.HANDS`), built once per process and pair."""
+    (:data:`.hand.HANDS`), built once per process and pair (however the arguments are given)."""
+    return _cached_model(name, hands)
+
+
+@functools.cache
+def _cached_model(name: str, hands: str) -> SimModel:
     return _build(name, hand.check_hands(hands))

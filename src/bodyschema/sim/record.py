@@ -13,12 +13,14 @@ Time runs continuously across trajectories from ``EPOCH`` (s, the dump clock). T
 the RNG ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of ``SeedSequence(seed).spawn``), so a
 run's output depends on the seed only, whatever the number of workers.
 
-Memory: trajectories are run and written :data:`WRITE_BATCH` at a time (:class:`_Recorder`), so a run
-of a hundred hours needs no more memory than one of an hour.
+Memory: trajectories are run and written :data:`WRITE_BATCH` at a time (:class:`_Recorder`), the next
+batch running while one is written, so a run of a hundred hours needs no more memory than one of an
+hour.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import multiprocessing as mp
 import multiprocessing.pool
@@ -284,28 +286,48 @@ def _run_jobs(
     """Trajectories 0, 1, ... of a run, in order: ``trajectories`` of them, or with ``hours`` the fewest
     whose durations add up to at least ``hours`` h of robot time (the count estimated from the mean
     duration so far, then more as needed). The jobs go to ``execute`` (:data:`Executor`)
-    :data:`WRITE_BATCH` at a time, so that a batch is written while the next is run and no more than
-    that is held. Trajectory ``i`` depends on ``(seed, i)`` only and the target schedule of ``n`` is a
-    prefix of that of ``m > n``, so the result is the same whatever the executor."""
+    :data:`WRITE_BATCH` at a time, each batch handed over before the records of the one before it are
+    taken: the workers run it while the caller writes that one (so at most two batches are held).
+    Trajectory ``i`` depends on ``(seed, i)`` only and the target schedule of ``n`` is a prefix of that
+    of ``m > n``, so the result is the same whatever the executor."""
     goal_s = None if hours is None else hours * 3600.0
-    done, total_s, n = 0, 0.0, trajectories
-    while True:
-        targets = behaviour.schedule(n, seed)
-        while done < n:
-            jobs = [(i, seed, targets[i], model, hands) for i in range(done, min(done + WRITE_BATCH, n))]
-            for rec in execute(jobs):
-                done += 1
-                total_s += rec.plan.duration
-                bar.update()
-                yield rec
-                if goal_s is not None and total_s >= goal_s:
-                    return
-        if goal_s is None:
+    done, sent, total_s, n = 0, 0, 0.0, trajectories
+    targets = behaviour.schedule(n, seed)
+    handed: collections.deque[Iterable[TrajectoryRecord]] = collections.deque()
+
+    def hand_over(ahead: bool = False) -> None:
+        """The next batch to ``execute``; ``ahead`` (one is still to be taken): unless the ones handed
+        over are expected (at the mean duration so far) to reach the run's hours."""
+        nonlocal sent
+        mean_s = total_s / done if done else MEAN_TRAJECTORY_S
+        if ahead and goal_s is not None and total_s + (sent - done) * mean_s >= goal_s:
             return
-        # too short: more, sized by the mean duration so far
-        n += int(np.ceil((goal_s - total_s) / (total_s / done) * 1.05)) + 1
-        bar.total = n
-        bar.refresh()
+        if sent < n:
+            jobs = [(i, seed, targets[i], model, hands) for i in range(sent, min(sent + WRITE_BATCH, n))]
+            handed.append(execute(jobs))
+            sent += len(jobs)
+
+    while True:
+        if not handed:
+            hand_over()
+        if not handed:
+            if goal_s is None:
+                return
+            # too short: more, sized by the mean duration so far
+            n += int(np.ceil((goal_s - total_s) / (total_s / done) * 1.05)) + 1
+            targets = behaviour.schedule(n, seed)
+            bar.total = n
+            bar.refresh()
+            continue
+        current = handed.popleft()
+        hand_over(ahead=True)  # the next batch runs while this one is taken and written
+        for rec in current:
+            done += 1
+            total_s += rec.plan.duration
+            bar.update()
+            yield rec
+            if goal_s is not None and total_s >= goal_s:
+                return
 
 
 def simulate(

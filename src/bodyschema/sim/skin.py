@@ -356,15 +356,16 @@ def _icub_sim_palm_key(sm: SimModel, arm: str, p_link: np.ndarray, out_link: np.
 
 
 @functools.cache
-def _module_table(model: str, arm: str) -> tuple[tuple[int, ...], np.ndarray]:
-    """The module numbers of ``arm``'s forearm and their centres (forearm frame, m), (n, 3)."""
-    mods = get_model(model).modules[arm]
+def _module_table(model: str, hands: str, arm: str) -> tuple[tuple[int, ...], np.ndarray]:
+    """The module numbers of ``arm``'s forearm and their centres (forearm frame, m), (n, 3), in the
+    model of ``model`` and ``hands`` (the one already built)."""
+    mods = get_model(model, hands).modules[arm]
     return tuple(mods), np.array([m.pos for m in mods.values()])
 
 
 def _nearest_module(sm: SimModel, arm: str, p_link: np.ndarray) -> int:
     """The forearm module whose centre is nearest the point ``p_link`` (forearm frame, m)."""
-    nums, pos = _module_table(sm.name, arm)
+    nums, pos = _module_table(sm.name, sm.hands, arm)
     return nums[int(np.argmin(np.linalg.norm(pos - p_link, axis=1)))]
 
 
