@@ -120,3 +120,22 @@ def test_a_sweep_trial_with_the_demos_settings_reuses_the_demos_outputs(tmp_path
     assert row["trial"] == "t1" and row["recipe"] == "schema"
     made = json.loads((out / INDEX).read_text())["outputs"]
     assert set(made) == {"recording", "dataset.parquet", "models/schema", "trials/t1/report"}
+
+
+def test_a_sweep_may_vary_the_true_body(tmp_path: Path) -> None:
+    from bodyschema import sweep
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        '[fixed]\ntrajectories = 2\n[grid]\nbody_error = ["none", "offsets=1"]\nbody_seed = [3]\n'
+    )
+    s = sweep.load_spec(spec)
+    plans = [chain.trial_plan(tmp_path, t["id"], t["settings"]) for t in s.trials]
+    assert [p.steps[0].settings["body_error"] for p in plans] == ["none", "offsets=1"]
+    assert plans[0].steps[0].key != plans[1].steps[0].key
+    rec, _ = chain.shared_inputs(tmp_path, s.trials[1]["settings"])
+    truth = json.loads((rec / "manifest.json").read_text())["true_body"]
+    assert truth["sizes"]["offsets"] == 1.0 and truth["seed"] == 3
+    spec.write_text('[fixed]\nbody_error = "offsets=-2"\n')
+    with pytest.raises(sweep.SweepError, match=r"line 2: fixed\.body_error: expected a body error SPEC"):
+        sweep.load_spec(spec)

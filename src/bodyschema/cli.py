@@ -63,6 +63,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         run = functools.partial(cluster.simulate_on_ray, args.ray or None)
 
+    true_body = None
+    if args.body_error is not None:
+        true_body = sim.body_error.parse_spec(
+            args.body_error, args.seed if args.body_seed is None else args.body_seed
+        )
+    elif args.body_seed is not None:
+        raise sim.SimError("--body-seed needs --body-error")
     manifest = run(
         args.output,
         trajectories=args.trajectories,
@@ -74,6 +81,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         overwrite=args.overwrite,
         hands=args.hands,
+        true_body=true_body,
     )
     trajs = manifest.get("trajectories", [])
     robot_s = sum(t["end"] - t["start"] for t in trajs)
@@ -288,6 +296,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--hands", choices=("urdf", "icub_sim"), default="urdf", help="hand geometry (default: urdf)"
     )
+    sp.add_argument(
+        "--body-error",
+        metavar="SPEC",
+        help="a true body that differs from the model: 'default' (joint offsets ±2 deg, link lengths ±5 mm, "
+        "link angles ±1 deg), 'offsets', or KIND=SIZE items such as offsets=1,lengths=3; the encoders report "
+        "the nominal convention, the manifest the drawn body",
+    )
+    sp.add_argument("--body-seed", type=int, metavar="N", help="seed of the drawn body (default: --seed)")
     sp.add_argument(
         "--ray",
         nargs="?",

@@ -27,10 +27,17 @@ from bodyschema.pipeline.steps import Plan, Step, run
 # the stages, as a step's ``make`` (module-level, so that they pickle)
 
 
-def _simulate(out: Path, inputs: Mapping[str, Path], *, progress: bool, workers: int = 1, **kw: Any) -> None:
+def _simulate(
+    out: Path, inputs: Mapping[str, Path], *, progress: bool, workers: int = 1, body_error: str | None = None,
+    body_seed: int | None = None, **kw: Any,
+) -> None:  # fmt: skip
     from bodyschema import sim
+    from bodyschema.sim.body_error import parse_spec
 
-    sim.simulate(out, **kw, workers=workers, progress=progress)
+    true_body = (
+        None if body_error is None else parse_spec(body_error, kw["seed"] if body_seed is None else body_seed)
+    )
+    sim.simulate(out, **kw, workers=workers, progress=progress, true_body=true_body)
 
 
 def _prepare(out: Path, inputs: Mapping[str, Path], *, progress: bool, **kw: Any) -> None:
@@ -64,12 +71,15 @@ def _evaluate(
 
 def add_simulate(
     plan: Plan, name: str, what: str, path: Path, /, *, seed: int, hands: str = "urdf", workers: int = 1,
-    trajectories: int | None = None, hours: float | None = None,
+    trajectories: int | None = None, hours: float | None = None, body_error: str | None = None,
+    body_seed: int | None = None,
 ) -> Step:  # fmt: skip
-    """A simulate step: ``trajectories`` or ``hours`` of double touch, ``seed``, ``hands``; ``workers``
-    (processes) does not change the recording."""
+    """A simulate step: ``trajectories`` or ``hours`` of double touch, ``seed``, ``hands`` and, when
+    given, a true body (``body_error``, a SPEC of :mod:`bodyschema.sim.body_error`, and ``body_seed``,
+    default ``seed``); ``workers`` (processes) does not change the recording."""
     size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
-    kw = {**size, "seed": seed, "hands": hands}
+    body_kw = {"body_error": body_error, "body_seed": body_seed}
+    kw = {**size, "seed": seed, "hands": hands, **{k: v for k, v in body_kw.items() if v is not None}}
     return plan.add(
         name, "simulate", what, path, "recording", kw, functools.partial(_simulate, workers=workers)
     )
@@ -239,6 +249,7 @@ def inputs_plan(root: Path, settings: Mapping[str, Any]) -> Plan:
     prep_kw = of_stage(dict(settings), "prepare", st.PREPARE_DEFAULTS)
     plan = Plan()
     sim_args = {"trajectories": sim_kw["trajectories"], "seed": sim_kw["sim_seed"], "hands": sim_kw["hands"]}
+    sim_args.update({k: sim_kw[k] for k in ("body_error", "body_seed") if k in sim_kw})
     key = plan.key("simulate", sim_args)[:16]
     add_simulate(plan, "simulate", "simulate", root / "recordings" / key, **sim_args)
     prep_args = {

@@ -70,6 +70,20 @@ def _one_of(*names: str) -> Check:
     return lambda v: None if v in names else f"one of {list(names)}"
 
 
+def _body_error(v: Any) -> str | None:
+    from bodyschema.sim.body_error import parse_spec
+    from bodyschema.sim.errors import SimError
+
+    expected = "a body error SPEC: 'default', 'none', or KIND=SIZE items (offsets, lengths, angles)"
+    if not isinstance(v, str):
+        return expected
+    try:
+        parse_spec(v, 0)
+    except SimError:
+        return expected
+    return None
+
+
 def _hidden(v: Any) -> str | None:
     units = v if isinstance(v, list) else [v]
     ok = bool(units) and all(integer(1)(u) is None for u in units)
@@ -80,13 +94,17 @@ def _hidden(v: Any) -> str | None:
 # the settings a sweep may vary
 
 #: Every setting a sweep may name: its stage and the check of its value. Simulator (``simulate``):
-#: ``trajectories``, ``sim_seed``, ``hands``; dataset (``prepare``): ``every``, ``split_seed``,
-#: ``touch_target``; training (``train``): the rest, with ``hours`` the hours of training experience
-#: (the first ``hours`` h of the dataset's training trajectories), and the codec's settings.
+#: ``trajectories``, ``sim_seed``, ``hands``, ``body_error`` and ``body_seed`` (a true body,
+#: :mod:`bodyschema.sim.body_error`; the body seed defaults to ``sim_seed``); dataset (``prepare``):
+#: ``every``, ``split_seed``, ``touch_target``; training (``train``): the rest, with ``hours`` the hours
+#: of training experience (the first ``hours`` h of the dataset's training trajectories), and the
+#: codec's settings.
 SETTINGS: dict[str, tuple[str, Check]] = {
     "trajectories": ("simulate", integer(1)),
     "sim_seed": ("simulate", integer(0)),
     "hands": ("simulate", _one_of(*HANDS)),
+    "body_error": ("simulate", _body_error),
+    "body_seed": ("simulate", integer(0)),
     "every": ("prepare", integer(1)),
     "split_seed": ("prepare", integer(0)),
     "touch_target": ("prepare", _one_of(*TOUCH_TARGETS)),

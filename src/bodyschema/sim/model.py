@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from bodyschema import body
-from bodyschema.sim import hand
+from bodyschema.sim import body_error, hand
 from bodyschema.sim.errors import SimError
 
 DEFAULT_MODEL = "iCubGazeboV2_5"
@@ -302,6 +302,10 @@ class SimModel:
     finger_poses: dict[tuple[str, bytes], _FingerGeoms] = field(default_factory=dict)
     # (arm, body name) -> the chain :meth:`link_poses` walks
     chains: dict[tuple[str, str], _Chain] = field(default_factory=dict)
+    # a true body that differs from the model (:mod:`.body_error`): the drawn perturbation, and the joint
+    # offsets (rad) per arm added to every encoder angle set; empty for the nominal body
+    body_truth: dict[str, Any] = field(default_factory=dict)
+    offset_rad: dict[str, np.ndarray] = field(default_factory=dict)
 
     def hand_body(self, arm: str) -> str:
         """Name of the body that carries ``arm``'s hand geoms: the URDF's ``{l,r}_hand``, or for the
@@ -351,10 +355,15 @@ class SimModel:
         return self.finger_geoms[arm][_tip_slot(arm, finger, self.hands)]
 
     def set_arms(self, left_deg: np.ndarray, right_deg: np.ndarray) -> None:
-        """Set the 7 joints (deg) of each arm and run forward kinematics (``mj_kinematics``)."""
+        """Set the 7 joints (deg, as the encoders read them) of each arm and run forward kinematics
+        (``mj_kinematics``); on a true body (:mod:`.body_error`) each joint is set to its angle plus its
+        offset."""
         d = self.data
         d.qpos[self.arm_qadr["left"]] = np.deg2rad(left_deg)
         d.qpos[self.arm_qadr["right"]] = np.deg2rad(right_deg)
+        if self.offset_rad:  # a true body: encoder angles + the joint offsets
+            d.qpos[self.arm_qadr["left"]] += self.offset_rad["left"]
+            d.qpos[self.arm_qadr["right"]] += self.offset_rad["right"]
         if self.sim_qadr:  # iCub_SIM's arm chains carry its hands
             d.qpos[self.sim_qadr["left"]] = d.qpos[self.arm_qadr["left"]]
             d.qpos[self.sim_qadr["right"]] = d.qpos[self.arm_qadr["right"]]
@@ -379,6 +388,8 @@ class SimModel:
         chain = self.chains[key]
         d = self.data
         qs = np.deg2rad(np.asarray(qs_deg, dtype=np.float64).reshape(-1, 7))
+        if self.offset_rad:
+            qs = qs + self.offset_rad[arm]
         n = len(qs)
         pos = np.repeat(d.xpos[chain.root][None, :], n, axis=0)
         rot = np.repeat(d.xmat[chain.root].reshape(1, 3, 3), n, axis=0)
@@ -489,8 +500,12 @@ def _modules(root: ET.Element, arm: str) -> dict[int, Module]:
     return mods
 
 
-def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
+def _build(
+    name: str, hands: str = hand.DEFAULT_HANDS, perturb: body_error.BodyError | None = None
+) -> SimModel:
     hand.check_hands(hands)
+    if perturb is not None and not perturb.is_nominal and hands != "urdf":
+        raise SimError(f"a body error needs the URDF hands (hands='urdf'), not {hands!r}")
     root, urdf = _urdf_root(name)
     hand_dh: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     modules: dict[str, dict[int, Module]] = {}
@@ -611,6 +626,12 @@ def _build(name: str, hands: str = hand.DEFAULT_HANDS) -> SimModel:
         name, m, d, arm_qadr, arm_dofadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
         finger_geoms, hand_geoms, forearm_geom, hands, palm_box, {}, sim_qadr, sim_dofadr, sim_bodies,
     )  # fmt: skip
+    if perturb is not None and not perturb.is_nominal:
+        links = {
+            a: [n for n in (f"{p}_{lk}" for lk in ARM_LINKS) if n in body_id] for a, p in ARM_PREFIX.items()
+        }
+        sm.body_truth = body_error.draw(perturb, links)
+        sm.offset_rad = body_error.apply(m, body_id, sm.body_truth)
     sm.set_hands(None)
     sm.set_arms(body.HOME_DEG[:7], body.HOME_DEG[7:])
     return sm
@@ -792,12 +813,15 @@ def _frame_from_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def get_model(name: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS) -> SimModel:
+def get_model(
+    name: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS, true_body: body_error.BodyError | None = None
+) -> SimModel:
     """The simulator's compiled model of ``name`` (an icub-models robot) with the ``hands`` geometry
-    (:data:`.hand.HANDS`), built once per process and pair (however the arguments are given)."""
-    return _cached_model(name, hands)
+    (:data:`.hand.HANDS`) and, with ``true_body``, a body that differs from the nominal one
+    (:mod:`.body_error`); built once per process and triple (however the arguments are given)."""
+    return _cached_model(name, hands, None if true_body is None or true_body.is_nominal else true_body)
 
 
 @functools.cache
-def _cached_model(name: str, hands: str) -> SimModel:
-    return _build(name, hand.check_hands(hands))
+def _cached_model(name: str, hands: str, true_body: body_error.BodyError | None) -> SimModel:
+    return _build(name, hand.check_hands(hands), true_body)

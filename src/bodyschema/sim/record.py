@@ -36,6 +36,7 @@ import numpy as np
 from bodyschema import body, yarp
 from bodyschema._io import write_json
 from bodyschema.sim import behaviour, hand, skin
+from bodyschema.sim.body_error import BodyError
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.model import ARMS, DEFAULT_MODEL, get_model
 
@@ -90,12 +91,14 @@ def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -
 
 
 def run_trajectory(
-    index: int, seed: int, target: int, model: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS
-) -> TrajectoryRecord:
+    index: int, seed: int, target: int, model: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS,
+    true_body: BodyError | None = None,
+) -> TrajectoryRecord:  # fmt: skip
     """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target`` (with the
-    ``hands`` geometry, :data:`.hand.HANDS`)."""
+    ``hands`` geometry, :data:`.hand.HANDS`; on ``true_body``, a body that differs from the model,
+    :mod:`.body_error`, whose joint angles are recorded as its encoders read them)."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-    sm = get_model(model, hands)
+    sm = get_model(model, hands, true_body)
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ARMS:
@@ -121,15 +124,16 @@ def run_trajectory(
     )  # fmt: skip
 
 
-#: One trajectory's job: ``(index, seed, target, model, hands)``, the arguments of :func:`run_trajectory`.
-Job = tuple[int, int, int, str, str]
+#: One trajectory's job: ``(index, seed, target, model, hands, true_body)``, the arguments of
+#: :func:`run_trajectory`.
+Job = tuple[int, int, int, str, str, "BodyError | None"]
 #: How a run's jobs are carried out: jobs in, their records out in the same order (lazily, so that
 #: progress is shown per trajectory). A process pool's ``imap``, or Ray tasks (:mod:`.cluster`).
 Executor = Callable[[list[Job]], Iterable[TrajectoryRecord]]
 
 
 def _worker(args: Job) -> TrajectoryRecord:
-    """:func:`run_trajectory` on one ``(index, seed, target, model, hands)`` job (picklable for the pool)."""
+    """:func:`run_trajectory` on one :data:`Job` (picklable for the pool)."""
     return run_trajectory(*args)
 
 
@@ -278,6 +282,7 @@ def _run_jobs(
     seed: int,
     model: str,
     hands: str,
+    true_body: BodyError | None,
     hours: float | None,
     trajectories: int,
     execute: Executor,
@@ -303,7 +308,10 @@ def _run_jobs(
         if ahead and goal_s is not None and total_s + (sent - done) * mean_s >= goal_s:
             return
         if sent < n:
-            jobs = [(i, seed, targets[i], model, hands) for i in range(sent, min(sent + WRITE_BATCH, n))]
+            jobs = [
+                (i, seed, targets[i], model, hands, true_body)
+                for i in range(sent, min(sent + WRITE_BATCH, n))
+            ]
             handed.append(execute(jobs))
             sent += len(jobs)
 
@@ -343,6 +351,7 @@ def simulate(
     hands: str = hand.DEFAULT_HANDS,
     executor: Executor | None = None,
     writers: multiprocessing.pool.Pool | None = None,
+    true_body: BodyError | None = None,
 ) -> dict:
     """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -363,6 +372,9 @@ def simulate(
     processes (:data:`Executor`; e.g. :func:`.cluster.ray_executor`), with the same output; its records
     come back to this process, which writes the dumps: the two arm dumps in ``writers``' processes when
     given (as a ``workers`` pool does; e.g. :data:`WRITE_PROCESSES` of them), all three here otherwise.
+    ``true_body`` (:class:`.body_error.BodyError`): the robot's body differs from the model by a seeded
+    perturbation; the dumps hold its encoder angles (the nominal convention) and the manifest, under
+    ``"true_body"``, what was drawn (the ground truth: ``prepare`` and ``train`` never read it).
     """
     if trajectories is not None and hours is not None:
         raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
@@ -378,7 +390,7 @@ def simulate(
             raise SimError(f"{name}: expected an integer >= {least}, got {value!r}")
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
-    get_model(model, hand.check_hands(hands))  # fail early on a bad model name or hands
+    sm = get_model(model, hand.check_hands(hands), true_body)  # fail early on a bad model, hands or body
     from tqdm import tqdm
 
     # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
@@ -391,7 +403,7 @@ def simulate(
         use_pool = workers > 1 and executor is None
         with mp.get_context(method).Pool(workers) if use_pool else contextlib.nullcontext() as pool:
             execute = pool_executor(pool) if executor is None else executor
-            records = _run_jobs(seed, model, hands, hours, trajectories, execute, bar)
+            records = _run_jobs(seed, model, hands, true_body, hours, trajectories, execute, bar)
             entries = _write(out, records, float_style, pool if executor is None else writers)
             bar.close()
     finally:
@@ -409,6 +421,7 @@ def simulate(
             "target": hand.DEFAULT_HAND_DEG.tolist(),
         },
         "float_style": float_style,
+        **({"true_body": sm.body_truth} if sm.body_truth else {}),
         "trajectories": entries,
     }
     write_json(out / "manifest.json", manifest)
