@@ -139,3 +139,11 @@ def test_a_sweep_may_vary_the_true_body(tmp_path: Path) -> None:
     spec.write_text('[fixed]\nbody_error = "offsets=-2"\n')
     with pytest.raises(sweep.SweepError, match=r"line 2: fixed\.body_error: expected a body error SPEC"):
         sweep.load_spec(spec)
+
+
+def test_a_demo_into_a_file_is_refused_with_one_line(tmp_path: Path) -> None:
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    with pytest.raises(PipelineError, match="expected a run folder"):
+        chain.run_demo(f, trajectories=1)
+    assert f.read_text() == "x"

@@ -21,7 +21,7 @@ from typing import Any
 
 from bodyschema.pipeline import defaults as st
 from bodyschema.pipeline.settings import of_stage
-from bodyschema.pipeline.steps import Plan, Step, run
+from bodyschema.pipeline.steps import PipelineError, Plan, Step, run
 
 # ---------------------------------------------------------------------------------------------------
 # the stages, as a step's ``make`` (module-level, so that they pickle)
@@ -223,6 +223,8 @@ def run_demo(
     from bodyschema import evaluate
 
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise PipelineError(f"{out}: expected a run folder (or nothing) there, found a file")
     out.mkdir(parents=True, exist_ok=True)
     workers = workers or min(2, os.cpu_count() or 1)
     plan = demo_plan(

@@ -46,7 +46,8 @@ INDEX_VERSION = 1
 
 
 class PipelineError(BodyschemaError):
-    """A plan of steps is inconsistent (a duplicate name, an input that is no earlier step)."""
+    """A plan of steps is inconsistent (a duplicate name, an input that is no earlier step), or its run
+    folder is not a folder."""
 
 
 #: ``make(out, inputs, progress=..., **settings)``: makes the output at ``out`` from ``inputs`` (role ->
