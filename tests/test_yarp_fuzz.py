@@ -338,3 +338,29 @@ def test_repeated_envelopes_are_messages_and_whole_repeats_are_counted(kinds: li
         assert dump.repeated_lines == repeats and dump.skipped_lines == []
     assert d.n_contacts.tolist() == [(2, 1, 0)[(i + 1) % 3] for i in range(len(messages))]
     assert v.values[:, 0].tolist() == [i + 1.5 for i in range(len(messages))]
+
+
+_DOUBLES = st.one_of(
+    st.sampled_from([0.0, -0.0, 1.0, -1.0, 59.0, 1e21, float("nan"), float("inf"), -float("inf")]),
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    runs=st.lists(
+        st.tuples(st.lists(_DOUBLES, min_size=3, max_size=3), st.integers(1, 60)), min_size=1, max_size=8
+    ),
+    varying=st.integers(0, 3),
+    style=st.sampled_from(yarp.FLOAT_STYLES),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_columns_of_runs_read_as_every_value_formatted_alone(runs, varying, style, seed) -> None:
+    """A Vector dump's columns that hold runs of one double (the hand joints) are formatted a run at a
+    time: the lines are the same bytes as with every value formatted alone (-0.0 beside 0.0 included)."""
+    const = np.vstack([np.tile(np.array(v, dtype=np.float64), (k, 1)) for v, k in runs])
+    vals = np.hstack([np.random.default_rng(seed).normal(size=(len(const), varying)) * 100, const])
+    n = len(vals)
+    lines = yarp.vector_lines(np.arange(n), 1.5e9 + np.arange(n) * 0.01, None, vals, float_style=style)
+    want = [" ".join(yarp.format_float(x, style) for x in row) for row in vals.tolist()]
+    assert [ln.split(" ", 2)[2] for ln in lines.text.splitlines()] == want

@@ -341,10 +341,37 @@ def vector_lines(
     if vals.ndim != 2:
         raise YarpError(f"values have shape {vals.shape}", path=folder, expected="an (n, m) array")
     headers, stamps, first, last = _headers(folder, seq, tx, rx, len(vals))
-    m = vals.shape[1]
-    toks = _format_many(vals, float_style)
-    text = "".join(h + " ".join(toks[i * m : (i + 1) * m]) + "\n" for i, h in enumerate(headers))
+    rows = _value_texts(vals, float_style)
+    text = "".join(h + " ".join(row) + "\n" for h, row in zip(headers, rows, strict=True))
     return Lines(text, stamps, first, last)
+
+
+#: A column whose runs of one double are at most this share of its rows is formatted a run at a time.
+RUN_SHARE = 0.125
+
+
+def _value_texts(vals: np.ndarray, style: str) -> list[list[str]]:
+    """The (n, m) doubles ``vals`` as text, row by row (:func:`~bodyschema.yarp.core.format_float`). A
+    column made of few runs of one double (a hand joint, constant over a trajectory) is formatted once
+    per run; the other columns together, value by value. A double's text depends on its 64 bits alone,
+    so the text is the same either way (runs are compared bit for bit: ``-0.0`` and ``0.0`` differ)."""
+    n, m = vals.shape
+    out = np.empty((n, m), dtype=object)
+    varying = []
+    for j in range(m):
+        col = np.ascontiguousarray(vals[:, j])
+        bits = col.view(np.uint64)
+        starts = np.flatnonzero(np.concatenate([[True], bits[1:] != bits[:-1]])) if n else np.arange(0)
+        if n and len(starts) <= RUN_SHARE * n:
+            texts = np.array(_format_many(col[starts], style), dtype=object)
+            out[:, j] = np.repeat(texts, np.diff(np.append(starts, n)))
+        else:
+            varying.append(j)
+    if varying:
+        out[:, varying] = np.array(_format_many(vals[:, varying], style), dtype=object).reshape(
+            n, len(varying)
+        )
+    return out.tolist()
 
 
 def write_vector_dump(
