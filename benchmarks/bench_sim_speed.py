@@ -6,8 +6,9 @@ Method, in one run on one machine:
    temporary ``git worktree``) and this one each simulate :data:`TRAJECTORIES` trajectories (seed 0)
    with 1 and with 2 workers, in a fresh process each (``python -c`` with the version's ``src`` first on
    ``sys.path``). Real-time factor = robot time (s) / wall (s), start-up included (the whole process)
-   and excluded (the ``simulate`` call alone, after the imports and the model's build). Ratio: the
-   previous release's wall ÷ this one's (> 1: faster now).
+   and excluded (the ``simulate`` call alone, after the imports and the model's build). Each case runs
+   :data:`REPEATS` times, the versions alternated, and the fastest counts (a shared host's speed drifts
+   by 10-20 % between runs). Ratio: the previous release's wall ÷ this one's (> 1: faster now).
 2. **The behaviour's statistics**, on :data:`STAT_TRAJECTORIES` trajectories of each version (seed 1),
    and of the previous release with another seed (2) for the spread between seeds: the share of
    trajectories that end in touch, the total-variation distance between their touched-region
@@ -45,6 +46,8 @@ PREVIOUS = "fab820708d0310c08dfb717b64cf3b3fa65f0b64"
 TRAJECTORIES = 200
 STAT_TRAJECTORIES = 1000
 BOUND_TRAJECTORIES = 20
+#: Runs of each case of item 1, alternated between the versions; the fastest of each counts.
+REPEATS = 2
 
 _DRIVER = """
 import json, sys, time
@@ -164,7 +167,13 @@ def _bound_and_stages(trajectories: int) -> dict:
 
 def _speed_rows(versions: dict[str, Path], tmp: Path, n: int) -> list[dict]:
     """Item 1 of the module docstring."""
-    runs = {(v, w): _simulate(src, tmp / f"{v}-{w}", n, 0, w) for w in (1, 2) for v, src in versions.items()}
+    runs: dict[tuple[str, int], dict] = {}
+    for w in (1, 2):
+        for rep in range(REPEATS):  # alternated, the best of each: the host's speed drifts between runs
+            for v, src in versions.items():
+                r = _simulate(src, tmp / f"{v}-{w}-{rep}", n, 0, w)
+                if (v, w) not in runs or r["wall_s"] < runs[v, w]["wall_s"]:
+                    runs[v, w] = r
     rows = []
     for (name, workers), r in runs.items():
         rec = {
