@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -505,3 +506,28 @@ def test_link_poses_of_many_postures_are_mujocos(hands: str) -> None:
                 sm.set_arms(*((q, q_other) if arm == "left" else (q_other, q)))
                 assert np.abs(sm.data.xpos[b] - pos[k]).max() < 1e-14
                 assert np.abs(sm.data.xmat[b].reshape(3, 3) - rot[k]).max() < 1e-14
+
+
+def test_a_urdf_file_of_the_icub_simulates_as_its_model_name(tmp_path) -> None:
+    """``--urdf FILE``: a copy of the icub-models URDF elsewhere (its meshes as ``package://iCub/``) makes
+    the same dumps as the model's name; a URDF that is not an iCub's, or lacks an arm joint, is refused."""
+    import icub_models
+
+    from bodyschema.sim import SimError
+
+    text = Path(icub_models.get_model_file("iCubGazeboV2_5")).read_text()
+    (tmp_path / "mine.urdf").write_text(text)
+    kw = {"trajectories": 2, "seed": 8, "progress": False}
+    by_file = simulate(tmp_path / "file", model=str(tmp_path / "mine.urdf"), **kw)
+    simulate(tmp_path / "name", **kw)
+    assert by_file["model"] == str(tmp_path / "mine.urdf")
+    for f in ("joints_leftArm/data.log", "joints_rightArm/data.log", "skin_events/data.log"):
+        assert (tmp_path / "file" / f).read_bytes() == (tmp_path / "name" / f).read_bytes()
+    (tmp_path / "other.urdf").write_text('<robot name="x"><link name="a"/></robot>')
+    with pytest.raises(SimError, match="hand DH frame"):
+        get_model(str(tmp_path / "other.urdf"))
+    (tmp_path / "no_elbow.urdf").write_text(text.replace('name="l_elbow"', 'name="l_elbow_renamed"'))
+    with pytest.raises(SimError, match=r"no joints \['l_elbow'\]"):
+        get_model(str(tmp_path / "no_elbow.urdf"))
+    with pytest.raises(SimError, match="no such URDF file"):
+        get_model(str(tmp_path / "missing.urdf"))

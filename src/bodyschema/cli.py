@@ -52,6 +52,15 @@ def _say(msg: str) -> None:
 # sub-commands
 
 
+def _robot(args: argparse.Namespace) -> str:
+    """The simulator's robot: ``--urdf FILE`` (a path ending in ``.urdf``), else ``--model NAME``."""
+    if args.urdf is None:
+        return args.model
+    if args.urdf.suffix != ".urdf":
+        raise BodyschemaError(f"--urdf {args.urdf}: expected a file ending in .urdf")
+    return str(args.urdf)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from bodyschema import sim
 
@@ -76,7 +85,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         hours=args.hours,
         seed=args.seed,
         workers=args.workers,
-        model=args.model,
+        model=_robot(args),
         float_style=args.float_style,
         progress=not args.quiet,
         overwrite=args.overwrite,
@@ -100,7 +109,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             args.recording,
             tolerance=args.tolerance / 1000.0,
             hands=args.hands,
-            model=args.model,
+            model=_robot(args),
             regions=True,
         )
     )
@@ -289,7 +298,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sp.add_argument("--workers", type=int, default=1, help="worker processes; output is the same for any N")
-    sp.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
+    robot = sp.add_mutually_exclusive_group()
+    robot.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
+    robot.add_argument(
+        "--urdf",
+        type=Path,
+        help="an iCub URDF file instead (e.g. a calibrated model); meshes as package://iCub/",
+    )
     sp.add_argument(
         "--float-style", choices=("yarp3", "yarp2"), default="yarp3", help="float format in dumps"
     )
@@ -325,7 +340,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--tolerance", type=float, default=0.0, help="contact tolerance in mm (default 0: penetration)"
     )
-    sp.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
+    robot = sp.add_mutually_exclusive_group()
+    robot.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
+    robot.add_argument(
+        "--urdf",
+        type=Path,
+        help="an iCub URDF file instead (e.g. a calibrated model); meshes as package://iCub/",
+    )
 
     sp = add("prepare", cmd_prepare, "turn a recording folder (dumper layout) into a Parquet dataset")
     sp.add_argument("recording", type=Path, help="recording folder")

@@ -440,20 +440,32 @@ def _capsule_pose(
 
 
 def _urdf_root(name: str) -> tuple[ET.Element, Path]:
+    """The URDF of ``name``, parsed, without its Gazebo and transmission tags and with its iCub mesh URIs
+    (``package://iCub/...``) resolved: an icub-models robot, or a URDF file of an iCub (a path ending in
+    ``.urdf``, e.g. a calibrated model), whose other mesh paths are taken from its own folder."""
     try:
         import icub_models
     except ImportError as exc:  # pragma: no cover - a dependency of the package
         raise SimError("the icub-models package is required for the simulator") from exc
-    try:
-        urdf = Path(icub_models.get_model_file(name))
-    except OSError as exc:  # FileNotFoundError: no such robot
-        known = sorted(p.parent.name for p in Path(icub_models.get_models_path()).glob("*/model.urdf"))
-        raise SimError(f"icub-models has no model {name!r}; expected one of {known}") from exc
-    share = urdf.parents[2]  # .../share/iCub/robots/<name>/model.urdf -> .../share/iCub
+    share = Path(icub_models.get_models_path()).parent  # .../share/iCub/robots -> .../share/iCub
+    if name.endswith(".urdf"):
+        urdf = Path(name)
+        if not urdf.is_file():
+            raise SimError(f"{urdf}: no such URDF file; expected an iCub model (e.g. a calibrated one)")
+    else:
+        try:
+            urdf = Path(icub_models.get_model_file(name))
+        except OSError as exc:  # FileNotFoundError: no such robot
+            known = sorted(p.parent.name for p in Path(icub_models.get_models_path()).glob("*/model.urdf"))
+            raise SimError(
+                f"icub-models has no model {name!r}; expected one of {known}, or a path to a .urdf file"
+            ) from exc
     try:
         root = ET.parse(urdf).getroot()
-    except ET.ParseError as exc:
+    except (ET.ParseError, OSError) as exc:
         raise SimError(f"{urdf}: not valid URDF XML: {exc}") from exc
+    if root.tag != "robot":
+        raise SimError(f"{urdf}: the root element is <{root.tag}>; expected a URDF <robot>")
     for tag in ("gazebo", "transmission"):
         for el in root.findall(tag):
             root.remove(el)
@@ -461,9 +473,13 @@ def _urdf_root(name: str) -> tuple[ET.Element, Path]:
         fn = mesh.get("filename", "")
         if fn.startswith("package://iCub/"):
             path = share / fn[len("package://iCub/") :]
-            if not path.is_file():
-                raise SimError(f"{urdf}: mesh {fn} not found at {path}")
-            mesh.set("filename", str(path))
+        elif "://" in fn:
+            raise SimError(f"{urdf}: mesh {fn}: only package://iCub/ URIs and file paths are understood")
+        else:
+            path = urdf.parent / fn
+        if not path.is_file():
+            raise SimError(f"{urdf}: mesh {fn} not found at {path}")
+        mesh.set("filename", str(path))
     return root, urdf
 
 
@@ -584,6 +600,12 @@ def _build(
         raise SimError(f"{urdf}: MuJoCo cannot compile the simulator model: {exc}") from exc
     d = mujoco.MjData(m)
     body_id = {m.body(i).name: i for i in range(m.nbody)}
+    joint_names = {m.joint(i).name for i in range(m.njnt)}
+    missing = [
+        f"{p}_{k}" for p in ARM_PREFIX.values() for k in body.ARM_JOINT_KINDS if f"{p}_{k}" not in joint_names
+    ]
+    if missing:
+        raise SimError(f"{urdf}: no joints {missing}; expected an iCub model with both arms' 7 joints")
     arm_joints = {
         arm: [m.joint(f"{p}_{k}").id for k in body.ARM_JOINT_KINDS] for arm, p in ARM_PREFIX.items()
     }
