@@ -269,6 +269,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
 # parser
 
 
+def _add_robot(sp: argparse.ArgumentParser) -> None:
+    """``--model NAME`` or ``--urdf FILE``: the robot the simulator builds (:func:`_robot`)."""
+    robot = sp.add_mutually_exclusive_group()
+    robot.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
+    robot.add_argument(
+        "--urdf",
+        type=Path,
+        help="an iCub URDF file instead (e.g. a calibrated model); meshes as package://iCub/",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="bodyschema",
@@ -298,13 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     sp.add_argument("--workers", type=int, default=1, help="worker processes; output is the same for any N")
-    robot = sp.add_mutually_exclusive_group()
-    robot.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
-    robot.add_argument(
-        "--urdf",
-        type=Path,
-        help="an iCub URDF file instead (e.g. a calibrated model); meshes as package://iCub/",
-    )
+    _add_robot(sp)
     sp.add_argument(
         "--float-style", choices=("yarp3", "yarp2"), default="yarp3", help="float format in dumps"
     )
@@ -340,13 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--tolerance", type=float, default=0.0, help="contact tolerance in mm (default 0: penetration)"
     )
-    robot = sp.add_mutually_exclusive_group()
-    robot.add_argument("--model", default="iCubGazeboV2_5", help="icub-models robot name")
-    robot.add_argument(
-        "--urdf",
-        type=Path,
-        help="an iCub URDF file instead (e.g. a calibrated model); meshes as package://iCub/",
-    )
+    _add_robot(sp)
 
     sp = add("prepare", cmd_prepare, "turn a recording folder (dumper layout) into a Parquet dataset")
     sp.add_argument("recording", type=Path, help="recording folder")
