@@ -113,14 +113,10 @@ class Plan:
             raise PipelineError(f"two steps named {name!r}")
         inputs = dict(inputs or {})
         group = kw.get("group")
-        if group is not None and self.steps and self.steps[-1].group == group:
-            together = set(
-                s.name for s in itertools.takewhile(lambda s: s.group == group, reversed(self.steps))
-            )
-            if together & set(inputs.values()):
-                raise PipelineError(
-                    f"step {name!r} reads a step of its own group {group!r}: they run at once"
-                )
+        # the steps just before this one in its group run at the same time: it cannot read them
+        together = {s.name for s in itertools.takewhile(lambda s: s.group == group, reversed(self.steps))}
+        if group is not None and together & set(inputs.values()):
+            raise PipelineError(f"step {name!r} reads a step of its own group {group!r}: they run at once")
         key = self.key(stage, settings, inputs)
         step = Step(name, stage, what, Path(path), kind, dict(settings), make, key, inputs, **kw)
         self.steps.append(step)

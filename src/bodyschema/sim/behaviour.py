@@ -320,8 +320,7 @@ def _reach_seed(
         np.maximum(lo, home - MAX_EXCURSION), np.minimum(hi, home + MAX_EXCURSION), (REACH_SEEDS, 7)
     )
     qs[0] = _Q_REACH
-    sm.set_arms(*_pair(arm, qs[-1], other))  # the data as a scan of the candidates leaves it
-    pos, rot = sm.link_poses(arm, qs, link)  # every candidate at once
+    pos, rot = sm.link_poses(arm, qs, link)  # every candidate at once (the IK then sets its own posture)
     tip = pos + rot @ tip_p
     cost = np.linalg.norm(tip - goal, axis=1) + SEED_ANGLE_WEIGHT * (1.0 - (rot @ tip_u) @ goal_dir)
     return qs[int(np.argmin(cost))]  # the first of the least
