@@ -10,7 +10,19 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "bodyschema"
-STAGES = ["body", "yarp", "sim", "dataset", "coding", "model", "evaluate", "pipeline", "sweep", "cli"]
+STAGES = [
+    "body",
+    "yarp",
+    "sim",
+    "dataset",
+    "coding",
+    "model",
+    "calibrate",
+    "evaluate",
+    "pipeline",
+    "sweep",
+    "cli",
+]
 
 
 def _stage_of(module: str) -> str | None:

@@ -97,15 +97,18 @@ def json_safe(obj: Any) -> Any:
 #: The kinds of output a command writes, and the marker that says what a path holds:
 #: ``recording`` (a folder with ``manifest.json``, from ``simulate``), ``dataset`` (a Parquet file with
 #: ``bodyschema`` key-value metadata, from ``prepare``), ``model`` (a folder whose ``model.json`` has
-#: format ``bodyschema-forward-model``, from ``train``) and ``report`` (a folder with
-#: ``bodyschema-report.json``, from ``evaluate``).
-KINDS = ("recording", "dataset", "model", "report")
+#: format ``bodyschema-forward-model``, from ``train``), ``report`` (a folder with
+#: ``bodyschema-report.json``, from ``evaluate``) and ``calibration`` (a folder whose
+#: ``calibration.json`` has format ``bodyschema-calibration``, from ``calibrate``).
+KINDS = ("recording", "dataset", "model", "report", "calibration")
 MANIFEST = "manifest.json"
 DATASET_KEY = "bodyschema"
 MODEL_JSON = "model.json"
 MODEL_FORMAT = "bodyschema-forward-model"
 REPORT_MARKER = "bodyschema-report.json"
 REPORT_FORMAT = "bodyschema-report"
+CALIBRATION_JSON = "calibration.json"
+CALIBRATION_FORMAT = "bodyschema-calibration"
 #: The dump folders a complete simulated recording holds.
 RECORDING_PORTS = ("joints_leftArm", "joints_rightArm", "skin_events")
 _WHAT = {
@@ -113,6 +116,7 @@ _WHAT = {
     "dataset": "a dataset file (Parquet with bodyschema metadata)",
     "model": "a model folder (with model.json)",
     "report": f"a report folder (with {REPORT_MARKER})",
+    "calibration": f"a calibration folder (with {CALIBRATION_JSON})",
 }
 
 
@@ -149,6 +153,10 @@ def kind_of(path: str | os.PathLike[str]) -> str:
             return "empty"
         if (p / REPORT_MARKER).is_file():
             return "report"
+        if (p / CALIBRATION_JSON).is_file():
+            doc = _json(p / CALIBRATION_JSON)
+            if isinstance(doc, dict) and doc.get("format") == CALIBRATION_FORMAT:
+                return "calibration"
         if (p / MODEL_JSON).is_file():
             doc = _json(p / MODEL_JSON)
             if isinstance(doc, dict) and doc.get("format") == MODEL_FORMAT:
@@ -230,6 +238,9 @@ def is_complete(path: str | os.PathLike[str], kind: str) -> bool:
         if not weights.is_file():
             return False
         return not files.get("weights_sha256") or sha256(weights) == files["weights_sha256"]
+    if kind == "calibration":
+        doc = _json(p / CALIBRATION_JSON)
+        return all((p / str(f)).is_file() for f in doc.get("files", []))
     doc = _json(p / REPORT_MARKER)
     if not isinstance(doc, dict) or doc.get("format") != REPORT_FORMAT:
         return False

@@ -116,6 +116,44 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from bodyschema.calibrate.run import calibrate
+
+    doc = calibrate(
+        args.recording,
+        args.output,
+        params=args.params,
+        arm=args.arm,
+        prior=args.prior,
+        touches=args.touches,
+        select=args.select,
+        measure=args.measure,
+        point_mm=args.point_noise,
+        joint_deg=args.joint_noise,
+        seed=args.seed,
+        restarts=args.restarts,
+        check=args.check,
+        holdout=args.holdout,
+        curve=not args.no_curve,
+        overwrite=args.overwrite,
+    )
+    ho = doc["held_out_contact_distance"]
+    obs = doc["observability"]
+    _say(
+        f"calibrated {obs['observable']} of {obs['parameters']} free directions from "
+        f"{doc['touches']['used']} touches; held-out contact distance "
+        f"{ho['before']['rms_mm']:.2f} -> {ho['after']['rms_mm']:.2f} mm RMS"
+    )
+    if "against_truth" in doc:
+        b, a = doc["against_truth"]["before"], doc["against_truth"]["after"]
+        _say(
+            f"touch-region error {b['touch_region']['rms_mm']:.2f} -> "
+            f"{a['touch_region']['rms_mm']:.2f} mm RMS"
+        )
+    _say(f"wrote {args.output}/calibration.json, calibrated.urdf and report.html")
+    return 0
+
+
 def cmd_prepare(args: argparse.Namespace) -> int:
     from bodyschema import dataset
 
@@ -346,6 +384,44 @@ def build_parser() -> argparse.ArgumentParser:
         "--tolerance", type=float, default=0.0, help="contact tolerance in mm (default 0: penetration)"
     )
     _add_robot(sp)
+
+    sp = add("calibrate", cmd_calibrate, "calibrate both arms' kinematics from a recording's self-touches")
+    sp.add_argument("recording", type=Path, help="recording folder (dumper layout)")
+    sp.add_argument("-o", "--output", type=Path, required=True, help="calibration folder to write")
+    sp.add_argument(
+        "--params",
+        choices=("offsets", "dh", "all"),
+        default="dh",
+        help="what is fitted: joint offsets, a minimal set per joint, or that and the skin frames",
+    )
+    sp.add_argument(
+        "--arm", choices=("left", "right", "both"), default="both", help="arms fitted (default both)"
+    )
+    sp.add_argument(
+        "--prior", action="store_true", help="a Gaussian prior at the nominal body (build tolerance)"
+    )
+    sp.add_argument("--touches", type=int, help="touches used (default: the whole fit pool)")
+    sp.add_argument(
+        "--select", choices=("random", "informative"), default="random", help="how touches are chosen"
+    )
+    sp.add_argument(
+        "--measure",
+        choices=("ideal", "skin"),
+        default="ideal",
+        help="contact points: the contact point (ideal) or where the skin reports it",
+    )
+    sp.add_argument(
+        "--point-noise", type=float, default=1.0, metavar="MM", help="noise per axis of a point (mm)"
+    )
+    sp.add_argument("--joint-noise", type=float, default=0.05, metavar="DEG", help="noise per joint (deg)")
+    sp.add_argument(
+        "--check", type=Path, help="a recording of the same body to hold out (default: a time split)"
+    )
+    sp.add_argument("--holdout", type=float, default=0.3, help="share of touches held out (default 0.3)")
+    sp.add_argument("--restarts", type=int, default=3, help="fits from perturbed starts (default 3)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the noise, the selection and the restarts")
+    sp.add_argument("--no-curve", action="store_true", help="skip the calibration curve")
+    sp.add_argument("--overwrite", action="store_true", help="replace an existing calibration folder")
 
     sp = add("prepare", cmd_prepare, "turn a recording folder (dumper layout) into a Parquet dataset")
     sp.add_argument("recording", type=Path, help="recording folder")

@@ -1,0 +1,1 @@
+"""Kinematic self-calibration from self-touch (see :mod:`.fit`)."""

@@ -1,0 +1,426 @@
+"""Self-calibration: nonlinear least squares on the chains that self-touch closes, and its observability.
+
+Residual. Per touch ``i``, both contact points placed in the chest frame by their own arm's chain
+(:meth:`.chain.Chains.points`), ``r_i(x) = X_left,i(x) - X_right,i(x)`` (3 values, mm); the cost is
+``1/2 sum_i |r_i|^2``, plus with a prior (``--prior``, regularised least squares: a Gaussian at the
+nominal body with the perturbation's spread ``s_j``, the build tolerance) ``1/2 sum_j (sigma_r x_j /
+s_j)^2``, where ``sigma_r = sqrt(2) sigma_point`` is the residual's noise per axis.
+
+Observability. The identification Jacobian ``J = dr/dx`` (3n x p, in the parameters' units) at the
+nominal body has singular values ``sigma_1 >= ... >= sigma_p``. A direction ``v_j`` with ``sigma_j <
+RANK_TOL sigma_1`` moves no touch residual: it is *unobservable*, and the fit never moves along it (the
+free parameters are ``x = V z``, ``V`` the observable right singular vectors), so it stays at its nominal
+value. Reported: the singular values, the condition number ``sigma_1 / sigma_r`` (``r`` observable), the
+Borm-Menq index ``O1 = (sigma_1 ... sigma_r)^(1/r) / sqrt(n)`` and the Nahvi-Hollerbach noise
+amplification index ``O4 = sigma_r^2 / sigma_1``. Each unobservable direction is named: by whether it is
+a *structural* redundancy of the parameter set (it moves no point of either forearm or hand even when
+their whole poses are measured, :func:`structural_null`), a *rigid motion of both arms* relative to the
+chest (a common shift or turn, which a relative measurement cannot see), or neither, and by its largest
+components.
+
+Solver. ``scipy.optimize.least_squares`` with the analytic Jacobian (Levenberg-Marquardt, or the
+trust-region reflective method with bounds), from the nominal body and from ``restarts - 1`` starting
+points drawn uniformly within the perturbation's sizes; the best cost is kept and the spread of the
+restarts' solutions reported. Standard errors: ``cov = s^2 V (J_z^T J_z)^-1 V^T`` with ``s^2 = 2 cost /
+(3n - r)``.
+
+Pose selection. ``random``: N touches drawn without replacement. ``informative``: greedy D-optimal design
+(maximising the product of the singular values, as O1 does): from ``A = eps I``, each step adds the touch
+``i`` maximising ``log det(I_3 + J_i A^-1 J_i^T)`` (matrix determinant lemma) and updates ``A^-1`` by the
+Woodbury identity.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from bodyschema import body
+from bodyschema.calibrate.chain import FOREARM, HAND, UNIT, Chains
+from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.calibrate.observe import Touches
+from bodyschema.sim.model import ARMS
+
+#: Relative singular value below which a direction is unobservable.
+RANK_TOL = 1e-6
+#: The build tolerance of the prior and the restarts' spread, per group: uniform sizes (mm, deg) as
+#: :data:`.sim.body_error.DEFAULTS`.
+SPREAD = {"offsets": 2.0, "lengths": 5.0, "angles": 1.0}
+SELECTIONS = ("random", "informative")
+
+
+def _size_units(group: str, size: float) -> float:
+    """A size (mm or deg) in the parameters' units (mm or mrad)."""
+    return size if group == "lengths" else np.deg2rad(size) / UNIT
+
+
+def residuals(chains: Chains, x: np.ndarray, t: Touches, jacobian: bool = False) -> tuple[np.ndarray, Any]:
+    """``r = X_left - X_right`` (n, 3; mm) and, with ``jacobian``, ``dr/dx`` (n, 3, P)."""
+    xl, jl = chains.points(x, "left", t.q["left"], t.link["left"], t.point["left"], jacobian)
+    xr, jr = chains.points(x, "right", t.q["right"], t.link["right"], t.point["right"], jacobian)
+    return xl - xr, (jl - jr if jacobian else None)
+
+
+_BASES: dict[tuple[int, str, bytes], np.ndarray] = {}
+
+
+def _cached(kind: str, chains: Chains, mask: np.ndarray) -> np.ndarray:
+    """:func:`structural_null` or :func:`rigid_motions` of ``chains`` and ``mask``, computed once."""
+    key = (id(chains), kind, np.asarray(mask, bool).tobytes())
+    if key not in _BASES:
+        _BASES[key] = (structural_null if kind == "structural" else rigid_motions)(chains, mask)
+    return _BASES[key]
+
+
+def structural_null(chains: Chains, mask: np.ndarray, n: int = 100, seed: int = 0) -> np.ndarray:
+    """An orthonormal basis (columns) of the free directions that move no point of either arm's forearm
+    or hand, their whole poses measured, over ``n`` random postures within the joint limits: the
+    redundancy of the parameter set itself."""
+    j = _full_pose_jacobian(chains, n, seed)[:, mask]
+    _, s, vt = np.linalg.svd(j, full_matrices=True)
+    s = np.concatenate([s, np.zeros(vt.shape[0] - len(s))])
+    return vt[s < RANK_TOL * s[0]].T
+
+
+def _full_pose_jacobian(chains: Chains, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    rows = []
+    probe = 0.05 * np.vstack([np.zeros(3), np.eye(3)])  # four points span a frame's whole pose
+    for arm, lo, hi in (
+        ("left", body.JOINT_LO[:7], body.JOINT_HI[:7]),
+        ("right", body.JOINT_LO[7:], body.JOINT_HI[7:]),
+    ):
+        q = rng.uniform(lo, hi, (n, 7))
+        for link in (FOREARM, HAND):
+            for p in probe:
+                _, jac = chains.points(
+                    np.zeros(chains.size), arm, q, np.full(n, link), np.tile(p, (n, 1)), True
+                )
+                rows.append(jac.reshape(-1, chains.size))
+    return np.vstack(rows)
+
+
+def _rigid_targets(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The full-pose Jacobian (:func:`_full_pose_jacobian`) and its points (mm, in its row order)."""
+    rng = np.random.default_rng(seed)
+    pts = []
+    probe = 0.05 * np.vstack([np.zeros(3), np.eye(3)])
+    for arm, lo, hi in (
+        ("left", body.JOINT_LO[:7], body.JOINT_HI[:7]),
+        ("right", body.JOINT_LO[7:], body.JOINT_HI[7:]),
+    ):
+        q = rng.uniform(lo, hi, (n, 7))
+        for link in (FOREARM, HAND):
+            for p in probe:
+                x, _ = chains.points(np.zeros(chains.size), arm, q, np.full(n, link), np.tile(p, (n, 1)))
+                pts.append(x)
+    return _full_pose_jacobian(chains, n, seed), np.vstack(pts)
+
+
+def rigid_motions(chains: Chains, mask: np.ndarray, n: int = 60, seed: int = 1) -> np.ndarray:
+    """The free directions (columns, up to 6) that move both arms' forearms and hands as one rigid body
+    relative to the chest: each the least-squares solution of ``J_pose d = G xi`` for a unit shift or turn
+    ``xi`` of the chest frame, kept where it is exact on postures of two independent draws."""
+    fits = [_rigid_targets(chains, n, s) for s in (seed, seed + 1)]
+    cols = []
+    for k in range(6):
+        xi = np.zeros(6)
+        xi[k] = 1.0
+        motions = [(j[:, mask], (xi[:3] + np.cross(xi[3:] * UNIT, pts)).ravel()) for j, pts in fits]
+        d, *_ = np.linalg.lstsq(motions[0][0], motions[0][1], rcond=None)
+        if all(np.linalg.norm(j @ d - g) < 1e-9 * np.linalg.norm(g) for j, g in motions):
+            cols.append(d / np.linalg.norm(d))
+    return np.array(cols).T if cols else np.zeros((int(mask.sum()), 0))
+
+
+@dataclass
+class Observability:
+    """The identification Jacobian's figures (module docstring) and its observable basis ``V``."""
+
+    singular_values: np.ndarray
+    rank: int
+    condition: float
+    o1: float
+    o4: float
+    V: np.ndarray
+    null: np.ndarray
+    named: list[dict] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "parameters": len(self.singular_values),
+            "observable": self.rank,
+            "unobservable": int(len(self.singular_values) - self.rank),
+            "singular_values": self.singular_values.tolist(),
+            "condition_number": self.condition,
+            "O1_borm_menq": self.o1,
+            "O4_noise_amplification": self.o4,
+            "unobservable_directions": self.named,
+        }
+
+
+def closed(chains: Chains, x: np.ndarray, t: Touches) -> Touches:
+    """Touches ``t`` closed on body ``x``: each right-arm point replaced by the left point, placed by the
+    left chain, in the right link's frame. Their residual is 0, so their Jacobian sees the touches'
+    geometry without the gap of a wrong body (across a gap ``g``, a common turn ``w`` of both arms moves
+    the residual by ``w x g``, which is no information about the body)."""
+    world, _ = chains.points(x, "left", t.q["left"], t.link["left"], t.point["left"])
+    point = t.point["right"].copy()
+    for k in (FOREARM, HAND):
+        on = t.link["right"] == k
+        pos, rot = chains.frame(x, "right", t.q["right"][on], k)
+        point[on] = np.einsum("nji,nj->ni", rot, world[on] - pos) / 1000.0  # skin frame on a forearm
+    return Touches(
+        t.q, t.link, {"left": t.point["left"], "right": point}, t.region, t.time, t.line, t.measure
+    )
+
+
+def observability(chains: Chains, t: Touches, mask: np.ndarray, x: np.ndarray | None = None) -> Observability:
+    """The observability of the free parameters ``mask`` from touches ``t`` closed (:func:`closed`) on
+    body ``x`` (nominal)."""
+    x = np.zeros(chains.size) if x is None else x
+    _, jac = residuals(chains, x, closed(chains, x, t), jacobian=True)
+    j = jac.reshape(-1, chains.size)[:, mask]
+    _, s, vt = np.linalg.svd(j, full_matrices=True)
+    s_full = np.concatenate([s, np.zeros(vt.shape[0] - len(s))])
+    keep = s_full > RANK_TOL * (s_full[0] if len(s_full) and s_full[0] > 0 else 1.0)
+    r = int(keep.sum())
+    obs = Observability(
+        singular_values=s_full,
+        rank=r,
+        condition=float(s_full[0] / s_full[r - 1]) if r else float("inf"),
+        o1=float(np.exp(np.log(s_full[:r]).mean()) / np.sqrt(len(t))) if r else 0.0,
+        o4=float(s_full[r - 1] ** 2 / s_full[0]) if r else 0.0,
+        V=vt[keep].T,
+        null=vt[~keep].T,
+    )
+    obs.named = _name_null(chains, mask, obs.null)
+    return obs
+
+
+def _name_null(chains: Chains, mask: np.ndarray, null: np.ndarray) -> list[dict]:
+    """Each unobservable direction: its kind and its largest components. The null space is split into
+    its structural part, the rigid motions of both arms, and the rest (an orthonormal basis of each)."""
+    if null.shape[1] == 0:
+        return []
+    names = chains.names(mask)
+    out: list[dict] = []
+    remaining = null
+    for kind in ("structural", "rigid motion of both arms"):
+        basis = _cached(kind, chains, mask)
+        if basis.shape[1] == 0:
+            continue
+        inside = remaining @ (remaining.T @ basis)  # the part of the basis within the remaining null space
+        u, s, _ = np.linalg.svd(inside, full_matrices=False)
+        part = u[:, s > 0.5]
+        for v in part.T:
+            out.append(_describe(kind, v, names))
+        remaining = remaining - part @ (part.T @ remaining)
+        u, s, _ = np.linalg.svd(remaining, full_matrices=False)
+        remaining = u[:, s > 0.5]
+    for v in remaining.T:
+        out.append(_describe("unseen by these touches", v, names))
+    return out
+
+
+def _describe(kind: str, v: np.ndarray, names: list[str]) -> dict:
+    order = np.argsort(-np.abs(v))
+    top = [(names[i], round(float(v[i]), 3)) for i in order[:4] if abs(v[i]) >= 0.1]
+    return {"kind": kind, "components": top}
+
+
+@dataclass
+class Fit:
+    """A calibration: the full body vector ``x`` (units mm/mrad; held parameters at their start), the free
+    ``mask``, standard errors of the free parameters, costs, the restarts' spread and observability."""
+
+    x: np.ndarray
+    mask: np.ndarray
+    se: np.ndarray
+    rms_before: float
+    rms_after: float
+    spread: float
+    restarts: list[float]
+    observability: Observability
+    seconds: float
+    nfev: int
+    prior: bool
+
+
+def fit(
+    chains: Chains,
+    t: Touches,
+    mask: np.ndarray,
+    *,
+    prior: bool = False,
+    point_mm: float = 1.0,
+    restarts: int = 3,
+    seed: int = 0,
+    bounds: float | None = None,
+    basis: np.ndarray | None = None,
+) -> Fit:
+    """Fit the free parameters ``mask`` to touches ``t`` (module docstring). ``bounds``: each parameter
+    within ``bounds`` times its perturbation size of nominal (trust-region reflective), else unbounded
+    (Levenberg-Marquardt). ``basis``: the directions to fit along instead of ``t``'s observable ones."""
+    start = time.perf_counter()
+    p = int(mask.sum())
+    if p == 0:
+        raise CalibrateError("no parameter to fit: the whitelist frees nothing on that arm")
+    if 3 * len(t) < p and not prior:
+        raise CalibrateError(
+            f"{len(t)} touches give {3 * len(t)} residuals, fewer than the {p} free parameters: "
+            f"at least {-(-p // 3)} touches are needed (or --prior)"
+        )
+    obs = observability(chains, t, mask)
+    V = obs.V if basis is None else basis
+    sizes = np.array(
+        [_size_units(chains.params[i].group, SPREAD[chains.params[i].group]) for i in np.flatnonzero(mask)]
+    )
+    sigma_r = np.sqrt(2.0) * max(point_mm, 1e-3)
+    prior_w = sigma_r / (sizes / np.sqrt(3.0))  # the uniform spread's standard deviation
+
+    def full(z: np.ndarray) -> np.ndarray:
+        x = np.zeros(chains.size)
+        x[mask] = V @ z
+        return x
+
+    def fun(z: np.ndarray) -> np.ndarray:
+        r, _ = residuals(chains, full(z), t)
+        r = r.ravel()
+        return np.concatenate([r, prior_w * (V @ z)]) if prior else r
+
+    def jac(z: np.ndarray) -> np.ndarray:
+        _, j = residuals(chains, full(z), t, jacobian=True)
+        jz = j.reshape(-1, chains.size)[:, mask] @ V
+        return np.vstack([jz, prior_w[:, None] * V]) if prior else jz
+
+    rng = np.random.default_rng(seed)
+    method = "trf" if bounds is not None else "lm"
+    lim = (sizes * bounds) if bounds is not None else None
+    results = []
+    for k in range(max(restarts, 1)):
+        x0 = np.zeros(p) if k == 0 else rng.uniform(-1.0, 1.0, p) * sizes
+        z0 = V.T @ x0
+        kw: dict[str, Any] = {"method": method, "x_scale": 1.0}
+        if lim is not None:
+            # bounds on z, from the free parameters' box (conservative: the box's projection)
+            zl = -np.abs(V.T) @ lim
+            kw["bounds"] = (zl, -zl)
+            z0 = np.clip(z0, zl * 0.999, -zl * 0.999)
+        if method == "lm" and len(fun(z0)) < V.shape[1]:
+            kw["method"] = "trf"
+        res = scipy.optimize.least_squares(fun, z0, jac=jac, **kw)
+        results.append(res)
+    costs = [float(r.cost) for r in results]
+    best = results[int(np.argmin(costs))]
+    xs = np.array([V @ r.x for r in results])
+    spread = float(np.abs(xs - xs[int(np.argmin(costs))]).max()) if len(xs) > 1 else 0.0
+    jz = jac(best.x)
+    dof = max(len(best.fun) - V.shape[1], 1)
+    s2 = 2.0 * best.cost / dof
+    cov_z = s2 * np.linalg.pinv(jz.T @ jz)
+    se = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", V, cov_z, V), 0.0, None))
+    r0, _ = residuals(chains, np.zeros(chains.size), t)
+    r1, _ = residuals(chains, full(best.x), t)
+    return Fit(
+        x=full(best.x),
+        mask=mask,
+        se=se,
+        rms_before=float(np.sqrt((r0**2).sum(1).mean())),
+        rms_after=float(np.sqrt((r1**2).sum(1).mean())),
+        spread=spread,
+        restarts=costs,
+        observability=obs,
+        seconds=time.perf_counter() - start,
+        nfev=int(sum(r.nfev for r in results)),
+        prior=prior,
+    )
+
+
+def select(chains: Chains, t: Touches, n: int, how: str, mask: np.ndarray, seed: int = 0) -> np.ndarray:
+    """Indices of ``n`` touches of ``t`` chosen ``random``ly or ``informative``ly (module docstring),
+    in the order chosen (so that the first k of an informative choice are its choice of k)."""
+    if how not in SELECTIONS:
+        raise CalibrateError(f"--select {how!r}: expected one of {list(SELECTIONS)}")
+    if n > len(t):
+        raise CalibrateError(f"--touches {n}: the recording has {len(t)} touches")
+    if how == "random":
+        return np.random.default_rng(seed).permutation(len(t))[:n]
+    _, jac = residuals(chains, np.zeros(chains.size), t, jacobian=True)
+    j = jac[:, :, mask]  # (m, 3, p)
+    obs_v = observability(chains, t, mask).V
+    j = j @ obs_v
+    p = j.shape[2]
+    scale = float(np.linalg.norm(j.reshape(-1, p), 2)) ** 2 / len(t)
+    a_inv = np.eye(p) / (1e-6 * scale)
+    chosen: list[int] = []
+    free = np.ones(len(t), bool)
+    for _ in range(n):
+        ja = j @ a_inv  # (m, 3, p)
+        s = np.einsum("mip,mjp->mij", ja, j) + np.eye(3)
+        gain = np.linalg.slogdet(s)[1]
+        gain[~free] = -np.inf
+        i = int(np.argmax(gain))
+        chosen.append(i)
+        free[i] = False
+        m = np.linalg.inv(s[i])
+        a_inv = a_inv - ja[i].T @ m @ ja[i]
+    return np.array(chosen)
+
+
+def in_gauge(chains: Chains, f: Fit, x_true: np.ndarray, n: int = 300, seed: int = 0) -> np.ndarray:
+    """The true body as the fit ``f`` can express it: the fit, along ``f``'s observable directions, of
+    ``n`` noise-free touches that close the true chains at random postures (:func:`closing_touches`).
+    The unobservable directions are fixed at nominal, so the observable parameters' true values depend
+    on them (to second order); this is the reference a parameter error is measured from."""
+    g = fit(
+        chains,
+        closing_touches(chains, x_true, n, seed),
+        f.mask,
+        point_mm=0.0,
+        restarts=1,
+        basis=f.observability.V,
+    )
+    return g.x
+
+
+def closing_touches(chains: Chains, x: np.ndarray, n: int, seed: int = 0) -> Touches:
+    """``n`` touches that close the chains of body ``x`` exactly, at postures uniform within the joint
+    limits: a fingertip-like point of one hand (``(30, 0, 10)`` mm plus 10 mm per axis, normal) placed in
+    the other arm's forearm or hand frame, the left hand touching in every other one."""
+    rng = np.random.default_rng(seed)
+    limits = {"left": (body.JOINT_LO[:7], body.JOINT_HI[:7]), "right": (body.JOINT_LO[7:], body.JOINT_HI[7:])}
+    q = {a: rng.uniform(*limits[a], (n, 7)) for a in ARMS}
+    src = np.where(np.arange(n) % 2 == 0, "left", "right")
+    link = {a: np.where(src == a, HAND, rng.choice([FOREARM, HAND], n)) for a in ARMS}
+    point = {a: np.zeros((n, 3)) for a in ARMS}
+    p = np.array([0.03, 0.0, 0.01]) + rng.normal(size=(n, 3)) * 0.01
+    for s in ARMS:
+        d = "right" if s == "left" else "left"
+        sel = np.flatnonzero(src == s)
+        world, _ = chains.points(x, s, q[s][sel], np.full(len(sel), HAND), p[sel])
+        point[s][sel] = p[sel]
+        for k in (FOREARM, HAND):
+            on = sel[link[d][sel] == k]
+            pos, rot = chains.frame(x, d, q[d][on], k)
+            point[d][on] = np.einsum("nji,nj->ni", rot, world[np.searchsorted(sel, on)] - pos) / 1000.0
+    z = {a: np.zeros(n, int) for a in ARMS}
+    return Touches(q, link, point, z, np.arange(n, dtype=float), np.arange(n))
+
+
+def group_error(chains: Chains, f: Fit, x_ref: np.ndarray) -> dict[str, float]:
+    """RMS error of the free parameters from a reference ``x_ref`` (the truth as the fit expresses it,
+    :func:`in_gauge`), per group (offsets and angles in deg, lengths in mm)."""
+    e = (f.x - x_ref)[f.mask]
+    groups = np.array([chains.params[i].group for i in np.flatnonzero(f.mask)])
+    out = {}
+    for g in ("offsets", "lengths", "angles"):
+        sel = groups == g
+        if sel.any():
+            rms = float(np.sqrt((e[sel] ** 2).mean()))
+            out[g] = rms if g == "lengths" else float(np.rad2deg(rms * UNIT))
+    return out

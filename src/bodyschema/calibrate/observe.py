@@ -1,0 +1,246 @@
+"""Touch observations from a recording's dumps: one per self-touch, each closing the two arms' chains.
+
+Method. The skin events dump is read line by line. A line is a *closing line* when its contacts lie on
+one link of each arm (hand or forearm, by skin part: 1/4 hands, 2/5 forearms); a line with contacts on
+two links of one arm, or on other skin parts, is skipped and counted. Per arm, the line's contacts on its
+link give one point in that link's frame (m), force-weighted (``w_c = |F_c|``):
+
+* ``ideal``: ``p = sum w_c CoP_c / sum w_c``: the contact point (the simulator's CoP is the exact mean
+  contact point, and both sides' CoPs are the same world point);
+* ``skin``: ``p = sum w_c geoCenter_c / sum w_c``: where the skin says it was touched, at the skin's
+  resolution (the region's or forearm module's centre). Lines whose contacts carry only the fake taxel
+  (no skin there) have no skin measurement and are skipped.
+
+A *self-touch* is a run of closing lines on the same pair of links, each within :data:`MAX_GAP_S` of the
+one before; its observation is the run's stillest line (the smallest largest joint speed between the
+arm samples around it, where the interpolation below errs least). Both arms' 7 joint angles (deg) are
+interpolated linearly to the line's time (tx when every dump has it) from the arm state
+dumps; a line outside either arm's samples is skipped. The torso is not read: it cancels
+(:mod:`.chain`). Noise (:func:`with_noise`) is added per axis: ``N(0, sigma_mm^2)`` on each coordinate
+of both points and ``N(0, sigma_deg^2)`` on each joint angle.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from bodyschema import body, yarp
+from bodyschema.calibrate.chain import FOREARM, HAND
+from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.sim.model import ARMS
+
+#: Two closing lines further apart than this (s) belong to different self-touches.
+MAX_GAP_S = 0.25
+#: The measurement settings.
+MEASURES = ("ideal", "skin")
+#: Skin part -> (arm, chain link) of the skin parts that close the chain.
+PART_LINK = {
+    body.SkinPart.LEFT_HAND: ("left", HAND),
+    body.SkinPart.LEFT_FOREARM: ("left", FOREARM),
+    body.SkinPart.RIGHT_HAND: ("right", HAND),
+    body.SkinPart.RIGHT_FOREARM: ("right", FOREARM),
+}
+
+
+@dataclass(frozen=True)
+class Touches:
+    """n self-touch observations: per arm its encoder angles ``q`` (n, 7; deg), the touched ``link`` (n;
+    :data:`.chain.FOREARM` or :data:`.chain.HAND`), the contact ``point`` in that link's frame (n, 3; m)
+    and the Table B.1 ``region`` there (n; 0 where none); per touch its ``time`` (s), skin dump ``line``
+    (1-based) and the measurement setting."""
+
+    q: dict[str, np.ndarray]
+    link: dict[str, np.ndarray]
+    point: dict[str, np.ndarray]
+    region: dict[str, np.ndarray]
+    time: np.ndarray
+    line: np.ndarray
+    measure: str = "ideal"
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def subset(self, idx: np.ndarray) -> Touches:
+        idx = np.asarray(idx)
+        return Touches(
+            {a: v[idx] for a, v in self.q.items()},
+            {a: v[idx] for a, v in self.link.items()},
+            {a: v[idx] for a, v in self.point.items()},
+            {a: v[idx] for a, v in self.region.items()},
+            self.time[idx],
+            self.line[idx],
+            self.measure,
+        )
+
+    def toucher(self) -> np.ndarray:
+        """Per touch, the arm whose hand touches the other's forearm (``left``/``right``); a hand-hand
+        touch counts the left hand as the toucher."""
+        left_hand = self.link["left"] == HAND
+        return np.where(left_hand, "left", "right")
+
+
+def with_noise(t: Touches, rng: np.random.Generator, point_mm: float, joint_deg: float) -> Touches:
+    """``t`` with Gaussian noise per axis: ``point_mm`` (mm) on each point coordinate, ``joint_deg``
+    (deg) on each joint angle."""
+    if point_mm < 0 or joint_deg < 0:
+        raise CalibrateError(f"noise: expected sizes >= 0, got {point_mm} mm and {joint_deg} deg")
+    n = len(t)
+    return replace(
+        t,
+        q={a: t.q[a] + rng.normal(0.0, joint_deg, (n, 7)) for a in ARMS},
+        point={a: t.point[a] + rng.normal(0.0, point_mm / 1000.0, (n, 3)) for a in ARMS},
+    )
+
+
+def _interp(t_arm: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The 7 joint angles (deg) at times ``t`` by linear interpolation of the samples ``(t_arm, q)``."""
+    return np.column_stack([np.interp(t, t_arm, q[:, j]) for j in range(7)])
+
+
+def from_recording(recording: str | os.PathLike[str], measure: str = "ideal") -> tuple[Touches, dict]:
+    """The self-touches of a recording folder (``joints_leftArm``, ``joints_rightArm``, ``skin_events``)
+    with the ``measure`` setting (module docstring), and the counts of what was read and skipped."""
+    if measure not in MEASURES:
+        raise CalibrateError(f"--measure {measure!r}: expected one of {list(MEASURES)}")
+    rec = Path(recording)
+    folders = {"left": rec / "joints_leftArm", "right": rec / "joints_rightArm", "skin": rec / "skin_events"}
+    for name, f in folders.items():
+        if not (f / "data.log").is_file():
+            raise CalibrateError(f"{rec}: no {f.name}/data.log (expected the {name} dump of a recording)")
+    try:
+        arms = {a: yarp.read_vector_dump(folders[a], expected_size=body.ARM_STATE_SIZE) for a in ARMS}
+        skin = yarp.read_skin_dump(folders["skin"])
+    except yarp.YarpError as e:
+        raise CalibrateError(str(e)) from e
+    stamp = "tx" if skin.tx is not None and all(d.tx is not None for d in arms.values()) else None
+    t_skin = skin.time(stamp)
+    t_arm = {a: d.time(stamp) for a, d in arms.items()}
+    ids, vec = skin.contact_ids, skin.contact_vectors
+    force = np.linalg.norm(vec[:, 1], axis=1)
+    fake = np.array(
+        [
+            skin.taxels[skin.taxel_offsets[c] : skin.taxel_offsets[c + 1]].tolist() == [body.FAKE_TAXEL]
+            for c in range(len(ids))
+        ],
+        dtype=bool,
+    )
+    which = 0 if measure == "ideal" else 3
+    counts = {
+        "lines": len(skin),
+        "lines_in_contact": int((skin.n_contacts > 0).sum()),
+        "closing_lines": 0,
+        "skipped_one_arm": 0,
+        "skipped_two_links": 0,
+        "skipped_other_parts": 0,
+        "skipped_no_skin": 0,
+        "skipped_no_joints": 0,
+    }
+    rows = []  # (line row, links, points, regions, joint speed) per closing line
+    starts = np.concatenate([[0], np.cumsum(skin.n_contacts)])
+    for r in np.flatnonzero(skin.n_contacts):
+        cs = range(starts[r], starts[r + 1])
+        parts = {int(ids[c, 3]) for c in cs}
+        if not parts <= set(PART_LINK):
+            counts["skipped_other_parts"] += 1
+            continue
+        links = {PART_LINK[p] for p in parts}
+        if {a for a, _ in links} != set(ARMS):
+            counts["skipped_one_arm"] += 1
+            continue
+        if len(links) != 2:
+            counts["skipped_two_links"] += 1
+            continue
+        if measure == "skin" and any(
+            all(fake[c] for c in cs if PART_LINK[int(ids[c, 3])][0] == a) for a in ARMS
+        ):
+            counts["skipped_no_skin"] += 1
+            continue
+        if not all(t_arm[a][0] <= t_skin[r] <= t_arm[a][-1] for a in ARMS):
+            counts["skipped_no_joints"] += 1
+            continue
+        point, region, link = {}, {}, {}
+        for arm, k in links:
+            mine = [
+                c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (measure == "skin" and fake[c])
+            ]
+            w = force[mine] + 1e-12
+            point[arm] = (w[:, None] * vec[mine, which]).sum(0) / w.sum()
+            regs = [
+                int(body.region_numbers(int(ids[c, 3]), skin.taxels[skin.taxel_offsets[c]])) for c in mine
+            ]
+            region[arm] = max(regs, key=regs.count)
+            link[arm] = k
+        counts["closing_lines"] += 1
+        speed = max(_speed(t_arm[a], arms[a].values[:, :7], t_skin[r]) for a in ARMS)
+        rows.append((r, link, point, region, speed))
+    chosen = _stillest_of_runs(rows, t_skin)
+    counts["touches"] = len(chosen)
+    if not chosen:
+        return _empty(measure), counts
+    sel = [rows[i] for i in chosen]
+    r_idx = np.array([s[0] for s in sel])
+    touches = Touches(
+        q={a: _interp(t_arm[a], arms[a].values[:, :7], t_skin[r_idx]) for a in ARMS},
+        link={a: np.array([s[1][a] for s in sel]) for a in ARMS},
+        point={a: np.array([s[2][a] for s in sel]) for a in ARMS},
+        region={a: np.array([s[3][a] for s in sel]) for a in ARMS},
+        time=t_skin[r_idx],
+        line=skin.line_numbers[r_idx],
+        measure=measure,
+    )
+    return touches, counts
+
+
+def _speed(t_arm: np.ndarray, q: np.ndarray, t: float) -> float:
+    """The largest joint speed (deg/s) between the two samples around time ``t``."""
+    i = int(np.clip(np.searchsorted(t_arm, t), 1, len(t_arm) - 1))
+    return float(np.abs(q[i] - q[i - 1]).max() / max(t_arm[i] - t_arm[i - 1], 1e-9))
+
+
+def _stillest_of_runs(rows: list, t_skin: np.ndarray) -> list[int]:
+    """Indices into ``rows`` of each run's stillest line (module docstring)."""
+    chosen: list[int] = []
+    best = -1
+    for i, (r, link, _, _, f) in enumerate(rows):
+        new_run = i == 0 or link != rows[i - 1][1] or t_skin[r] - t_skin[rows[i - 1][0]] > MAX_GAP_S
+        if new_run:
+            if best >= 0:
+                chosen.append(best)
+            best = i
+        elif f < rows[best][4]:
+            best = i
+    if best >= 0:
+        chosen.append(best)
+    return chosen
+
+
+def _empty(measure: str) -> Touches:
+    z = {a: np.zeros((0, 7)) for a in ARMS}
+    return Touches(
+        z,
+        {a: np.zeros(0, int) for a in ARMS},
+        {a: np.zeros((0, 3)) for a in ARMS},
+        {a: np.zeros(0, int) for a in ARMS},
+        np.zeros(0),
+        np.zeros(0, int),
+        measure,
+    )
+
+
+def concat(parts: list[Touches]) -> Touches:
+    """Touches of several recordings, in order."""
+    if not parts:
+        raise CalibrateError("no touches to join")
+    return Touches(
+        {a: np.vstack([p.q[a] for p in parts]) for a in ARMS},
+        {a: np.concatenate([p.link[a] for p in parts]) for a in ARMS},
+        {a: np.vstack([p.point[a] for p in parts]) for a in ARMS},
+        {a: np.concatenate([p.region[a] for p in parts]) for a in ARMS},
+        np.concatenate([p.time for p in parts]),
+        np.concatenate([p.line for p in parts]),
+        parts[0].measure,
+    )

@@ -1,0 +1,99 @@
+"""How well a calibration knows the body, measured against the simulated truth (never the fit's touches).
+
+All errors are of one point: the *fingertip*, the mean of the touching hand's contact points (hand frame,
+m) over the touches given, placed by each body's chains.
+
+* touch-region error: per held-out touch, the toucher's fingertip expressed in the touched link's frame
+  (the skin frame on a forearm), ``e = T_c^-1 X_c(p) - T_t^-1 X_t(p)`` for the calibrated body ``c``
+  and the true one ``t``; RMS and maximum of ``|e|`` (mm). A hand-hand touch counts both ways.
+* workspace error: the same over random postures of both arms, uniform within the joint limits (Table
+  A.1), each arm's fingertip in the other's forearm (skin) frame and, separately, in its hand frame.
+* one-arm error: an arm's fingertip in the chest frame over random postures (meaningful when the other
+  arm is known: ``--arm left|right``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bodyschema import body
+from bodyschema.calibrate.chain import FOREARM, HAND, Chains
+from bodyschema.calibrate.observe import Touches
+from bodyschema.sim.model import ARMS
+
+_LIMITS = {"left": (body.JOINT_LO[:7], body.JOINT_HI[:7]), "right": (body.JOINT_LO[7:], body.JOINT_HI[7:])}
+
+
+def fingertip(t: Touches) -> np.ndarray:
+    """The mean contact point (m, hand frame) of the touching hands in ``t``."""
+    pts = [t.point[a][t.link[a] == HAND] for a in ARMS]
+    pts = np.vstack([p for p in pts if len(p)])
+    return pts.mean(0)
+
+
+def _in_frame(
+    chains: Chains,
+    x: np.ndarray,
+    src: str,
+    q_src: np.ndarray,
+    p: np.ndarray,
+    dst: str,
+    q_dst: np.ndarray,
+    link: np.ndarray,
+) -> np.ndarray:
+    """Point ``p`` of ``src``'s hand at ``q_src``, in ``dst``'s link ``link`` frame at ``q_dst`` (mm)."""
+    n = len(q_src)
+    world, _ = chains.points(x, src, q_src, np.full(n, HAND), np.tile(p, (n, 1)))
+    out = np.empty((n, 3))
+    for k in np.unique(link):
+        sel = link == k
+        pos, rot = chains.frame(x, dst, q_dst[sel], int(k))
+        out[sel] = np.einsum("nji,nj->ni", rot, world[sel] - pos)
+    return out
+
+
+def _stats(e: np.ndarray) -> dict[str, float]:
+    d = np.linalg.norm(e, axis=1)
+    return {"rms_mm": float(np.sqrt((d**2).mean())), "max_mm": float(d.max()), "n": len(d)}
+
+
+def touch_region(chains: Chains, x: np.ndarray, x_true: np.ndarray, t: Touches, tip: np.ndarray) -> dict:
+    """The touch-region error (module docstring) over the touches ``t``."""
+    errs = []
+    for src in ARMS:
+        dst = "right" if src == "left" else "left"
+        sel = t.link[src] == HAND
+        if not sel.any():
+            continue
+        a = [t.q[src][sel], tip, dst, t.q[dst][sel], t.link[dst][sel]]
+        errs.append(_in_frame(chains, x, src, a[0], *a[1:]) - _in_frame(chains, x_true, src, a[0], *a[1:]))
+    return _stats(np.vstack(errs))
+
+
+def workspace(
+    chains: Chains, x: np.ndarray, x_true: np.ndarray, tip: np.ndarray, n: int = 1000, seed: int = 0
+) -> dict:
+    """The workspace error (module docstring) over ``n`` random postures, in the forearm and hand frames."""
+    rng = np.random.default_rng(seed)
+    q = {a: rng.uniform(*_LIMITS[a], (n, 7)) for a in ARMS}
+    out = {}
+    for name, link in (("forearm", FOREARM), ("hand", HAND)):
+        errs = []
+        for src in ARMS:
+            dst = "right" if src == "left" else "left"
+            k = np.full(n, link)
+            errs.append(
+                _in_frame(chains, x, src, q[src], tip, dst, q[dst], k)
+                - _in_frame(chains, x_true, src, q[src], tip, dst, q[dst], k)
+            )
+        out[name] = _stats(np.vstack(errs))
+    return out
+
+
+def one_arm(
+    chains: Chains, x: np.ndarray, x_true: np.ndarray, arm: str, tip: np.ndarray, n: int = 1000, seed: int = 0
+) -> dict:
+    """The one-arm error (module docstring) of ``arm`` over ``n`` random postures."""
+    q = np.random.default_rng(seed).uniform(*_LIMITS[arm], (n, 7))
+    k, p = np.full(n, HAND), np.tile(tip, (n, 1))
+    return _stats(chains.points(x, arm, q, k, p)[0] - chains.points(x_true, arm, q, k, p)[0])

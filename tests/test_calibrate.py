@@ -1,0 +1,204 @@
+"""Self-calibration from self-touch: the parameterised chains, the fit, its observability and outputs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bodyschema import body
+from bodyschema.calibrate import chain, observe, score, urdf
+from bodyschema.calibrate import fit as fitting
+from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.calibrate.run import calibrate
+from bodyschema.cli import main
+from bodyschema.sim.body_error import parse_spec
+from bodyschema.sim.model import DEFAULT_MODEL, get_model
+
+CHAINS = chain.nominal(DEFAULT_MODEL)
+LIMITS = {"left": (body.JOINT_LO[:7], body.JOINT_HI[:7]), "right": (body.JOINT_LO[7:], body.JOINT_HI[7:])}
+
+
+def _truth(seed: int = 5) -> tuple[dict, np.ndarray]:
+    sm = get_model(DEFAULT_MODEL, true_body=parse_spec("default", seed))
+    return sm.body_truth, chain.truth_vector(CHAINS, sm.body_truth)
+
+
+def test_truth_vector_reproduces_the_perturbed_mujoco_model() -> None:
+    err = parse_spec("default", 5)
+    sm = get_model(DEFAULT_MODEL, true_body=err)
+    x = chain.truth_vector(CHAINS, sm.body_truth)
+    rng = np.random.default_rng(0)
+    chest = sm.body_id["chest"]
+    for _ in range(10):
+        q = {a: rng.uniform(*LIMITS[a]) for a in ("left", "right")}
+        sm.set_arms(q["left"], q["right"])
+        p = rng.normal(size=3) * 0.03
+        for arm, pre in (("left", "l"), ("right", "r")):
+            for link, name in ((chain.FOREARM, "forearm"), (chain.HAND, "hand")):
+                w = sm.data.xmat[chest].reshape(3, 3).T @ (
+                    sm.to_world(f"{pre}_{name}", p) - sm.data.xpos[chest]
+                )
+                got, _ = CHAINS.points(x, arm, q[arm][None], np.array([link]), p[None])
+                assert np.abs(got[0] - w * 1000.0).max() < 1e-9
+    nominal, _ = CHAINS.points(
+        np.zeros(CHAINS.size), "left", q["left"][None], np.array([chain.HAND]), p[None]
+    )
+    assert np.abs(nominal - got).max() > 1.0  # the perturbation moves the hand by millimetres
+
+
+def test_analytic_jacobian_matches_finite_differences() -> None:
+    rng = np.random.default_rng(1)
+    n = 25
+    x = rng.normal(size=CHAINS.size) * 10.0  # away from nominal, where J_l matters
+    for arm in ("left", "right"):
+        q = rng.uniform(*LIMITS[arm], (n, 7))
+        link = rng.choice([chain.FOREARM, chain.HAND], n)
+        p = rng.normal(size=(n, 3)) * 0.03
+        _, jac = CHAINS.points(x, arm, q, link, p, jacobian=True)
+        fd = np.zeros_like(jac)
+        for i in range(CHAINS.size):
+            d = np.zeros(CHAINS.size)
+            d[i] = 1e-5
+            fd[:, :, i] = (
+                CHAINS.points(x + d, arm, q, link, p)[0] - CHAINS.points(x - d, arm, q, link, p)[0]
+            ) / 2e-5
+        assert np.abs(jac - fd).max() < 1e-6
+
+
+def _synthetic_touches(x_true: np.ndarray, n: int, seed: int) -> observe.Touches:
+    return fitting.closing_touches(CHAINS, x_true, n, seed)
+
+
+def test_a_known_perturbation_is_recovered_from_noise_free_touches() -> None:
+    _, x_true = _truth(7)
+    t = _synthetic_touches(x_true, 150, 0)
+    mask = CHAINS.select("dh", "both")
+    f = fitting.fit(CHAINS, t, mask, point_mm=0.0, restarts=1)
+    assert f.rms_after < 1e-6
+    held = _synthetic_touches(x_true, 100, 1)
+    tip = score.fingertip(held)
+    assert score.touch_region(CHAINS, f.x, x_true, held, tip)["rms_mm"] < 1e-5
+    assert score.touch_region(CHAINS, np.zeros(CHAINS.size), x_true, held, tip)["rms_mm"] > 1.0
+    # a body with offset errors alone, fitted with offsets: every parameter is observable and exact
+    sm = get_model(DEFAULT_MODEL, true_body=parse_spec("offsets", 7))
+    x_off = chain.truth_vector(CHAINS, sm.body_truth)
+    g = fitting.fit(CHAINS, _synthetic_touches(x_off, 60, 2), CHAINS.select("offsets", "both"), point_mm=0.0)
+    assert g.observability.named == []
+    assert fitting.group_error(CHAINS, g, x_off)["offsets"] < 1e-6
+    assert np.abs(g.x - x_off).max() < 1e-5
+
+
+def test_unobservable_directions_on_constructed_cases() -> None:
+    _, x_true = _truth(7)
+    t = _synthetic_touches(x_true, 120, 2)
+    both = CHAINS.select("dh", "both")
+    obs = fitting.observability(CHAINS, t, both)
+    structural = fitting.structural_null(CHAINS, both)
+    kinds = [d["kind"] for d in obs.named]
+    # the parameter set's own redundancy: 5 per arm (a turn of a link about its parent's axis, ...)
+    assert structural.shape[1] == 10 == kinds.count("structural")
+    # a common shift or turn of both arms relative to the chest moves no residual of a relative measurement
+    assert kinds.count("rigid motion of both arms") == 6
+    assert obs.rank == int(both.sum()) - len(kinds)
+    shift = fitting.rigid_motions(CHAINS, both)
+    _, jac = fitting.residuals(
+        CHAINS, np.zeros(CHAINS.size), fitting.closed(CHAINS, np.zeros(CHAINS.size), t), True
+    )
+    assert np.abs(jac.reshape(-1, CHAINS.size)[:, both] @ shift).max() < 1e-9
+    # with the right arm known, the left arm's place is seen: no rigid motion is unobservable
+    left = CHAINS.select("dh", "left")
+    kinds_left = [d["kind"] for d in fitting.observability(CHAINS, t, left).named]
+    assert "rigid motion of both arms" not in kinds_left and kinds_left.count("structural") == 5
+    # offsets alone are all observable
+    assert fitting.observability(CHAINS, t, CHAINS.select("offsets", "both")).named == []
+
+
+def test_informative_selection_raises_the_observability() -> None:
+    _, x_true = _truth(3)
+    t = _synthetic_touches(x_true, 300, 3)
+    mask = CHAINS.select("dh", "both")
+    inf = fitting.select(CHAINS, t, 40, "informative", mask)
+    rnd = fitting.select(CHAINS, t, 40, "random", mask, seed=0)
+    assert len(set(inf.tolist())) == 40
+    o_inf = fitting.observability(CHAINS, t.subset(inf), mask)
+    o_rnd = fitting.observability(CHAINS, t.subset(rnd), mask)
+    assert o_inf.rank == o_rnd.rank and o_inf.o1 > o_rnd.o1
+
+
+def test_the_calibrated_urdf_loads_and_places_the_true_fingertips(tmp_path: Path) -> None:
+    _, x_true = _truth(11)
+    path = urdf.write(CHAINS, x_true, tmp_path / "calibrated.urdf")
+    cal = chain.Chains(chain._links_of(get_model(str(path))), str(path))  # MuJoCo compiles it
+    rng = np.random.default_rng(4)
+    for arm in ("left", "right"):
+        q = rng.uniform(*LIMITS[arm], (50, 7))
+        p = rng.normal(size=(50, 3)) * 0.03
+        for link in (chain.FOREARM, chain.HAND):
+            k = np.full(50, link)
+            want, _ = CHAINS.points(x_true, arm, q, k, p)
+            got, _ = cal.points(np.zeros(cal.size), arm, q, k, p)
+            assert np.abs(got - want).max() < 1e-6
+
+
+def test_bad_input_is_refused(tmp_path: Path, sim_recording: Path) -> None:
+    with pytest.raises(CalibrateError, match=r"no joints_leftArm/data\.log"):
+        calibrate(tmp_path / "nothing", tmp_path / "cal")
+    quiet = tmp_path / "quiet"
+    shutil.copytree(sim_recording, quiet)
+    log = quiet / "skin_events" / "data.log"
+    log.write_text("".join(ln for ln in log.read_text().splitlines(keepends=True) if "((" not in ln))
+    with pytest.raises(CalibrateError, match="no self-touch"):
+        calibrate(quiet, tmp_path / "cal")
+    with pytest.raises(CalibrateError, match="need at least 25 touches"):
+        calibrate(sim_recording, tmp_path / "cal", touches=3)
+    with pytest.raises(CalibrateError, match="--params"):
+        CHAINS.select("everything", "both")
+    assert not (tmp_path / "cal").exists()  # nothing written by a refused run
+
+
+@pytest.fixture(scope="module")
+def sim_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small simulated recording of a perturbed body."""
+    out = tmp_path_factory.mktemp("cal") / "rec"
+    argv = [
+        "simulate",
+        "-o",
+        str(out),
+        "--trajectories",
+        "16",
+        "--seed",
+        "4",
+        "--body-error",
+        "offsets",
+        "--body-seed",
+        "2",
+        "--workers",
+        "1",
+    ]
+    assert main(argv) == 0
+    return out
+
+
+def test_cli_calibrates_offsets_and_writes_its_outputs(tmp_path: Path, sim_recording: Path) -> None:
+    out = tmp_path / "cal"
+    argv = ["calibrate", str(sim_recording), "-o", str(out), "--params", "offsets", "--holdout", "0.25"]
+    assert main(argv) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    for f in doc["files"]:
+        assert (out / f).stat().st_size > 0
+    ho = doc["held_out_contact_distance"]
+    assert ho["after"]["rms_mm"] < 0.5 * ho["before"]["rms_mm"]
+    truth = doc["against_truth"]
+    assert truth["after"]["parameter_error"]["offsets"] < truth["before"]["parameter_error"]["offsets"]
+    assert main(argv) == 2  # an existing output without --overwrite
+    assert main([*argv, "--overwrite"]) == 0
+
+
+def test_touches_of_the_real_recording(real_recording: Path) -> None:
+    t, counts = observe.from_recording(real_recording)
+    assert counts["closing_lines"] > 0 and len(t) >= 2
+    assert set(t.link["left"]) == {chain.HAND} == set(t.link["right"])  # iCub_SIM's hand-hand touches
