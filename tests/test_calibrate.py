@@ -200,5 +200,32 @@ def test_cli_calibrates_offsets_and_writes_its_outputs(tmp_path: Path, sim_recor
 
 def test_touches_of_the_real_recording(real_recording: Path) -> None:
     t, counts = observe.from_recording(real_recording)
-    assert counts["closing_lines"] > 0 and len(t) >= 2
-    assert set(t.link["left"]) == {chain.HAND} == set(t.link["right"])  # iCub_SIM's hand-hand touches
+    assert counts["touches"] == 3 == len(t)  # three hand-hand self-touches in 28 s
+    assert set(t.link["left"]) == {chain.HAND} == set(t.link["right"])
+    every, _ = observe.from_recording(real_recording, every_line=True)
+    assert len(every) == counts["closing_lines"] and list(np.unique(every.episode)) == [0, 1, 2]
+    # iCub_SIM's CoPs are in the DH frames: read as such, the hands' points come within centimetres
+    dh, _ = observe.from_recording(real_recording, frames="dh")
+    gap_link = np.linalg.norm(fitting.residuals(CHAINS, np.zeros(CHAINS.size), t)[0], axis=1)
+    gap_dh = np.linalg.norm(fitting.residuals(CHAINS, np.zeros(CHAINS.size), dh)[0], axis=1)
+    assert gap_dh.max() < 50.0 < gap_link.min()
+
+
+def test_calibrating_the_real_recording_closes_its_later_touches(
+    real_recording: Path, tmp_path: Path
+) -> None:
+    doc = calibrate(
+        real_recording,
+        tmp_path / "cal",
+        params="offsets",
+        prior=True,
+        every_line=True,
+        fit_episodes=1,
+        point_mm=0.0,
+        joint_deg=0.0,
+        curve=False,
+    )
+    assert doc["settings"]["frames"] == "dh"  # no simulator manifest: the robot's convention
+    ho = doc["held_out_contact_distance"]
+    assert ho["after"]["rms_mm"] < 0.5 * ho["before"]["rms_mm"]
+    assert "against_truth" not in doc

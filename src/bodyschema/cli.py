@@ -136,6 +136,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         holdout=args.holdout,
         curve=not args.no_curve,
         overwrite=args.overwrite,
+        every_line=args.every_line,
+        fit_episodes=args.fit_episodes,
+        frames=args.frames,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -418,6 +421,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--check", type=Path, help="a recording of the same body to hold out (default: a time split)"
     )
     sp.add_argument("--holdout", type=float, default=0.3, help="share of touches held out (default 0.3)")
+    sp.add_argument(
+        "--fit-episodes", type=int, metavar="K", help="fit on the first K self-touches, check on the rest"
+    )
+    sp.add_argument("--every-line", action="store_true", help="every closing skin line is an observation")
+    sp.add_argument(
+        "--frames",
+        choices=("link", "dh"),
+        help="frames of the dumps' CoPs (default: link for a simulated recording, else the DH frames)",
+    )
     sp.add_argument("--restarts", type=int, default=3, help="fits from perturbed starts (default 3)")
     sp.add_argument("--seed", type=int, default=0, help="seed of the noise, the selection and the restarts")
     sp.add_argument("--no-curve", action="store_true", help="skip the calibration curve")

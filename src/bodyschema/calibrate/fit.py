@@ -4,7 +4,9 @@ Residual. Per touch ``i``, both contact points placed in the chest frame by thei
 (:meth:`.chain.Chains.points`), ``r_i(x) = X_left,i(x) - X_right,i(x)`` (3 values, mm); the cost is
 ``1/2 sum_i |r_i|^2``, plus with a prior (``--prior``, regularised least squares: a Gaussian at the
 nominal body with the perturbation's spread ``s_j``, the build tolerance) ``1/2 sum_j (sigma_r x_j /
-s_j)^2``, where ``sigma_r = sqrt(2) sigma_point`` is the residual's noise per axis.
+s_j)^2``, where ``sigma_r = sqrt(2) sigma_point`` is the residual's noise per axis (``sigma_point``: the
+declared noise of a point per axis, ``--point-noise``; 1 mm when that is 0, as for a real recording,
+whose noise is not added but there).
 
 Observability. The identification Jacobian ``J = dr/dx`` (3n x p, in the parameters' units) at the
 nominal body has singular values ``sigma_1 >= ... >= sigma_p``. A direction ``v_j`` with ``sigma_j <
@@ -280,7 +282,7 @@ def fit(
     sizes = np.array(
         [_size_units(chains.params[i].group, SPREAD[chains.params[i].group]) for i in np.flatnonzero(mask)]
     )
-    sigma_r = np.sqrt(2.0) * max(point_mm, 1e-3)
+    sigma_r = np.sqrt(2.0) * (point_mm if point_mm > 0 else 1.0)
     prior_w = sigma_r / (sizes / np.sqrt(3.0))  # the uniform spread's standard deviation
 
     def full(z: np.ndarray) -> np.ndarray:

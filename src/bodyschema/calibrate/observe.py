@@ -37,6 +37,9 @@ from bodyschema.sim.model import ARMS
 MAX_GAP_S = 0.25
 #: The measurement settings.
 MEASURES = ("ideal", "skin")
+#: The frames a dump's CoPs are in: the model's link frames (what the simulator writes) or the iKin DH
+#: frames of the links (what iCub's skin software and iCub_SIM write: the URDF's ``*_dh_frame``).
+FRAMES = ("link", "dh")
 #: Skin part -> (arm, chain link) of the skin parts that close the chain.
 PART_LINK = {
     body.SkinPart.LEFT_HAND: ("left", HAND),
@@ -60,6 +63,7 @@ class Touches:
     time: np.ndarray
     line: np.ndarray
     measure: str = "ideal"
+    episode: np.ndarray | None = None  # per observation, its self-touch (0-based, in time order)
 
     def __len__(self) -> int:
         return len(self.time)
@@ -101,11 +105,40 @@ def _interp(t_arm: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t, t_arm, q[:, j]) for j in range(7)])
 
 
-def from_recording(recording: str | os.PathLike[str], measure: str = "ideal") -> tuple[Touches, dict]:
+def dh_frames(model: str) -> dict[tuple[str, int], tuple[np.ndarray, np.ndarray]]:
+    """Per (arm, link) of :data:`PART_LINK`, the iKin DH frame's pose in the link frame (m, rotation):
+    the URDF's ``{l,r}_forearm_dh_frame`` and ``{l,r}_hand_dh_frame``, fixed to the link."""
+    from bodyschema.sim.model import ARM_PREFIX, _fixed_child_poses, _urdf_root
+
+    root, path = _urdf_root(model)
+    out = {}
+    for arm in ARMS:
+        for name, k in (("forearm", FOREARM), ("hand", HAND)):
+            link = f"{ARM_PREFIX[arm]}_{name}"
+            pose = _fixed_child_poses(root, link).get(f"{link}_dh_frame")
+            if pose is None:
+                raise CalibrateError(f"{path}: no {link}_dh_frame fixed to {link} (expected an iCub URDF)")
+            out[arm, k] = pose
+    return out
+
+
+def from_recording(
+    recording: str | os.PathLike[str],
+    measure: str = "ideal",
+    every_line: bool = False,
+    frames: str = "link",
+    model: str | None = None,
+) -> tuple[Touches, dict]:
     """The self-touches of a recording folder (``joints_leftArm``, ``joints_rightArm``, ``skin_events``)
-    with the ``measure`` setting (module docstring), and the counts of what was read and skipped."""
+    with the ``measure`` setting (module docstring), and the counts of what was read and skipped.
+    ``every_line``: every closing line is an observation (for a recording whose arms move while they
+    touch, as iCub_SIM's do), not only each self-touch's stillest one. ``frames``: the frames of the
+    dump's CoPs (:data:`FRAMES`); ``dh`` ones are moved into the link frames of ``model``."""
     if measure not in MEASURES:
         raise CalibrateError(f"--measure {measure!r}: expected one of {list(MEASURES)}")
+    if frames not in FRAMES:
+        raise CalibrateError(f"--frames {frames!r}: expected one of {list(FRAMES)}")
+    dh = dh_frames(model or "iCubGazeboV2_5") if frames == "dh" else None
     rec = Path(recording)
     folders = {"left": rec / "joints_leftArm", "right": rec / "joints_rightArm", "skin": rec / "skin_events"}
     for name, f in folders.items():
@@ -169,6 +202,9 @@ def from_recording(recording: str | os.PathLike[str], measure: str = "ideal") ->
             ]
             w = force[mine] + 1e-12
             point[arm] = (w[:, None] * vec[mine, which]).sum(0) / w.sum()
+            if dh is not None:
+                pos, rot = dh[arm, k]
+                point[arm] = pos + rot @ point[arm]
             regs = [
                 int(body.region_numbers(int(ids[c, 3]), skin.taxels[skin.taxel_offsets[c]])) for c in mine
             ]
@@ -177,8 +213,10 @@ def from_recording(recording: str | os.PathLike[str], measure: str = "ideal") ->
         counts["closing_lines"] += 1
         speed = max(_speed(t_arm[a], arms[a].values[:, :7], t_skin[r]) for a in ARMS)
         rows.append((r, link, point, region, speed))
-    chosen = _stillest_of_runs(rows, t_skin)
-    counts["touches"] = len(chosen)
+    runs = _runs(rows, t_skin)
+    chosen = list(range(len(rows))) if every_line else [_stillest(rows, run) for run in runs]
+    counts["touches"] = len(runs)
+    counts["observations"] = len(chosen)
     if not chosen:
         return _empty(measure), counts
     sel = [rows[i] for i in chosen]
@@ -191,6 +229,7 @@ def from_recording(recording: str | os.PathLike[str], measure: str = "ideal") ->
         time=t_skin[r_idx],
         line=skin.line_numbers[r_idx],
         measure=measure,
+        episode=np.searchsorted(np.array([run[0] for run in runs]), chosen, side="right") - 1,
     )
     return touches, counts
 
@@ -201,21 +240,19 @@ def _speed(t_arm: np.ndarray, q: np.ndarray, t: float) -> float:
     return float(np.abs(q[i] - q[i - 1]).max() / max(t_arm[i] - t_arm[i - 1], 1e-9))
 
 
-def _stillest_of_runs(rows: list, t_skin: np.ndarray) -> list[int]:
-    """Indices into ``rows`` of each run's stillest line (module docstring)."""
-    chosen: list[int] = []
-    best = -1
-    for i, (r, link, _, _, f) in enumerate(rows):
-        new_run = i == 0 or link != rows[i - 1][1] or t_skin[r] - t_skin[rows[i - 1][0]] > MAX_GAP_S
-        if new_run:
-            if best >= 0:
-                chosen.append(best)
-            best = i
-        elif f < rows[best][4]:
-            best = i
-    if best >= 0:
-        chosen.append(best)
-    return chosen
+def _runs(rows: list, t_skin: np.ndarray) -> list[range]:
+    """The self-touches: runs of consecutive closing lines on the same links, each within
+    :data:`MAX_GAP_S` of the one before (ranges of indices into ``rows``)."""
+    starts = [
+        i for i in range(len(rows))
+        if i == 0 or rows[i][1] != rows[i - 1][1] or t_skin[rows[i][0]] - t_skin[rows[i - 1][0]] > MAX_GAP_S
+    ]  # fmt: skip
+    return [range(a, b) for a, b in zip(starts, [*starts[1:], len(rows)][: len(starts)], strict=True)]
+
+
+def _stillest(rows: list, run: range) -> int:
+    """The index of ``run``'s stillest line (module docstring)."""
+    return min(run, key=lambda i: rows[i][4])
 
 
 def _empty(measure: str) -> Touches:
@@ -228,19 +265,4 @@ def _empty(measure: str) -> Touches:
         np.zeros(0),
         np.zeros(0, int),
         measure,
-    )
-
-
-def concat(parts: list[Touches]) -> Touches:
-    """Touches of several recordings, in order."""
-    if not parts:
-        raise CalibrateError("no touches to join")
-    return Touches(
-        {a: np.vstack([p.q[a] for p in parts]) for a in ARMS},
-        {a: np.concatenate([p.link[a] for p in parts]) for a in ARMS},
-        {a: np.vstack([p.point[a] for p in parts]) for a in ARMS},
-        {a: np.concatenate([p.region[a] for p in parts]) for a in ARMS},
-        np.concatenate([p.time for p in parts]),
-        np.concatenate([p.line for p in parts]),
-        parts[0].measure,
     )

@@ -1,7 +1,11 @@
 """``bodyschema calibrate REC -o CAL``: touches in, a calibrated body out, and how well it knows itself.
 
-Steps. The recording's self-touches (:mod:`.observe`) are split in time: the first ``1 - holdout`` of
-them are the fit's pool, the rest are held out (or a second recording, ``check``, holds them out). The
+Steps. The recording's self-touches (:mod:`.observe`) are split in time: the first ``fit_episodes`` of
+them (default: ``round((1 - holdout) E)`` of the ``E``, at least one and one short of all) are the fit's
+pool, the rest are held out (or a second recording, ``check``, holds them out). ``every_line``: every
+closing line of a self-touch is an observation, not only its stillest. ``frames``: the frames of the
+dumps' CoPs (:data:`.observe.FRAMES`); by default the link frames for a recording with a simulator's
+manifest, the iKin DH frames (the robot's and iCub_SIM's) for any other. The
 pool gets the measurement noise (per axis, ``point_mm`` and ``joint_deg``), and ``touches`` of it are
 chosen (:func:`.fit.select`). The fit (:func:`.fit.fit`) frees the whitelist's parameters on the chosen
 arms; the rest stay nominal.
@@ -77,6 +81,9 @@ def calibrate(
     holdout: float = HOLDOUT,
     curve: bool = True,
     overwrite: bool = False,
+    every_line: bool = False,
+    fit_episodes: int | None = None,
+    frames: str | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content."""
@@ -88,20 +95,34 @@ def calibrate(
     model = str(manifest.get("model", DEFAULT_MODEL))
     chains = chain.nominal(model)
     mask = chains.select(params, arm)
-    found, counts = observe.from_recording(rec, measure)
+    frames = frames or ("link" if manifest else "dh")
+
+    def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
+        return observe.from_recording(path, how, every_line, frames, model)
+
+    found, counts = read(rec, measure)
     if len(found) == 0:
         raise CalibrateError(
             f"{rec}: no self-touch (of {counts['lines']} skin lines, none closes the two arms)"
         )
     if check is not None:
-        pool, held = found, observe.from_recording(check, "ideal")[0]
+        pool, held = found, read(check, "ideal")[0]
         if len(held) == 0:
             raise CalibrateError(f"{check}: no self-touch to check on")
     else:
-        ideal = found if measure == "ideal" else observe.from_recording(rec, "ideal")[0]
-        cut = round(len(found) * (1.0 - holdout))
-        t_cut = found.time[cut] if cut < len(found) else np.inf
-        pool, held = found.subset(np.arange(cut)), ideal.subset(np.flatnonzero(ideal.time >= t_cut))
+        episodes = counts["touches"]
+        if episodes < 2:
+            raise CalibrateError(f"{rec}: {episodes} self-touch; a fit and a check need two (or --check REC)")
+        cut = round(episodes * (1.0 - holdout)) if fit_episodes is None else fit_episodes
+        cut = min(max(cut, 1), episodes - 1) if fit_episodes is None else cut
+        if not 1 <= cut < episodes:
+            raise CalibrateError(
+                f"--fit-episodes {cut}: expected 1 to {episodes - 1} of the {episodes} self-touches"
+            )
+        ideal = found if measure == "ideal" else read(rec, "ideal")[0]
+        t_cut = found.time[np.searchsorted(found.episode, cut)]
+        pool = found.subset(np.flatnonzero(found.episode < cut))
+        held = ideal.subset(np.flatnonzero(ideal.time >= t_cut))
     rng = np.random.default_rng(seed)
     pool = observe.with_noise(pool, rng, point_mm, joint_deg)
     n = len(pool) if touches is None else int(touches)
@@ -135,6 +156,9 @@ def calibrate(
             "seed": seed,
             "restarts": restarts,
             "holdout": holdout,
+            "every_line": every_line,
+            "fit_episodes": fit_episodes,
+            "frames": frames,
         },
         "touches": {**counts, "pool": len(pool), "held_out": len(held), "used": n},
         "fit": {

@@ -1,0 +1,174 @@
+"""Self-calibration from self-touch against the simulated truth, over many bodies.
+
+Method, in one run:
+
+1. **Bodies.** :data:`BODIES` bodies at the default perturbation (``--body-error default``, body seeds
+   0..B-1, offsets ±2°, lengths ±5 mm, angles ±1°) each make one recording of :data:`FIT_TRAJECTORIES`
+   trajectories (trajectory seed 100 + body seed) to calibrate on, and as many at ``--body-error offsets``
+   (:data:`OFFSET_TRAJECTORIES`). The held-out touch postures are one recording of the nominal body
+   (:data:`CHECK_TRAJECTORIES` trajectories, seed 999) shared by every body: postures drawn like the
+   touches, never used by any fit. The recordings are kept in :data:`WORK` and reused when whole.
+2. **Noise**, per axis: 1 mm on each coordinate of both contact points, 0.05° on every joint.
+3. **Figures** per body (:mod:`bodyschema.calibrate.score`): the touch-region error on the held-out
+   postures with 50, 100 and 1,000 random touches (``dh`` on both arms, with and without the prior), the
+   workspace errors with 1,000, informative against random selection at 50, the ``skin`` setting at
+   1,000, the default body fitted with ``offsets`` alone, and the offsets body's RMS offset error (deg)
+   with 50 and 200 touches. Each figure: the median and the worst over the bodies, beside its target.
+4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
+   ``dh`` on both arms (one start) of 50 and of 1,000 touches, after a first fit (which computes the
+   parameter set's structural analysis once per process), best of three.
+
+Run as a script: ``python benchmarks/bench_calibrate.py [--quick]`` (``--quick``: 3 bodies, 400
+trajectories).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+QUICK = "--quick" in sys.argv
+BODIES = 3 if QUICK else 10
+FIT_TRAJECTORIES = 400 if QUICK else 1100
+OFFSET_TRAJECTORIES = 250
+CHECK_TRAJECTORIES = 400 if QUICK else 1100
+WORK = Path("runs") / "bench-calibrate"
+TARGETS = {
+    "touch_region_50": 1.0,
+    "touch_region_100": 0.7,
+    "touch_region_1000": 0.2,
+    "workspace_forearm_1000": 1.2,
+    "skin_touch_region_1000": 1.0,
+    "offsets_50_deg": 0.15,
+    "offsets_200_deg": 0.1,
+    "informative_ratio_50": 0.75,
+    "seconds_1000": 1.0,
+    "seconds_50": 0.2,
+}
+
+
+def _recording(name: str, trajectories: int, seed: int, spec: str | None, body_seed: int) -> Path:
+    from bodyschema import _io, sim
+    from bodyschema.sim.body_error import parse_spec
+
+    out = WORK / f"{name}-{trajectories}"
+    if not _io.is_complete(out, "recording"):
+        true_body = parse_spec(spec, body_seed) if spec else None
+        sim.simulate(
+            out, trajectories=trajectories, seed=seed, workers=2, progress=False, true_body=true_body
+        )
+    return out
+
+
+def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
+    from bodyschema.calibrate import chain, observe, score
+    from bodyschema.calibrate import fit as F
+
+    c = chain.nominal("iCubGazeboV2_5")
+    rec = _recording(f"default-{k}", FIT_TRAJECTORIES, 100 + k, "default", k)
+    x_true = chain.truth_vector(c, json.loads((rec / "manifest.json").read_text())["true_body"])
+    rng = np.random.default_rng(k)
+    ideal = observe.with_noise(observe.from_recording(rec)[0], rng, 1.0, 0.05)
+    skin = observe.with_noise(observe.from_recording(rec, "skin")[0], np.random.default_rng(k), 1.0, 0.05)
+    dh, off = c.select("dh", "both"), c.select("offsets", "both")
+    n_max = min(1000, len(ideal))
+    order = F.select(c, ideal, n_max, "random", dh, seed=k)
+    out: dict[str, float] = {"touches": float(len(ideal))}
+
+    def tr(x: np.ndarray) -> float:
+        return score.touch_region(c, x, x_true, held, tip)["rms_mm"]
+
+    out["before_touch_region"] = tr(np.zeros(c.size))
+    for n in (50, 100, n_max):
+        label = 1000 if n == n_max else n
+        for prior in (False, True):
+            f = F.fit(c, ideal.subset(order[:n]), dh, prior=prior, restarts=1)
+            out[f"touch_region_{label}{'_prior' if prior else ''}"] = tr(f.x)
+        if n == n_max:
+            ws = score.workspace(c, f.x, x_true, tip)
+            out["workspace_forearm_1000"] = ws["forearm"]["rms_mm"]
+            out["workspace_hand_1000"] = ws["hand"]["rms_mm"]
+            ws0 = score.workspace(c, np.zeros(c.size), x_true, tip)
+            out["before_workspace_forearm"] = ws0["forearm"]["rms_mm"]
+            out["before_workspace_hand"] = ws0["hand"]["rms_mm"]
+            out["observable"] = float(f.observability.rank)
+    inf = F.select(c, ideal, 50, "informative", dh, seed=k)
+    out["touch_region_50_informative"] = tr(F.fit(c, ideal.subset(inf), dh, restarts=1).x)
+    out["informative_ratio_50"] = out["touch_region_50_informative"] / out["touch_region_50"]
+    n_skin = min(1000, len(skin))
+    out["skin_touch_region_1000"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh, restarts=1).x)
+    f_off = F.fit(c, ideal.subset(order[:n_max]), off, restarts=1)
+    out["offsets_only_on_full_body_touch_region"] = tr(f_off.x)
+
+    rec_o = _recording(f"offsets-{k}", OFFSET_TRAJECTORIES, 200 + k, "offsets", k)
+    x_o = chain.truth_vector(c, json.loads((rec_o / "manifest.json").read_text())["true_body"])
+    t_o = observe.with_noise(observe.from_recording(rec_o)[0], np.random.default_rng(k), 1.0, 0.05)
+    out["before_offsets_deg"] = float(np.rad2deg(np.sqrt((x_o[off] ** 2).mean()) * 1e-3))
+    for n in (50, 200):
+        f = F.fit(c, t_o.subset(np.arange(min(n, len(t_o)))), off, restarts=1)
+        out[f"offsets_{n}_deg"] = F.group_error(c, f, x_o)["offsets"]
+    return out
+
+
+def _timing(held: Any) -> dict[str, float]:
+    from bodyschema.calibrate import chain, observe
+    from bodyschema.calibrate import fit as F
+
+    c = chain.nominal("iCubGazeboV2_5")
+    rec = _recording("default-0", FIT_TRAJECTORIES, 100, "default", 0)
+    t = observe.with_noise(observe.from_recording(rec)[0], np.random.default_rng(0), 1.0, 0.05)
+    dh = c.select("dh", "both")
+    F.fit(c, t.subset(np.arange(50)), dh, restarts=1)  # the structural analysis, once per process
+    out = {}
+    for n in (50, min(1000, len(t))):
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            F.fit(c, t.subset(np.arange(n)), dh, restarts=1)
+            best = min(best, time.perf_counter() - t0)
+        out[f"seconds_{1000 if n > 50 else 50}"] = best
+    return out
+
+
+def run() -> list[dict]:
+    from bodyschema.calibrate import observe, score
+
+    WORK.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    held = observe.from_recording(_recording("check-nominal", CHECK_TRAJECTORIES, 999, None, 0))[0]
+    tip = score.fingertip(held)
+    per_body = [_body(k, held, tip) for k in range(BODIES)]
+    timing = _timing(held)
+    results = []
+    keys = sorted({k for b in per_body for k in b})
+    summary = {}
+    for key in keys:
+        vals = np.array([b[key] for b in per_body if key in b])
+        summary[key] = {"median": float(np.median(vals)), "worst": float(vals.max())}
+    for key, target in TARGETS.items():
+        got = timing.get(key) if key.startswith("seconds") else summary.get(key, {}).get("median")
+        results.append({
+            "name": f"calibrate {key}", "value": got, "target": target,
+            "worst": None if key.startswith("seconds") else summary.get(key, {}).get("worst"),
+            "met": bool(got is not None and got <= target),
+        })  # fmt: skip
+    results.append({
+        "name": "calibrate figures (median and worst over bodies)", "bodies": BODIES,
+        "held_out_postures": len(held), "figures": summary, "timing": timing,
+        "wall_s": time.perf_counter() - t0,
+    })  # fmt: skip
+    return results
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), default=str))
