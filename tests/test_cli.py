@@ -133,6 +133,10 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     assert {"thesis", "schema", "fast", "no_change", "knn", "oracle"} <= set(metrics["predictors"])
     assert metrics["best"] in metrics["predictors"]
     assert set(metrics["further"]) == {"seed 1, 0.25 h"}
+    # the calibration step: a perturbed body, calibrated from its self-touches
+    cal = json.loads((out / "calibration" / "result" / "calibration.json").read_text())
+    assert cal["settings"]["prior"] and "against_truth" in cal
+    assert "[bodyschema] calibration: " in res.stderr
     # the summary table is printed, the best row marked
     assert f"{metrics['best']} *" in res.stdout and "no_change" in res.stdout
     # schema trained on its mirror images; --no-mirror leaves them out, and is refused by the thesis recipe

@@ -300,6 +300,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         curve=not args.no_curve,
         further_hours=args.further_hours,
         progress=not args.quiet,
+        calibration=not args.no_calibration,
     )
     print(text_table(metrics))
     print(f"report: {report}")
@@ -562,13 +563,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--max-concurrent", type=int, help="trials at a time (default: one per free CPU)")
 
-    sp = add("demo", cmd_demo, "run the whole chain (simulate, prepare, train, evaluate)")
+    sp = add("demo", cmd_demo, "run the whole chain (simulate, prepare, train, evaluate, calibrate)")
     sp.add_argument("-o", "--output", type=Path, default=Path("runs/demo"), help="output folder")
     size = sp.add_mutually_exclusive_group()
     size.add_argument("--hours", type=float, help=f"hours of simulated experience (default {DEMO_HOURS:g})")
     size.add_argument("--trajectories", type=int, help="a number of trajectories instead (tiny runs)")
     sp.add_argument("--further-hours", type=float, help="hours of the further recording (seed 1)")
     sp.add_argument("--no-curve", action="store_true", help="skip the experience curve")
+    sp.add_argument(
+        "--no-calibration",
+        action="store_true",
+        help="skip the calibration of a perturbed body from self-touch",
+    )
     sp.add_argument(
         "--workers",
         type=int,

@@ -236,6 +236,8 @@ def _curve(
 ) -> list[dict]:
     need = -(-int(mask.sum()) // 3)
     counts = [c for c in CURVE_TOUCHES if c <= len(pool) and (c >= need or prior)]
+    if not counts:
+        return []
     rows = []
     informative = fitting.select(chains, pool, max(counts), "informative", mask, seed) if counts else []
     for how in fitting.SELECTIONS:

@@ -69,6 +69,12 @@ def _evaluate(
     )  # fmt: skip
 
 
+def _calibrate(out: Path, inputs: Mapping[str, Path], *, progress: bool, **kw: Any) -> dict[str, Any]:
+    from bodyschema.calibrate.run import calibrate
+
+    return calibrate(inputs["recording"], out, overwrite=True, **kw)
+
+
 def add_simulate(
     plan: Plan, name: str, what: str, path: Path, /, *, seed: int, hands: str = "urdf", workers: int = 1,
     trajectories: int | None = None, hours: float | None = None, body_error: str | None = None,
@@ -111,6 +117,12 @@ def add_evaluate(
     return plan.add(name, "evaluate", what, path, "report", kw, make, inputs)
 
 
+def add_calibrate(plan: Plan, name: str, what: str, path: Path, recording: str, /, **kw: Any) -> Step:
+    """A calibrate step of the step ``recording``'s output; ``kw``:
+    :func:`bodyschema.calibrate.run.calibrate`'s settings."""
+    return plan.add(name, "calibrate", what, path, "calibration", kw, _calibrate, {"recording": recording})
+
+
 # ---------------------------------------------------------------------------------------------------
 # the demo
 
@@ -133,6 +145,7 @@ def demo_plan(
     variants: bool = True,
     curve: bool = True,
     further_hours: float | None = None,
+    calibration: bool = True,
 ) -> Plan:
     """The demo's steps (:func:`run_demo`) into ``out``."""
     from bodyschema import model, sim
@@ -185,6 +198,19 @@ def demo_plan(
     what = "evaluate every model and baseline in one table" + (", with the experience curve" if curve else "")
     add_evaluate(plan, "evaluate", what, out / "report", inputs, workers=workers, name="thesis",
                  train_variants=variants, curve=curve_hours)  # fmt: skip
+    if calibration:
+        n = (
+            st.DEMO_CALIBRATION["trajectories"]
+            if trajectories is None
+            else max(trajectories, st.TINY_CALIBRATION)
+        )
+        cal = {k: v for k, v in st.DEMO_CALIBRATION.items() if k != "trajectories"}
+        what = f"simulate {n} trajectories of a body that differs from the model ({cal['body_error']})"
+        add_simulate(plan, "calibration simulate", what, out / "calibration" / "recording", trajectories=n,
+                     workers=workers, **cal)  # fmt: skip
+        what = "calibrate that body from its self-touches"
+        add_calibrate(plan, "calibrate", what, out / "calibration" / "result", "calibration simulate",
+                      prior=True, curve=curve)  # fmt: skip
     return plan
 
 
@@ -199,6 +225,7 @@ def run_demo(
     curve: bool = True,
     further_hours: float | None = None,
     progress: bool = True,
+    calibration: bool = True,
 ) -> tuple[Path, dict[str, Any]]:
     """Run the whole chain into ``out``; return the path of the HTML report and its ``metrics.json``.
 
@@ -212,7 +239,10 @@ def run_demo(
        the run, at least 0.25 h), none of whose trajectories any model sees;
     5. evaluate: every model and baseline scored in one table, the experience curve (``curve``: schema
        and thesis retrained on less experience, :func:`~.settings.demo_curve`), the models on the
-       further recording.
+       further recording;
+    6. with ``calibration``: simulate a body that differs from the model
+       (:data:`~.defaults.DEMO_CALIBRATION`) and calibrate it from its self-touches (``dh`` on both arms,
+       with the prior; with ``curve``, the calibration curve).
 
     ``workers`` (default 2, or one per CPU if fewer): the simulator's processes, and how many of the
     independent trainings (step 3, and the curve's in step 5) run side by side, without progress bars;
@@ -229,14 +259,31 @@ def run_demo(
     workers = workers or min(2, os.cpu_count() or 1)
     plan = demo_plan(
         out, hours=hours, trajectories=trajectories, workers=workers, epochs=epochs, variants=variants,
-        curve=curve, further_hours=further_hours,
+        curve=curve, further_hours=further_hours, calibration=calibration,
     )  # fmt: skip
     t0 = time.perf_counter()
     where, results = run(plan, out, workers=workers, progress=progress, say=_say)
+    if calibration:
+        _say_calibration(where["calibrate"])
     _say(f"demo finished in {time.perf_counter() - t0:.1f} s")
     report = where["evaluate"]
     metrics = results.get("evaluate") or evaluate.load_metrics(report / "metrics.json")
     return report / "report.html", metrics
+
+
+def _say_calibration(folder: Path) -> None:
+    import json
+
+    doc = json.loads((folder / "calibration.json").read_text(encoding="utf-8"))
+    ho = doc["held_out_contact_distance"]
+    line = (
+        f"calibration: {doc['touches']['used']} touches; held-out contact distance "
+        f"{ho['before']['rms_mm']:.2f} -> {ho['after']['rms_mm']:.2f} mm RMS"
+    )
+    if "against_truth" in doc:
+        b, a = (doc["against_truth"][k]["touch_region"]["rms_mm"] for k in ("before", "after"))
+        line += f"; touch-region error {b:.2f} -> {a:.2f} mm RMS"
+    _say(f"{line} ({folder / 'report.html'})")
 
 
 # ---------------------------------------------------------------------------------------------------

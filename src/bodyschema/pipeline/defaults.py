@@ -30,6 +30,13 @@ DEMO_VARIANTS: dict[str, dict[str, str]] = {
 }
 
 
+#: The demo's calibration: a recording of a body that differs from the model (offsets ±2°, lengths ±5 mm,
+#: angles ±1°), 300 trajectories (about 200 self-touches to fit on, the rest held out); a tiny demo
+#: (``--trajectories N``) simulates ``max(N, TINY_CALIBRATION)``.
+DEMO_CALIBRATION = {"trajectories": 300, "seed": 2, "body_error": "default", "body_seed": 1}
+TINY_CALIBRATION = 12
+
+
 def demo_curve(hours: float) -> dict[str, list[float]]:
     """Experience-curve points (h) of a demo of ``hours`` h: :data:`CURVE_HOURS` below the run's own
     experience for ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose
