@@ -229,3 +229,25 @@ def test_calibrating_the_real_recording_closes_its_later_touches(
     ho = doc["held_out_contact_distance"]
     assert ho["after"]["rms_mm"] < 0.5 * ho["before"]["rms_mm"]
     assert "against_truth" not in doc
+
+
+def test_oracles_on_a_recordings_true_body_and_on_a_calibrated_urdf(
+    sim_recording: Path, tmp_path: Path
+) -> None:
+    from bodyschema import sim
+    from bodyschema.evaluate.predictors import oracle_of
+
+    true = oracle_of("true_body", sim_recording, "urdf")
+    assert true.name == "true_body" and true.true_body is not None and true.true_body.offsets == 2.0
+    manifest = json.loads((sim_recording / "manifest.json").read_text())
+    x_true = chain.truth_vector(CHAINS, manifest["true_body"])
+    cal = oracle_of("calibrated", urdf.write(CHAINS, x_true, tmp_path / "calibrated.urdf"), "urdf")
+    assert cal.true_body is None and cal.model.endswith("calibrated.urdf")
+    # the true body's touches are the calibrated URDF's when the calibration is the truth
+    t, _ = observe.from_recording(sim_recording)
+    q = np.hstack([t.q["left"], t.q["right"]])
+    on_true = sim.touch_matrix(q, true_body=true.true_body)
+    assert on_true.any()
+    assert np.array_equal(sim.touch_matrix(q, model=cal.model), on_true)
+    with pytest.raises(Exception, match="manifest"):
+        oracle_of("x", tmp_path, "urdf")

@@ -139,6 +139,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         every_line=args.every_line,
         fit_episodes=args.fit_episodes,
         frames=args.frames,
+        bounds=args.bounds,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -262,6 +263,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         variants=_pairs(args.variant, "--variant") or None,
         curve=_curve(args.curve) or None,
         further=_pairs(args.further, "--further") or None,
+        oracles=_pairs(args.oracle, "--oracle") or None,
         baselines=not args.no_baselines,
         render=not args.no_render,
         figures=not args.no_figures,
@@ -406,6 +408,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--touches", type=int, help="touches used (default: the whole fit pool)")
     sp.add_argument(
+        "--bounds",
+        type=float,
+        metavar="K",
+        help="each parameter within K times the perturbation's size of nominal (trust-region reflective)",
+    )
+    sp.add_argument(
         "--select", choices=("random", "informative"), default="random", help="how touches are chosen"
     )
     sp.add_argument(
@@ -537,6 +545,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="LABEL=DATA",
         help="a further dataset (e.g. another seed's recording) on whose test pairs every model is scored",
+    )
+    sp.add_argument(
+        "--oracle",
+        action="append",
+        metavar="NAME=BODY",
+        help="a further geometric oracle on BODY: a URDF file (e.g. a calibrated one) or a simulated "
+        "recording (the body that made it, its true body included)",
     )
     sp.add_argument("--no-baselines", action="store_true", help="skip the baselines")
     sp.add_argument("--no-render", action="store_true", help="skip rendered postures")

@@ -84,6 +84,7 @@ def calibrate(
     every_line: bool = False,
     fit_episodes: int | None = None,
     frames: str | None = None,
+    bounds: float | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content."""
@@ -134,8 +135,17 @@ def calibrate(
             f"{need} touches (3 residuals each) without --prior"
         )
     chosen = fitting.select(chains, pool, n, select, mask, seed)
+    if bounds is not None and not bounds > 0:
+        raise CalibrateError(f"--bounds {bounds}: expected a multiple > 0 of the perturbation's sizes")
     f = fitting.fit(
-        chains, pool.subset(chosen), mask, prior=prior, point_mm=point_mm, restarts=restarts, seed=seed
+        chains,
+        pool.subset(chosen),
+        mask,
+        prior=prior,
+        point_mm=point_mm,
+        restarts=restarts,
+        seed=seed,
+        bounds=bounds,
     )
     zero = np.zeros(chains.size)
     doc: dict[str, Any] = {
@@ -159,6 +169,7 @@ def calibrate(
             "every_line": every_line,
             "fit_episodes": fit_episodes,
             "frames": frames,
+            "bounds": bounds,
         },
         "touches": {**counts, "pool": len(pool), "held_out": len(held), "used": n},
         "fit": {

@@ -103,6 +103,7 @@ def evaluate(
     curve: Mapping[str, Sequence[float]] | None = None,
     further: Mapping[str, str | os.PathLike[str]] | None = None,
     workers: int = 1,
+    oracles: Mapping[str, str | os.PathLike[str]] | None = None,
 ) -> dict[str, Any]:
     """Evaluate the model at ``model_path`` on the dataset at ``dataset_path``; write into ``out_dir``
     ``metrics.json``, the figures (PNG) and a self-contained ``report.html``. Returns the metrics.
@@ -116,7 +117,9 @@ def evaluate(
     name (main or other) -> hours of training experience at which to retrain its recipe for the experience
     curve (:mod:`bodyschema.evaluate.curve`; the model itself is the curve's point at its own experience),
     its retrainings run on ``workers`` processes side by side (the same points for any number).
-    ``further``: label -> dataset on whose test pairs every model is scored too. ``render``: render
+    ``further``: label -> dataset on whose test pairs every model is scored too. ``oracles``: name ->
+    body of further geometric oracles (:func:`~bodyschema.evaluate.predictors.oracle_of`: a URDF file
+    such as a calibrated one, or a simulated recording, whose true body it then uses). ``render``: render
     touching test postures with the simulator. ``figures``: draw the figures (off: the report has the
     tables and metrics only, as for a sweep's trials, whose figures are the sweep's own). What another
     stage cannot provide (the simulator, a model that cannot be loaded, a figure that cannot be drawn) is
@@ -135,10 +138,11 @@ def evaluate(
         others = dict(others or {})
         preds = run(
             "predictors", pr.make_predictors, (name or recipe_config(fm)["name"], fm, model_path), others,
-            data, baselines=baselines, mlp_max_iter=mlp_max_iter, unavailable=unavailable,
+            data, baselines=baselines, mlp_max_iter=mlp_max_iter, unavailable=unavailable, oracles=oracles,
         )  # fmt: skip
         scored: list[scoring.Scored] = run("score", scoring.score_all, preds, data, fm.codec, unavailable)
-        entries = scoring.table(scored, [*others, *(BASELINES if baselines else ())], unavailable)
+        names = [*others, *(BASELINES if baselines else ()), *(oracles or {})]
+        entries = scoring.table(scored, names, unavailable)
         main = scored[0]
         details = run("main", scoring.main_details, fm, data, main)
         histories, variant_info = run(

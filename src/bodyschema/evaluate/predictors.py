@@ -26,6 +26,7 @@ import time
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -264,18 +265,30 @@ class Oracle(Predictor):
 
     kind = "oracle"
 
-    def __init__(self, hands: str | None = None) -> None:
+    def __init__(
+        self, hands: str | None = None, name: str = "oracle", model: str | None = None, true_body: Any = None
+    ) -> None:
         self.hands = hands
+        self.model = model
+        self.true_body = true_body
+        body_text = f", on {model or 'the default model'}" + (
+            " with its recording's true body" if true_body else ""
+        )
         super().__init__(
-            "oracle",
-            f"sim.touch_matrix on the true next posture (q + action), {hands or 'default'} hands: touch only",
+            name,
+            f"sim.touch_matrix on the true next posture (q + action), {hands or 'default'} hands{body_text}: "
+            "touch only",
         )
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
         from bodyschema import sim
 
         q_next = np.asarray(q, dtype=np.float64) + np.asarray(action, dtype=np.float64)
-        kw = {"hands": self.hands} if self.hands else {}
+        kw: dict[str, Any] = {"hands": self.hands} if self.hands else {}
+        if self.model:
+            kw["model"] = self.model
+        if self.true_body is not None:
+            kw["true_body"] = self.true_body
         touch = np.asarray(sim.touch_matrix(q_next, **kw), dtype=np.float64)
         if touch.shape != (len(q), body.N_REGIONS):
             raise EvaluateError(
@@ -306,11 +319,12 @@ def make_predictors(
     baselines: bool,
     mlp_max_iter: int,
     unavailable: dict[str, str],
+    oracles: Mapping[str, str | os.PathLike[str]] | None = None,
 ) -> list[Predictor]:
     """The main model (``(name, ForwardModel, path)``), the further models, and with ``baselines`` the
     no-change, k-NN, scikit-learn MLP and oracle predictors (fitted on ``data``'s training pairs; the MLP
     with the main model's first hidden layer size). One that cannot be made is left out, its reason in
-    ``unavailable``."""
+    ``unavailable``. ``oracles``: name -> body (:func:`oracle_of`) of further oracles."""
     from bodyschema.model import recipe_config
 
     name, fm, path = main
@@ -340,4 +354,28 @@ def make_predictors(
             )
         )
         out.append(Oracle(data.hands))
+    for oname, spec in (oracles or {}).items():
+        out.append(
+            safely(oname, lambda oname=oname, spec=spec: oracle_of(oname, spec, data.hands), unavailable)
+        )
     return [p for p in out if p is not None]
+
+
+def oracle_of(name: str, spec: str | os.PathLike[str], hands: str | None) -> Oracle:
+    """An oracle named ``name`` on the body ``spec``: an iCub URDF file (e.g. a calibrated one), an
+    icub-models robot name, or a simulated recording's folder (the body that made it: its model and, where
+    its manifest has one, its true body, :mod:`bodyschema.sim.body_error`)."""
+    import json
+
+    from bodyschema.sim.body_error import BodyError
+
+    path = Path(spec)
+    if path.is_dir():
+        mf = path / "manifest.json"
+        if not mf.is_file():
+            raise EvaluateError(f"--oracle {name}={spec}: a folder without a simulator's manifest.json")
+        doc = json.loads(mf.read_text(encoding="utf-8"))
+        truth = doc.get("true_body")
+        true_body = BodyError(**truth["sizes"], seed=int(truth["seed"])) if truth else None
+        return Oracle(hands, name, str(doc.get("model") or "iCubGazeboV2_5"), true_body)
+    return Oracle(hands, name, str(spec))

@@ -25,6 +25,7 @@ import numpy as np
 
 from bodyschema import _io, body
 from bodyschema.sim import record
+from bodyschema.sim.body_error import BodyError
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.hand import DEFAULT_HANDS, HANDS
 from bodyschema.sim.model import DEFAULT_MODEL
@@ -62,6 +63,7 @@ def touch_regions(
     model: str = DEFAULT_MODEL,
     touching: str | None = "auto",
     hands: str = DEFAULT_HANDS,
+    true_body: BodyError | None = None,
 ) -> set[int]:
     """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg), with the ``hands``
     geometry (:data:`.hand.HANDS`: ``"urdf"``, the default, or ``"icub_sim"``).
@@ -70,9 +72,10 @@ def touch_regions(
     (:func:`.hand.touching_hand_deg`: it points with the URDF hands, as the simulated trajectories'
     touching hand does), the other is open; ``"auto"`` (default, the hands of
     :func:`simulate`'s data): the arm that :func:`touching_arm` picks points; None: both hands open
-    (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands).
+    (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands). ``true_body``: a body that differs
+    from the model (:mod:`.body_error`), the joints read as its encoders.
     """
-    sm, _ = pose(left_q_deg, right_q_deg, touching, model, "", hands)
+    sm, _ = pose(left_q_deg, right_q_deg, touching, model, "", hands, true_body)
     sm.collide()
     return touched(skin_contacts(sm)) if sm.data.ncon else set()
 
@@ -83,6 +86,7 @@ def touch_matrix(
     model: str = DEFAULT_MODEL,
     touching: str | None = "auto",
     hands: str = DEFAULT_HANDS,
+    true_body: BodyError | None = None,
 ) -> np.ndarray:
     """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors
     (column r - 1 for region r); ``touching``: the hand postures, ``hands``: their geometry, as in
@@ -93,6 +97,8 @@ def touch_matrix(
     check_touching(touching)
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
-        for r in touch_regions(row[:7], row[7:], model=model, touching=touching, hands=hands):
+        for r in touch_regions(
+            row[:7], row[7:], model=model, touching=touching, hands=hands, true_body=true_body
+        ):
             out[i, r - 1] = 1
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -63,13 +64,15 @@ def pose(
     model: str,
     what: str,
     hands: str = DEFAULT_HANDS,
+    true_body: Any = None,
 ) -> tuple[SimModel, str | None]:
     """Check and set a posture (7 arm joints per arm, deg) and its hands (``touching`` as in
     :func:`render`; ``"auto"`` resolved by :func:`touching_arm`) on ``model``'s compiled model with the
-    ``hands`` geometry; returns the model and the touching arm. Errors name ``what`` (the caller)."""
+    ``hands`` geometry (on ``true_body``, a :class:`.body_error.BodyError`, the perturbed body); returns
+    the model and the touching arm. Errors name ``what`` (the caller)."""
     check_touching(touching)
     ql, qr = arm_angles(left_q_deg, f"{what}left_q_deg"), arm_angles(right_q_deg, f"{what}right_q_deg")
-    sm = get_model(model, check_hands(hands))
+    sm = get_model(model, check_hands(hands), true_body)
     if touching == "auto":
         touching = touching_arm(sm, ql, qr)
     sm.set_hands(touching)
