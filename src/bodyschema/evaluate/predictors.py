@@ -271,7 +271,7 @@ class Oracle(Predictor):
         self.hands = hands
         self.model = model
         self.true_body = true_body
-        body_text = f", on {model or 'the default model'}" + (
+        body_text = (f", on {model}" if model else "") + (
             " with its recording's true body" if true_body else ""
         )
         super().__init__(
