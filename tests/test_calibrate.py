@@ -15,6 +15,7 @@ from bodyschema.calibrate import fit as fitting
 from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.calibrate.run import calibrate
 from bodyschema.cli import main
+from bodyschema.errors import BodyschemaError
 from bodyschema.sim.body_error import parse_spec
 from bodyschema.sim.model import DEFAULT_MODEL, get_model
 
@@ -157,6 +158,10 @@ def test_bad_input_is_refused(tmp_path: Path, sim_recording: Path) -> None:
         calibrate(sim_recording, tmp_path / "cal", touches=3)
     with pytest.raises(CalibrateError, match="--params"):
         CHAINS.select("everything", "both")
+    robot = tmp_path / "box.urdf"
+    robot.write_text('<robot name="box"><link name="base"/></robot>')
+    with pytest.raises(BodyschemaError, match=r"box\.urdf"):
+        calibrate(sim_recording, tmp_path / "cal", urdf=robot)
     assert not (tmp_path / "cal").exists()  # nothing written by a refused run
 
 

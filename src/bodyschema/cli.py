@@ -140,6 +140,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         fit_episodes=args.fit_episodes,
         frames=args.frames,
         bounds=args.bounds,
+        urdf=args.urdf,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -407,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--prior", action="store_true", help="a Gaussian prior at the nominal body (build tolerance)"
     )
     sp.add_argument("--touches", type=int, help="touches used (default: the whole fit pool)")
+    sp.add_argument(
+        "--urdf", type=Path, help="the nominal body: an iCub URDF file (default: the recording's model)"
+    )
     sp.add_argument(
         "--bounds",
         type=float,

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from bodyschema import _io
-from bodyschema.calibrate import chain, observe, score, urdf
+from bodyschema.calibrate import chain, observe, score
 from bodyschema.calibrate import fit as fitting
 from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.sim.model import ARMS, DEFAULT_MODEL
@@ -85,15 +85,17 @@ def calibrate(
     fit_episodes: int | None = None,
     frames: str | None = None,
     bounds: float | None = None,
+    urdf: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
-    content."""
+    content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
+    default: the recording's model)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
         raise CalibrateError(f"--holdout {holdout}: expected a share strictly between 0 and 1")
     manifest = _manifest(rec)
-    model = str(manifest.get("model", DEFAULT_MODEL))
+    model = str(urdf) if urdf is not None else str(manifest.get("model", DEFAULT_MODEL))
     chains = chain.nominal(model)
     mask = chains.select(params, arm)
     frames = frames or ("link" if manifest else "dh")
