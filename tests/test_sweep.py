@@ -224,3 +224,35 @@ def test_readme_spec_example_loads(tmp_path: Path) -> None:
     s = sweep.load_spec(spec)
     assert len(s.trials) == 4 * 3 * 3 * 2  # hours x hidden x seed x samples
     assert s.swept == ["hours", "hidden", "seed", "lr"] and s.max_failures == 2
+
+
+CALIBRATION_SPEC = """\
+[fixed]
+trajectories = 30
+body_error = "default"
+body_seed = 3
+calibrate_prior = true
+calibrate_touches = 15
+[grid]
+calibrate_select = ["random", "informative"]
+"""
+
+
+def test_a_calibration_sweep(local_ray: object, tmp_path: Path) -> None:
+    spec = tmp_path / "cal.toml"
+    spec.write_text(CALIBRATION_SPEC)
+    out = tmp_path / "out"
+    result = sweep.sweep(spec, out, progress=False)
+    assert result["ran"] == 2 and result["failed"] == []
+    df = pd.read_parquet(out / "results.parquet")
+    assert sorted(df["calibrate_select"]) == ["informative", "random"]
+    for col in ("contact_distance_mm", "touch_region_mm", "fit_s"):
+        assert df[col].notna().all() and (df[col] > 0).all(), col
+    # one recording for both trials, no dataset, and the calibration's figures
+    assert len([p for p in (out / "recordings").iterdir() if not p.name.startswith(".")]) == 1
+    assert not (out / "datasets").exists()
+    assert {"contact_distance_mm.png", "touch_region_mm.png"} <= {p.name for p in (out / "figures").iterdir()}
+    bad = tmp_path / "bad.toml"
+    bad.write_text(CALIBRATION_SPEC.replace("[grid]", 'recipe = "fast"\n[grid]'))
+    with pytest.raises(sweep.SweepError, match=r"bad\.toml.*recipe.*calibration trial"):
+        sweep.load_spec(bad)

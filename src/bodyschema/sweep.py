@@ -27,7 +27,8 @@ result.json``) and skips them; only the rest go to Ray. Each trial is a plan of 
 for every trial of the same simulator and dataset settings; it trains into ``DIR/trials/ID/model`` and
 evaluates into ``DIR/trials/ID/report`` (no baselines, renders or figures), unless an output of the
 same key is already in the folder (``DIR/steps.json``). Results: ``DIR/results.parquet`` and
-``DIR/results.csv``, one row per trial (its settings, :data:`METRICS`, ``train_hours``, ``wall_s``), and
+``DIR/results.csv``, one row per trial (its settings, :data:`METRICS`, ``train_hours``, ``wall_s``; a
+calibration trial's, :data:`CALIBRATION_METRICS` in place of the training's), and
 ``DIR/figures/``: each metric against each swept setting, and the experience curve (each metric against
 the hours of training experience) when ``hours`` or ``trajectories`` is swept.
 
@@ -58,7 +59,7 @@ from bodyschema import _io, _ray
 from bodyschema.errors import BodyschemaError
 from bodyschema.model import CODEC_SETTINGS
 from bodyschema.pipeline.chain import metric_values, run_trial
-from bodyschema.pipeline.defaults import METRICS
+from bodyschema.pipeline.defaults import CALIBRATION_METRICS, METRICS
 from bodyschema.pipeline.settings import SETTINGS, TRAIN_ARGS, integer, positive
 
 __all__ = ["METRICS", "SETTINGS", "Spec", "SweepError", "load_spec", "metric_values", "run_trial", "sweep"]
@@ -221,6 +222,13 @@ def load_spec(path: str | os.PathLike[str]) -> Spec:
                     sec = next(s for s in ("fixed", "grid", "random") if k in tables[s])
                     takes = sorted(set(RECIPE_SETTINGS[recipe]) - {"callback"})
                     raise fail(sec, k, f"recipe {recipe!r} does not take it; it takes {takes}")
+            calibrating = any(SETTINGS[k][0] == "calibrate" for k in settings)
+            trains = [k for k in settings if SETTINGS[k][0] in ("prepare", "train")]
+            if calibrating and trains:
+                sec = next(s for s in ("fixed", "grid", "random") if trains[0] in tables[s])
+                raise fail(
+                    sec, trains[0], "a calibration trial (calibrate_* settings) takes no training setting"
+                )
             if settings.get("touch_loss") == "bce" and recipe not in ("fast", "schema"):
                 sec = next(s for s in ("fixed", "grid", "random") if "touch_loss" in tables[s])
                 raise fail(sec, "touch_loss", f"'bce' needs recipe 'fast' or 'schema', not {recipe!r}")
@@ -343,7 +351,8 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
         written.append(out / name)
 
     axes_of = [k for k in swept if k in df.columns]
-    for col in METRICS:
+    metrics = [c for c in (*METRICS, *CALIBRATION_METRICS) if c in df.columns and df[c].notna().any()]
+    for col in metrics:
         if not axes_of:
             break
         fig, axs = panels(len(axes_of), 3.6)
@@ -361,9 +370,10 @@ def write_figures(root: Path, df: pd.DataFrame, swept: Sequence[str]) -> list[Pa
             ax.set_ylabel(col)
         axs[0][0].legend(fontsize=7)
         save(fig, f"{col}.png")
-    if any(k in swept for k in ("hours", "trajectories")):
-        fig, axs = panels(len(METRICS), 3.4)
-        for ax, col in zip(axs[0], METRICS, strict=True):
+    trained = [c for c in METRICS if c in metrics]
+    if any(k in swept for k in ("hours", "trajectories")) and trained and "train_hours" in df.columns:
+        fig, axs = panels(len(trained), 3.4)
+        for ax, col in zip(axs[0], trained, strict=True):
             ax.plot(df["train_hours"], df[col], "o", alpha=0.6)
             means = df.groupby("train_hours")[col].mean()
             ax.plot(means.index, means.to_numpy(), "-")

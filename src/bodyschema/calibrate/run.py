@@ -34,6 +34,7 @@ import numpy as np
 from bodyschema import _io
 from bodyschema.calibrate import chain, observe, score
 from bodyschema.calibrate import fit as fitting
+from bodyschema.calibrate import urdf as urdf_file
 from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.sim.model import ARMS, DEFAULT_MODEL
 
@@ -211,7 +212,7 @@ def calibrate(
             curve_rows = _curve(chains, pool, held, mask, x_true, tip, prior, point_mm, seed)
             doc["calibration_curve"] = curve_rows
     with _io.output_dir(out, "calibration", overwrite=overwrite) as tmp:
-        urdf.write(chains, f.x, tmp / "calibrated.urdf")
+        urdf_file.write(chains, f.x, tmp / "calibrated.urdf")
         _figures(tmp, chains, f, pool.subset(chosen), held, x_true, curve_rows)
         _io.write_json(tmp / _io.CALIBRATION_JSON, doc)
         _html(tmp / "report.html", doc)

@@ -290,7 +290,7 @@ def _say_calibration(folder: Path) -> None:
 # a sweep's trial
 
 
-def inputs_plan(root: Path, settings: Mapping[str, Any]) -> Plan:
+def inputs_plan(root: Path, settings: Mapping[str, Any], dataset: bool = True) -> Plan:
     """The recording (``recordings/KEY``, KEY the first 16 hex digits of the step's key) and dataset
     (``datasets/KEY.parquet``) of a sweep trial's ``settings`` under ``root``: shared by every trial of
     the same simulator and dataset settings."""
@@ -301,6 +301,8 @@ def inputs_plan(root: Path, settings: Mapping[str, Any]) -> Plan:
     sim_args.update({k: sim_kw[k] for k in ("body_error", "body_seed") if k in sim_kw})
     key = plan.key("simulate", sim_args)[:16]
     add_simulate(plan, "simulate", "simulate", root / "recordings" / key, **sim_args)
+    if not dataset:
+        return plan
     prep_args = {
         "every": prep_kw["every"],
         "seed": prep_kw["split_seed"],
@@ -317,11 +319,34 @@ def shared_inputs(root: str | os.PathLike[str], settings: Mapping[str, Any]) -> 
     return where["simulate"], where["prepare"]
 
 
+def is_calibration(settings: Mapping[str, Any]) -> bool:
+    """Whether a trial's ``settings`` make it a calibration trial (a ``calibrate_*`` setting named)."""
+    return bool(of_stage(dict(settings), "calibrate"))
+
+
 def trial_plan(root: Path, tid: str, settings: Mapping[str, Any]) -> Plan:
     """A sweep trial's steps under ``root``: its inputs (:func:`inputs_plan`), its model
-    (``trials/ID/model``) and its report (``trials/ID/report``; no baselines, renders or figures)."""
-    plan = inputs_plan(root, settings)
+    (``trials/ID/model``) and its report (``trials/ID/report``; no baselines, renders or figures). A
+    calibration trial (:func:`is_calibration`): its recording and its calibration
+    (``trials/ID/calibration``, without the calibration curve); it may not name training settings."""
     tdir = root / "trials" / tid
+    if is_calibration(settings):
+        other = sorted({*of_stage(dict(settings), "train"), *of_stage(dict(settings), "prepare")})
+        if other:
+            raise PipelineError(
+                f"trial {tid}: a calibration trial (calibrate_* settings) takes simulator settings only, "
+                f"not {other}"
+            )
+        cal = of_stage(dict(settings), "calibrate", st.CALIBRATE_DEFAULTS)
+        plan = inputs_plan(root, settings, dataset=False)
+        kw = {
+            "params": cal["calibrate_params"], "select": cal["calibrate_select"],
+            "prior": cal["calibrate_prior"], "seed": cal["calibrate_seed"],
+            "touches": cal.get("calibrate_touches"), "curve": False,
+        }  # fmt: skip
+        add_calibrate(plan, "calibrate", "calibrate", tdir / "calibration", "simulate", **kw)
+        return plan
+    plan = inputs_plan(root, settings)
     add_train(plan, "train", "train", tdir / "model", "prepare", **of_stage(dict(settings), "train"))
     add_evaluate(
         plan, "evaluate", "evaluate", tdir / "report", {"model": "train", "dataset": "prepare"},
@@ -353,6 +378,21 @@ def metric_values(metrics: Mapping[str, Any]) -> dict[str, float]:
     return out
 
 
+def calibration_values(folder: Path) -> dict[str, float]:
+    """The :data:`~.defaults.CALIBRATION_METRICS` of a calibration folder's ``calibration.json``, NaN
+    where one is missing."""
+    import json
+
+    doc = json.loads((Path(folder) / "calibration.json").read_text(encoding="utf-8"))
+    out = {}
+    for col, path in st.CALIBRATION_METRICS.items():
+        v: Any = doc
+        for k in path:
+            v = v.get(k) if isinstance(v, Mapping) else None
+        out[col] = float(v) if isinstance(v, numbers.Real) and not isinstance(v, bool) else math.nan
+    return out
+
+
 def _cell(v: Any) -> Any:
     """A settings value as a table cell: a list of hidden sizes as ``"32x16"``."""
     return "x".join(str(x) for x in v) if isinstance(v, list) else v
@@ -363,7 +403,8 @@ def run_trial(
 ) -> dict[str, Any]:
     """Run one sweep trial (``{"id", "settings"}``; :func:`trial_plan`) under ``root``, reusing what is
     made; return its result row: ``trial`` (id), its settings, :data:`~.settings.METRICS`,
-    ``train_hours``, ``epochs_run`` and ``wall_s`` (s). ``on_start(trial_id)`` is called first, where
+    ``train_hours``, ``epochs_run`` and ``wall_s`` (s); for a calibration trial, its settings,
+    :data:`~.defaults.CALIBRATION_METRICS` and ``wall_s``. ``on_start(trial_id)`` is called first, where
     the trial runs (for instrumentation)."""
     from bodyschema import evaluate, model
 
@@ -372,6 +413,13 @@ def run_trial(
     if on_start is not None:
         on_start(tid)
     where, results = run(trial_plan(Path(root), tid, settings), root, progress=False)
+    if is_calibration(settings):
+        return {
+            "trial": tid,
+            **{k: _cell(v) for k, v in settings.items()},
+            **calibration_values(where["calibrate"]),
+            "wall_s": round(time.perf_counter() - t0, 3),
+        }
     summary = results.get("train") or model.load(where["train"]).config.get("summary", {})
     metrics = results.get("evaluate") or evaluate.load_metrics(where["evaluate"] / "metrics.json")
     return {

@@ -61,3 +61,14 @@ METRICS = {
     "touch_ap": "touch_ap_macro",
     "touch_f1": "touch_f1_macro",
 }
+#: The result columns of a calibration trial (one whose settings name a ``calibrate_*`` setting): from
+#: its ``calibration.json``, the held-out contact distance after the fit (mm RMS), the touch-region error
+#: against the simulated truth (mm RMS; NaN without one) and the fit's time (s).
+CALIBRATION_METRICS = {
+    "contact_distance_mm": ("held_out_contact_distance", "after", "rms_mm"),
+    "touch_region_mm": ("against_truth", "after", "touch_region", "rms_mm"),
+    "fit_s": ("fit", "seconds"),
+}
+#: Calibration settings that a calibration trial does not name.
+CALIBRATE_DEFAULTS = {"calibrate_params": "dh", "calibrate_select": "random", "calibrate_prior": False,
+                      "calibrate_seed": 0}  # fmt: skip

@@ -125,6 +125,11 @@ SETTINGS: dict[str, tuple[str, Check]] = {
     "action_neurons": ("train", integer(2)),
     "action_range": ("train", _range),
     "slope": ("train", positive),
+    "calibrate_params": ("calibrate", _one_of("offsets", "dh", "all")),
+    "calibrate_touches": ("calibrate", integer(1)),
+    "calibrate_select": ("calibrate", _one_of("random", "informative")),
+    "calibrate_prior": ("calibrate", lambda v: None if isinstance(v, bool) else "true or false"),
+    "calibrate_seed": ("calibrate", integer(0)),
 }
 #: ``model.train``'s own keyword arguments among :data:`SETTINGS` (the rest go to the recipe or codec).
 TRAIN_ARGS = ("recipe", "hidden", "seed", "epochs", "hours", "bias", "joint_target", "touch_loss")
