@@ -88,28 +88,12 @@ def structural_null(chains: Chains, mask: np.ndarray, n: int = 100, seed: int = 
     return vt[s < RANK_TOL * s[0]].T
 
 
-def _full_pose_jacobian(chains: Chains, n: int, seed: int) -> np.ndarray:
+def _full_pose(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both arms' forearm and hand frames at ``n`` random postures within the joint limits, each frame
+    seen through four probe points (its origin and 50 mm along each axis, which span its whole pose):
+    the points (mm, chest frame) and their Jacobian at the nominal body, one row per coordinate."""
     rng = np.random.default_rng(seed)
-    rows = []
-    probe = 0.05 * np.vstack([np.zeros(3), np.eye(3)])  # four points span a frame's whole pose
-    for arm, lo, hi in (
-        ("left", body.JOINT_LO[:7], body.JOINT_HI[:7]),
-        ("right", body.JOINT_LO[7:], body.JOINT_HI[7:]),
-    ):
-        q = rng.uniform(lo, hi, (n, 7))
-        for link in (FOREARM, HAND):
-            for p in probe:
-                _, jac = chains.points(
-                    np.zeros(chains.size), arm, q, np.full(n, link), np.tile(p, (n, 1)), True
-                )
-                rows.append(jac.reshape(-1, chains.size))
-    return np.vstack(rows)
-
-
-def _rigid_targets(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """The full-pose Jacobian (:func:`_full_pose_jacobian`) and its points (mm, in its row order)."""
-    rng = np.random.default_rng(seed)
-    pts = []
+    pts, rows = [], []
     probe = 0.05 * np.vstack([np.zeros(3), np.eye(3)])
     for arm, lo, hi in (
         ("left", body.JOINT_LO[:7], body.JOINT_HI[:7]),
@@ -118,9 +102,23 @@ def _rigid_targets(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.nd
         q = rng.uniform(lo, hi, (n, 7))
         for link in (FOREARM, HAND):
             for p in probe:
-                x, _ = chains.points(np.zeros(chains.size), arm, q, np.full(n, link), np.tile(p, (n, 1)))
+                x, jac = chains.points(
+                    np.zeros(chains.size), arm, q, np.full(n, link), np.tile(p, (n, 1)), True
+                )
                 pts.append(x)
-    return _full_pose_jacobian(chains, n, seed), np.vstack(pts)
+                rows.append(jac.reshape(-1, chains.size))
+    return np.vstack(pts), np.vstack(rows)
+
+
+def _full_pose_jacobian(chains: Chains, n: int, seed: int) -> np.ndarray:
+    """The Jacobian of :func:`_full_pose`."""
+    return _full_pose(chains, n, seed)[1]
+
+
+def _rigid_targets(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The full-pose Jacobian and its points (mm, in its row order): :func:`_full_pose`."""
+    pts, jac = _full_pose(chains, n, seed)
+    return jac, pts
 
 
 def rigid_motions(chains: Chains, mask: np.ndarray, n: int = 60, seed: int = 1) -> np.ndarray:
