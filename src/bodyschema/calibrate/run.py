@@ -402,10 +402,10 @@ noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint
 number {obs["condition_number"]:.3g}, O1 {obs["O1_borm_menq"]:.3g}, O4 {obs["O4_noise_amplification"]:.3g}.
 Unobservable, held at their nominal values:</p><ul>{named}</ul>
 <h2>Calibration curve</h2><img src="curve.png" alt="calibration curve">
-<h2>Parameters</h2><p>Each free parameter's error against the simulated truth (or its correction, without
-one), with its standard error. An error that the fit leaves as it was lies on an unobservable
-combination (listed above), such as a rigid motion of both arms: the touches cannot correct it, and no
-point the touches close moves with it.</p><img src="parameters.png" alt="parameter errors" style="max-width:100%">
+<h2>Parameters</h2><p>Each free parameter's error against the simulated truth (or its correction,
+without one), with its standard error. An error that the fit leaves as it was lies on an
+unobservable combination (listed above), such as a rigid motion of both arms: the touches
+cannot correct it, and no point the touches close moves with it.</p><img src="parameters.png" alt="parameter errors" style="max-width:100%">
 <h2>Residuals</h2><img src="residuals.png" alt="residual histograms">
 </body></html>
 """
