@@ -405,7 +405,8 @@ Unobservable, held at their nominal values:</p><ul>{named}</ul>
 <h2>Parameters</h2><p>Each free parameter's error against the simulated truth (or its correction,
 without one), with its standard error. An error that the fit leaves as it was lies on an
 unobservable combination (listed above), such as a rigid motion of both arms: the touches
-cannot correct it, and no point the touches close moves with it.</p><img src="parameters.png" alt="parameter errors" style="max-width:100%">
+cannot correct it, and no point the touches close moves with it.</p>
+<img src="parameters.png" alt="parameter errors" style="max-width:100%">
 <h2>Residuals</h2><img src="residuals.png" alt="residual histograms">
 </body></html>
 """
