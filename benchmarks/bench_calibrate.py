@@ -116,7 +116,7 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     out["before_offsets_deg"] = float(np.rad2deg(np.sqrt((x_o[off] ** 2).mean()) * 1e-3))
     for n in (50, 200):
         f = F.fit(c, t_o.subset(np.arange(min(n, len(t_o)))), off, restarts=1)
-        out[f"offsets_{n}_deg"] = F.group_error(c, f, x_o)["offsets"]
+        out[f"offsets_{n}_deg"] = F.group_error(c, f.x, f.mask, x_o)["offsets"]
     return out
 
 

@@ -89,7 +89,7 @@ def test_a_known_perturbation_is_recovered_from_noise_free_touches() -> None:
     x_off = chain.truth_vector(CHAINS, sm.body_truth)
     g = fitting.fit(CHAINS, _synthetic_touches(x_off, 60, 2), CHAINS.select("offsets", "both"), point_mm=0.0)
     assert g.observability.named == []
-    assert fitting.group_error(CHAINS, g, x_off)["offsets"] < 1e-6
+    assert fitting.group_error(CHAINS, g.x, g.mask, x_off)["offsets"] < 1e-6
     assert np.abs(g.x - x_off).max() < 1e-5
 
 

@@ -199,8 +199,12 @@ class Chains:
                 for axis, d in zip("xyz", np.eye(3), strict=True):
                     params.append(Param(f"{arm}.skin.{kind[5]}{axis}", arm, SKIN, kind, tuple(d)))
         self.params = tuple(params)
-        self.index = {p.name: i for i, p in enumerate(params)}
         self._dirs = np.array([p.direction for p in params])
+        # per (arm, link): the indices of its translations, rotations and offset (the skin frame's too)
+        self._of: dict[tuple[str, int], tuple[list[int], list[int], list[int]]] = {}
+        for i, p in enumerate(params):
+            t, r, o = self._of.setdefault((p.arm, p.link), ([], [], []))
+            (t if p.kind in ("t", "skin_t") else r if p.kind in ("r", "skin_r") else o).append(i)
 
     @property
     def size(self) -> int:
@@ -229,27 +233,20 @@ class Chains:
         n = len(q_rad)
         pos, rot = np.zeros((n, 3)), np.broadcast_to(np.eye(3), (n, 3, 3))
         out = []
-        sel = [i for i, p in enumerate(self.params) if p.arm == arm]
         for k, link in enumerate(self.links[arm]):
-            mine = [i for i in sel if self.params[i].link == k]
-            dt = sum((x[i] * self._dirs[i] for i in mine if self.params[i].kind == "t"), np.zeros(3)) * UNIT
-            phi = sum((x[i] * self._dirs[i] for i in mine if self.params[i].kind == "r"), np.zeros(3)) * UNIT
-            offset = sum(x[i] for i in mine if self.params[i].kind == "offset") * UNIT
+            dt, phi, offset = self.delta(x, arm, k)
             parent = rot
             pos = pos + parent @ (link.t + dt)
             rot = parent @ (exp_so3(phi) @ link.Q) @ _rot_about(link.a, q_rad[:, k] + offset)
             out.append((pos, rot, parent, phi))
         return out
 
-    def _skin(self, arm: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The skin frame's shift (m) and rotation vector (rad) on ``arm``'s forearm."""
-        t, phi = np.zeros(3), np.zeros(3)
-        for i, p in enumerate(self.params):
-            if p.arm == arm and p.kind == "skin_t":
-                t = t + x[i] * self._dirs[i] * UNIT
-            elif p.arm == arm and p.kind == "skin_r":
-                phi = phi + x[i] * self._dirs[i] * UNIT
-        return t, phi
+    def delta(self, x: np.ndarray, arm: str, link: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Body ``x``'s change of ``arm``'s link ``link`` (or of its skin frame, :data:`SKIN`): the shift
+        ``dt`` (m), the rotation vector ``phi`` (rad) and the joint offset (rad) (module docstring)."""
+        t, r, o = self._of[arm, link]
+        x = np.asarray(x, float)
+        return x[t] @ self._dirs[t] * UNIT, x[r] @ self._dirs[r] * UNIT, float(x[o].sum()) * UNIT
 
     def points(
         self,
@@ -269,7 +266,7 @@ class Chains:
         p = np.asarray(p_link, float).reshape(-1, 3)
         n = len(q)
         frames = self._arm_frames(arm, x, q)
-        t_s, phi_s = self._skin(arm, x)
+        t_s, phi_s, _ = self.delta(x, arm, SKIN)
         on_forearm = link == FOREARM
         p = np.where(on_forearm[:, None], p @ exp_so3(phi_s).T + t_s, p)
         pos_all = np.stack([f[0] for f in frames])  # (7, n, 3)
@@ -310,7 +307,7 @@ class Chains:
         q = np.deg2rad(np.asarray(q_deg, float).reshape(-1, 7))
         pos, rot, _, _ = self._arm_frames(arm, np.asarray(x, float), q)[link]
         if link == FOREARM:
-            t_s, phi_s = self._skin(arm, np.asarray(x, float))
+            t_s, phi_s, _ = self.delta(x, arm, SKIN)
             pos, rot = pos + rot @ t_s, rot @ exp_so3(phi_s)
         return pos * 1000.0, rot
 

@@ -82,7 +82,7 @@ def structural_null(chains: Chains, mask: np.ndarray, n: int = 100, seed: int = 
     """An orthonormal basis (columns) of the free directions that move no point of either arm's forearm
     or hand, their whole poses measured, over ``n`` random postures within the joint limits: the
     redundancy of the parameter set itself."""
-    j = _full_pose_jacobian(chains, n, seed)[:, mask]
+    j = _full_pose(chains, n, seed)[1][:, mask]
     _, s, vt = np.linalg.svd(j, full_matrices=True)
     s = np.concatenate([s, np.zeros(vt.shape[0] - len(s))])
     return vt[s < RANK_TOL * s[0]].T
@@ -110,22 +110,11 @@ def _full_pose(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
     return np.vstack(pts), np.vstack(rows)
 
 
-def _full_pose_jacobian(chains: Chains, n: int, seed: int) -> np.ndarray:
-    """The Jacobian of :func:`_full_pose`."""
-    return _full_pose(chains, n, seed)[1]
-
-
-def _rigid_targets(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """The full-pose Jacobian and its points (mm, in its row order): :func:`_full_pose`."""
-    pts, jac = _full_pose(chains, n, seed)
-    return jac, pts
-
-
 def rigid_motions(chains: Chains, mask: np.ndarray, n: int = 60, seed: int = 1) -> np.ndarray:
     """The free directions (columns, up to 6) that move both arms' forearms and hands as one rigid body
     relative to the chest: each the least-squares solution of ``J_pose d = G xi`` for a unit shift or turn
     ``xi`` of the chest frame, kept where it is exact on postures of two independent draws."""
-    fits = [_rigid_targets(chains, n, s) for s in (seed, seed + 1)]
+    fits = [_full_pose(chains, n, s)[::-1] for s in (seed, seed + 1)]  # (jacobian, points)
     cols = []
     for k in range(6):
         xi = np.zeros(6)
@@ -412,11 +401,11 @@ def closing_touches(chains: Chains, x: np.ndarray, n: int, seed: int = 0) -> Tou
     return Touches(q, link, point, z, np.arange(n, dtype=float), np.arange(n))
 
 
-def group_error(chains: Chains, f: Fit, x_ref: np.ndarray) -> dict[str, float]:
-    """RMS error of the free parameters from a reference ``x_ref`` (the truth as the fit expresses it,
-    :func:`in_gauge`), per group (offsets and angles in deg, lengths in mm)."""
-    e = (f.x - x_ref)[f.mask]
-    groups = np.array([chains.params[i].group for i in np.flatnonzero(f.mask)])
+def group_error(chains: Chains, x: np.ndarray, mask: np.ndarray, x_ref: np.ndarray) -> dict[str, float]:
+    """RMS error of body ``x``'s free parameters ``mask`` from a reference ``x_ref`` (the truth as the fit
+    expresses it, :func:`in_gauge`), per group (offsets and angles in deg, lengths in mm)."""
+    e = (x - x_ref)[mask]
+    groups = np.array([chains.params[i].group for i in np.flatnonzero(mask)])
     out = {}
     for g in ("offsets", "lengths", "angles"):
         sel = groups == g

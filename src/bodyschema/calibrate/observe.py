@@ -80,12 +80,6 @@ class Touches:
             self.measure,
         )
 
-    def toucher(self) -> np.ndarray:
-        """Per touch, the arm whose hand touches the other's forearm (``left``/``right``); a hand-hand
-        touch counts the left hand as the toucher."""
-        left_hand = self.link["left"] == HAND
-        return np.where(left_hand, "left", "right")
-
 
 def with_noise(t: Touches, rng: np.random.Generator, point_mm: float, joint_deg: float) -> Touches:
     """``t`` with Gaussian noise per axis: ``point_mm`` (mm) on each point coordinate, ``joint_deg``

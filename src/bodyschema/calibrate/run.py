@@ -231,9 +231,8 @@ def _truth_scores(
             "one_arm": {a: score.one_arm(chains, x, x_true, a, tip) for a in ARMS if arm in (a, "both")},
         }
     ref = fitting.in_gauge(chains, f, x_true)
-    pseudo = fitting.Fit(zero, f.mask, f.se, 0, 0, 0, [], f.observability, 0, 0, f.prior)
-    out["before"]["parameter_error"] = fitting.group_error(chains, pseudo, ref)
-    out["after"]["parameter_error"] = fitting.group_error(chains, f, ref)
+    out["before"]["parameter_error"] = fitting.group_error(chains, zero, f.mask, ref)
+    out["after"]["parameter_error"] = fitting.group_error(chains, f.x, f.mask, ref)
     return out
 
 

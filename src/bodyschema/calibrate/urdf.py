@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from bodyschema import _io
-from bodyschema.calibrate.chain import LINKS, UNIT, Chains, exp_so3
+from bodyschema.calibrate.chain import LINKS, Chains, exp_so3
 from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.sim.model import ARM_PREFIX, ARMS, _rpy_matrix, _urdf_root
 
@@ -62,11 +62,7 @@ def write(chains: Chains, x: np.ndarray, out: str | os.PathLike[str]) -> Path:
                 t_bp, r_bp = t_up + r_up @ t_bp, r_up @ r_bp
                 link = up.find("parent").get("link")  # type: ignore[union-attr]
             nom = chains.links[arm][k]
-            mine = [i for i, p in enumerate(chains.params) if p.arm == arm and p.link == k]
-            dirs = {i: np.asarray(chains.params[i].direction) for i in mine}
-            dt = sum((x[i] * dirs[i] for i in mine if chains.params[i].kind == "t"), np.zeros(3)) * UNIT
-            phi = sum((x[i] * dirs[i] for i in mine if chains.params[i].kind == "r"), np.zeros(3)) * UNIT
-            off = sum(x[i] for i in mine if chains.params[i].kind == "offset") * UNIT
+            dt, phi, off = chains.delta(x, arm, k)
             q_new = exp_so3(phi) @ nom.Q @ exp_so3(nom.a * off)
             t_new = nom.t + dt
             xyz, rot = r_bp.T @ (t_new - t_bp), r_bp.T @ q_new
