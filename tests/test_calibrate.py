@@ -150,8 +150,9 @@ def test_bad_input_is_refused(tmp_path: Path, sim_recording: Path) -> None:
         calibrate(tmp_path / "nothing", tmp_path / "cal")
     quiet = tmp_path / "quiet"
     shutil.copytree(sim_recording, quiet)
-    log = quiet / "skin_events" / "data.log"
-    log.write_text("".join(ln for ln in log.read_text().splitlines(keepends=True) if "((" not in ln))
+    for folder in ("skin_events", "skin_truth"):  # the taxel skin's events and their exact points
+        log = quiet / folder / "data.log"
+        log.write_text("".join(ln for ln in log.read_text().splitlines(keepends=True) if "((" not in ln))
     with pytest.raises(CalibrateError, match="no self-touch"):
         calibrate(quiet, tmp_path / "cal")
     with pytest.raises(CalibrateError, match="need at least 25 touches"):

@@ -102,9 +102,10 @@ def test_a_run_written_in_batches_is_the_same_bytes_as_in_one(tmp_path, monkeypa
     record.simulate(tmp_path / "two", trajectories=5, workers=2, **kw)
     assert record.simulate(tmp_path / "two_h", hours=0.02, **kw) == hours
     assert record.simulate(tmp_path / "two_h2", hours=0.02, workers=2, **kw) == hours
-    assert _same_files(tmp_path / "one", tmp_path / "two") == 7
-    assert _same_files(tmp_path / "one_h", tmp_path / "two_h") == 7
-    assert _same_files(tmp_path / "one_h", tmp_path / "two_h2") == 7
+    # the three dumps and the taxel skin's truth dump (data.log, info.log each), and the manifest
+    assert _same_files(tmp_path / "one", tmp_path / "two") == 9
+    assert _same_files(tmp_path / "one_h", tmp_path / "two_h") == 9
+    assert _same_files(tmp_path / "one_h", tmp_path / "two_h2") == 9
     skin = yarp.read_skin_dump(tmp_path / "two" / "skin_events")  # strict: seq and rx in order
     ids = skin.contact_ids[:, 0]  # numbered on from batch to batch
     assert np.all(np.diff(skin.seq) == 1) and len(ids) > 0 and np.array_equal(ids, np.arange(len(ids)))

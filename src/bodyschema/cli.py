@@ -91,6 +91,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         hands=args.hands,
         true_body=true_body,
+        skin_mode=args.skin,
     )
     trajs = manifest.get("trajectories", [])
     robot_s = sum(t["end"] - t["start"] for t in trajs)
@@ -360,6 +361,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument(
         "--hands", choices=("urdf", "icub_sim"), default="urdf", help="hand geometry (default: urdf)"
+    )
+    sp.add_argument(
+        "--skin",
+        choices=("taxel", "region"),
+        help="what the skin reports: 'taxel', the real skin's single taxels, each event's CoP and centre "
+        "from the active taxels (default with --hands urdf); 'region', iCub_SIM's whole regions with the "
+        "exact contact point (default, and the only choice, with --hands icub_sim)",
     )
     sp.add_argument(
         "--body-error",

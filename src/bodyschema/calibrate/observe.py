@@ -11,6 +11,11 @@ link give one point in that link's frame (m), force-weighted (``w_c = |F_c|``):
   resolution (the region's or forearm module's centre). Lines whose contacts carry only the fake taxel
   (no skin there) have no skin measurement and are skipped.
 
+A recording of the simulator's taxel skin (``simulate --skin taxel``) has a ``skin_truth`` dump beside
+``skin_events``, line for line the same events with the exact contact point as CoP. There ``ideal``
+reads the truth dump's CoPs, and ``skin`` the skin's own CoPs: the response-weighted mean of the active
+taxels' positions, as skinManager computes it.
+
 A *self-touch* is a run of closing lines on the same pair of links, each within :data:`MAX_GAP_S` of the
 one before; its observation is the run's stillest line (the smallest largest joint speed between the
 arm samples around it, where the interpolation below errs least). Both arms' 7 joint angles (deg) are
@@ -32,6 +37,7 @@ from bodyschema import body, yarp
 from bodyschema.calibrate.chain import FOREARM, HAND
 from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.sim.model import ARMS
+from bodyschema.sim.record import TRUTH_FOLDER
 
 #: Two closing lines further apart than this (s) belong to different self-touches.
 MAX_GAP_S = 0.25
@@ -134,7 +140,9 @@ def from_recording(
         raise CalibrateError(f"--frames {frames!r}: expected one of {list(FRAMES)}")
     dh = dh_frames(model or "iCubGazeboV2_5") if frames == "dh" else None
     rec = Path(recording)
-    folders = {"left": rec / "joints_leftArm", "right": rec / "joints_rightArm", "skin": rec / "skin_events"}
+    taxel_skin = (rec / TRUTH_FOLDER / "data.log").is_file()
+    skin_folder = rec / (TRUTH_FOLDER if taxel_skin and measure == "ideal" else "skin_events")
+    folders = {"left": rec / "joints_leftArm", "right": rec / "joints_rightArm", "skin": skin_folder}
     for name, f in folders.items():
         if not (f / "data.log").is_file():
             raise CalibrateError(f"{rec}: no {f.name}/data.log (expected the {name} dump of a recording)")
@@ -155,7 +163,7 @@ def from_recording(
         ],
         dtype=bool,
     )
-    which = 0 if measure == "ideal" else 3
+    which = 0 if measure == "ideal" or taxel_skin else 3  # the CoP, or the geometric centre
     counts = {
         "lines": len(skin),
         "lines_in_contact": int((skin.n_contacts > 0).sum()),

@@ -78,14 +78,20 @@ def _calibrate(out: Path, inputs: Mapping[str, Path], *, progress: bool, **kw: A
 def add_simulate(
     plan: Plan, name: str, what: str, path: Path, /, *, seed: int, hands: str = "urdf", workers: int = 1,
     trajectories: int | None = None, hours: float | None = None, body_error: str | None = None,
-    body_seed: int | None = None,
+    body_seed: int | None = None, skin: str | None = None,
 ) -> Step:  # fmt: skip
-    """A simulate step: ``trajectories`` or ``hours`` of double touch, ``seed``, ``hands`` and, when
-    given, a true body (``body_error``, a SPEC of :mod:`bodyschema.sim.body_error`, and ``body_seed``,
-    default ``seed``); ``workers`` (processes) does not change the recording."""
+    """A simulate step: ``trajectories`` or ``hours`` of double touch, ``seed``, ``hands``, ``skin``
+    (:data:`bodyschema.sim.skin.SKINS`, default the one of ``hands``) and, when given, a true body
+    (``body_error``, a SPEC of :mod:`bodyschema.sim.body_error`, and ``body_seed``, default ``seed``);
+    ``workers`` (processes) does not change the recording."""
+    from bodyschema.sim.skin import default_skin
+
     size = {"hours": hours} if trajectories is None else {"trajectories": trajectories}
     body_kw = {"body_error": body_error, "body_seed": body_seed}
-    kw = {**size, "seed": seed, "hands": hands, **{k: v for k, v in body_kw.items() if v is not None}}
+    kw = {
+        **size, "seed": seed, "hands": hands, "skin_mode": skin or default_skin(hands),
+        **{k: v for k, v in body_kw.items() if v is not None},
+    }  # fmt: skip
     return plan.add(
         name, "simulate", what, path, "recording", kw, functools.partial(_simulate, workers=workers)
     )
@@ -298,7 +304,7 @@ def inputs_plan(root: Path, settings: Mapping[str, Any], dataset: bool = True) -
     prep_kw = of_stage(dict(settings), "prepare", st.PREPARE_DEFAULTS)
     plan = Plan()
     sim_args = {"trajectories": sim_kw["trajectories"], "seed": sim_kw["sim_seed"], "hands": sim_kw["hands"]}
-    sim_args.update({k: sim_kw[k] for k in ("body_error", "body_seed") if k in sim_kw})
+    sim_args.update({k: sim_kw[k] for k in ("body_error", "body_seed", "skin") if k in sim_kw})
     key = plan.key("simulate", sim_args)[:16]
     add_simulate(plan, "simulate", "simulate", root / "recordings" / key, **sim_args)
     if not dataset:

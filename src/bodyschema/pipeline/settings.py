@@ -94,7 +94,7 @@ def _hidden(v: Any) -> str | None:
 # the settings a sweep may vary
 
 #: Every setting a sweep may name: its stage and the check of its value. Simulator (``simulate``):
-#: ``trajectories``, ``sim_seed``, ``hands``, ``body_error`` and ``body_seed`` (a true body,
+#: ``trajectories``, ``sim_seed``, ``hands``, ``skin``, ``body_error`` and ``body_seed`` (a true body,
 #: :mod:`bodyschema.sim.body_error`; the body seed defaults to ``sim_seed``); dataset (``prepare``):
 #: ``every``, ``split_seed``, ``touch_target``; training (``train``): the rest, with ``hours`` the hours
 #: of training experience (the first ``hours`` h of the dataset's training trajectories), and the
@@ -103,6 +103,7 @@ SETTINGS: dict[str, tuple[str, Check]] = {
     "trajectories": ("simulate", integer(1)),
     "sim_seed": ("simulate", integer(0)),
     "hands": ("simulate", _one_of(*HANDS)),
+    "skin": ("simulate", _one_of("taxel", "region")),
     "body_error": ("simulate", _body_error),
     "body_seed": ("simulate", integer(0)),
     "every": ("prepare", integer(1)),

@@ -65,6 +65,11 @@ PORTS = {
     "joints_rightArm": "/icubSim/right_arm/state:o",
     "skin_events": "/icubSim/skinManager/skin_events:o",
 }
+#: The ground-truth dump of a taxel-skin run (``skin_truth/``): at each skin sample, every contact with its
+#: exact point as CoP, as the region skin reports them (:func:`.skin.skin_contacts`). No robot has this
+#: port; the calibration's ``ideal`` measurement reads it.
+TRUTH_FOLDER = "skin_truth"
+TRUTH_PORT = "/bodyschema/sim/skin_truth:o"
 
 
 @dataclass
@@ -79,6 +84,7 @@ class TrajectoryRecord:
     skin_t: np.ndarray  # skin sample times (s)
     skin_lat: np.ndarray  # their latencies (s)
     skin: list[list[skin.SkinContact]]  # the contacts of each skin sample
+    truth: list[list[skin.SkinContact]] | None  # the taxel skin's: every sample's exact contacts
     touched: list[int]  # regions touched during the hold, sorted
 
 
@@ -92,13 +98,17 @@ def _times(rng: np.random.Generator, dt: tuple[float, float], duration: float) -
 
 def run_trajectory(
     index: int, seed: int, target: int, model: str = DEFAULT_MODEL, hands: str = hand.DEFAULT_HANDS,
-    true_body: BodyError | None = None,
+    true_body: BodyError | None = None, skin_mode: str = "region",
 ) -> TrajectoryRecord:  # fmt: skip
     """Plan and sample trajectory ``index`` of a run with ``seed`` touching region ``target`` (with the
     ``hands`` geometry, :data:`.hand.HANDS`; on ``true_body``, a body that differs from the model,
-    :mod:`.body_error`, whose joint angles are recorded as its encoders read them)."""
+    :mod:`.body_error`, whose joint angles are recorded as its encoders read them), its skin felt as
+    ``skin_mode`` (:data:`.skin.SKINS`): whole regions (:func:`.skin.skin_contacts`) or single taxels
+    (:func:`.skin.taxel_contacts`). The plan is the same whatever the skin: it aims at and accepts a touch
+    by the regions' geometry (:mod:`.behaviour`), so the taxel skin feels the same movements."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
     sm = get_model(model, hands, true_body)
+    feel = skin.taxel_contacts if skin_mode == "taxel" else skin.skin_contacts
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ARMS:
@@ -110,23 +120,26 @@ def run_trajectory(
     skin_t = _times(rng, SKIN_DT, plan.duration)
     ql, qr = plan.joints("left", skin_t), plan.joints("right", skin_t)
     events: list[list[skin.SkinContact]] = []
+    truth: list[list[skin.SkinContact]] | None = [] if skin_mode == "taxel" else None
     touched: set[int] = set()
     for t, a, b in zip(skin_t, ql, qr, strict=True):
         sm.set_arms(a, b)
         sm.collide()
-        cs = skin.skin_contacts(sm) if sm.data.ncon else []
+        cs = feel(sm) if sm.data.ncon else []
         events.append(cs)
+        if truth is not None:
+            truth.append(skin.skin_contacts(sm) if sm.data.ncon else [])
         if plan.touch_start <= t <= plan.touch_end:
             touched |= skin.touched(cs)
     return TrajectoryRecord(
-        index, plan, arm_t, arm_q, arm_lat, skin_t, rng.uniform(*LATENCY, size=len(skin_t)), events,
+        index, plan, arm_t, arm_q, arm_lat, skin_t, rng.uniform(*LATENCY, size=len(skin_t)), events, truth,
         sorted(touched),
     )  # fmt: skip
 
 
-#: One trajectory's job: ``(index, seed, target, model, hands, true_body)``, the arguments of
-#: :func:`run_trajectory`.
-Job = tuple[int, int, int, str, str, "BodyError | None"]
+#: One trajectory's job: ``(index, seed, target, model, hands, true_body, skin_mode)``, the arguments
+#: of :func:`run_trajectory`.
+Job = tuple[int, int, int, str, str, "BodyError | None", str]
 #: How a run's jobs are carried out: jobs in, their records out in the same order (lazily, so that
 #: progress is shown per trajectory). A process pool's ``imap``, or Ray tasks (:mod:`.cluster`).
 Executor = Callable[[list[Job]], Iterable[TrajectoryRecord]]
@@ -183,19 +196,23 @@ class _Recorder:
     are the same bytes as if the whole run were written at once. Use it in a ``with`` block, with a last
     :meth:`flush` inside it: a failure leaves no dump half-written."""
 
-    def __init__(self, out: Path, float_style: str, pool: multiprocessing.pool.Pool | None) -> None:
-        self.out, self.float_style, self.pool = out, float_style, pool
+    def __init__(
+        self, out: Path, float_style: str, pool: multiprocessing.pool.Pool | None, truth: bool = False
+    ) -> None:
+        self.out, self.float_style, self.pool, self.truth = out, float_style, pool, truth
         self._stack = contextlib.ExitStack()
         self.start = 0.0  # s after EPOCH where the next trajectory starts
         self.cid = 0  # the next contact id
+        self.truth_cid = 0  # the next contact id of the truth dump
         self.seq = dict.fromkeys(PORTS, 0)
         self.rx = dict.fromkeys(PORTS, -np.inf)  # each stream's last receive stamp (s)
         self.batch: list[TrajectoryRecord] = []
         self.entries: list[dict] = []
 
     def __enter__(self) -> _Recorder:
+        ports = {**PORTS, TRUTH_FOLDER: TRUTH_PORT} if self.truth else PORTS
         self.writers = {
-            f: self._stack.enter_context(yarp.DumpWriter(self.out / f, port=PORTS[f])) for f in PORTS
+            f: self._stack.enter_context(yarp.DumpWriter(self.out / f, port=ports[f])) for f in ports
         }
         return self
 
@@ -221,7 +238,7 @@ class _Recorder:
         if not self.batch:
             return
         arm = {a: ([], [], []) for a in ARMS}  # tx, latency, states
-        skin_tx, skin_lat, events = [], [], []
+        skin_tx, skin_lat, events, truth = [], [], [], []
         for rec in self.batch:
             for a in ARMS:
                 tx_a, lat_a, q_a = arm[a]
@@ -229,6 +246,9 @@ class _Recorder:
                 lat_a.append(rec.arm_lat[a])
                 q_a.append(rec.arm_q[a])
             skin_tx.append(EPOCH + self.start + rec.skin_t)
+            for cs in rec.truth or []:  # numbered on their own: not the skin's contacts
+                truth.append([_contact(self.truth_cid + k, c) for k, c in enumerate(cs)])
+                self.truth_cid += len(cs)
             skin_lat.append(rec.skin_lat)
             for cs in rec.skin:
                 events.append([_contact(self.cid + k, c) for k, c in enumerate(cs)])
@@ -262,16 +282,25 @@ class _Recorder:
         seq, rx = self._stamps("skin_events", tx, np.concatenate(skin_lat))
         lines = yarp.skin_lines(seq, tx, rx, events, float_style=self.float_style, folder=self.out)
         self.writers["skin_events"].write(lines)
+        if self.truth:  # the same envelopes: the truth dump's line i is the skin dump's line i
+            folder = self.out / TRUTH_FOLDER
+            self.writers[TRUTH_FOLDER].write(
+                yarp.skin_lines(seq, tx, rx, truth, float_style=self.float_style, folder=folder)
+            )
         for folder, job in pending:
             self.writers[folder].write(job.get())
 
 
 def _write(
-    out: Path, records: Iterable[TrajectoryRecord], float_style: str, pool: multiprocessing.pool.Pool | None
+    out: Path,
+    records: Iterable[TrajectoryRecord],
+    float_style: str,
+    pool: multiprocessing.pool.Pool | None,
+    truth: bool = False,
 ) -> list[dict]:
-    """Write a run's trajectories, in order, as its three dumps (:class:`_Recorder`); returns the
-    manifest entries."""
-    with _Recorder(out, float_style, pool) as rec:
+    """Write a run's trajectories, in order, as its three dumps (:class:`_Recorder`), and with ``truth``
+    the ground-truth skin dump; returns the manifest entries."""
+    with _Recorder(out, float_style, pool, truth) as rec:
         for r in records:
             rec.add(r)
         rec.flush()
@@ -283,6 +312,7 @@ def _run_jobs(
     model: str,
     hands: str,
     true_body: BodyError | None,
+    skin_mode: str,
     hours: float | None,
     trajectories: int,
     execute: Executor,
@@ -309,7 +339,7 @@ def _run_jobs(
             return
         if sent < n:
             jobs = [
-                (i, seed, targets[i], model, hands, true_body)
+                (i, seed, targets[i], model, hands, true_body, skin_mode)
                 for i in range(sent, min(sent + WRITE_BATCH, n))
             ]
             handed.append(execute(jobs))
@@ -352,6 +382,7 @@ def simulate(
     executor: Executor | None = None,
     writers: multiprocessing.pool.Pool | None = None,
     true_body: BodyError | None = None,
+    skin_mode: str | None = None,
 ) -> dict:
     """Simulate double touches and write the dumps and ``manifest.json`` into ``out``.
 
@@ -375,6 +406,11 @@ def simulate(
     ``true_body`` (:class:`.body_error.BodyError`): the robot's body differs from the model by a seeded
     perturbation; the dumps hold its encoder angles (the nominal convention) and the manifest, under
     ``"true_body"``, what was drawn (the ground truth: ``prepare`` and ``train`` never read it).
+    ``skin_mode`` (:data:`.skin.SKINS`; default :func:`.skin.default_skin` of ``hands``): ``"taxel"``,
+    the real skin's single taxels, each event's CoP and centre computed from the active taxels, with the
+    exact contact points in a ``skin_truth/`` dump beside it (ground truth, like ``true_body``: never read
+    by ``prepare``); ``"region"``, iCub_SIM's whole regions with the exact CoP. The manifest records it
+    as ``"skin"``.
     """
     if trajectories is not None and hours is not None:
         raise SimError(f"give trajectories or hours, not both (got {trajectories!r} and {hours!r})")
@@ -391,6 +427,7 @@ def simulate(
     if float_style not in yarp.FLOAT_STYLES:
         raise SimError(f"float_style {float_style!r} unknown; expected one of {yarp.FLOAT_STYLES}")
     sm = get_model(model, hand.check_hands(hands), true_body)  # fail early on a bad model, hands or body
+    skin_mode = skin.check_skin(skin.default_skin(hands) if skin_mode is None else skin_mode, hands)
     from tqdm import tqdm
 
     # no tqdm monitor thread alive when the worker processes fork; the caller's setting comes back after
@@ -403,8 +440,10 @@ def simulate(
         use_pool = workers > 1 and executor is None
         with mp.get_context(method).Pool(workers) if use_pool else contextlib.nullcontext() as pool:
             execute = pool_executor(pool) if executor is None else executor
-            records = _run_jobs(seed, model, hands, true_body, hours, trajectories, execute, bar)
-            entries = _write(out, records, float_style, pool if executor is None else writers)
+            records = _run_jobs(seed, model, hands, true_body, skin_mode, hours, trajectories, execute, bar)
+            entries = _write(
+                out, records, float_style, pool if executor is None else writers, truth=skin_mode == "taxel"
+            )
             bar.close()
     finally:
         bar.close()
@@ -413,6 +452,7 @@ def simulate(
         "seed": seed,
         "model": model,
         "hands": hands,
+        "skin": skin_mode,
         "epoch": EPOCH,
         "duration": entries[-1]["end"] - EPOCH,
         "hours_requested": hours,

@@ -35,6 +35,8 @@ import numpy as np
 
 from bodyschema import body
 from bodyschema.sim import hand as handgeo
+from bodyschema.sim import taxels
+from bodyschema.sim.errors import SimError
 from bodyschema.sim.model import (
     ARM_PREFIX,
     ARMS,
@@ -385,5 +387,167 @@ def _region_of_key(
 
 
 def touched(contacts: list[SkinContact]) -> set[int]:
-    """Region numbers (1..42) among ``contacts``."""
-    return {c.region for c in contacts if c.region > 0}
+    """Region numbers (1..42) among ``contacts``: a region is touched when any of its taxels is."""
+    out: set[int] = set()
+    for c in contacts:
+        out |= _regions_of(int(c.skin_part), c.taxels)
+    return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _regions_of(part: int, taxel_ids: tuple[int, ...]) -> frozenset[int]:
+    """The regions (1..42) of skin ``part``'s taxels ``taxel_ids`` (a contact's taxel sets recur)."""
+    return frozenset(int(r) for r in body.region_numbers(part, np.array(taxel_ids)).ravel()) - {0}
+
+
+# --- The skin taxel by taxel (``skin="taxel"``) ----------------------------------------------------------
+
+#: The skin settings of the simulator: iCub_SIM's whole regions, or the real skin's single taxels.
+SKINS = ("taxel", "region")
+#: A taxel feels a contact whose outward normal is within 60 deg of its own normal (cosine) ...
+FACING_COS = 0.5
+#: ... and that lies within this distance (m) of it along its normal: the palm's collision face stands
+#: 8 mm proud of the mesh surface that carries the taxels, the forearm's convex hull up to 10 mm.
+NORMAL_REACH = 0.012
+#: Responses under one skin unit (of 255) are below the skin's resolution: the taxel stays silent.
+RESPONSE_MIN = 1.0
+
+
+def check_skin(skin: str, hands: str) -> str:
+    """``skin`` when it is one of :data:`SKINS` and can go with ``hands``, else :class:`SimError`."""
+    if skin not in SKINS:
+        raise SimError(f"skin {skin!r} unknown; expected one of {SKINS}")
+    if skin == "taxel" and hands != "urdf":
+        raise SimError(f"the taxel skin needs the URDF hands (hands='urdf'), not {hands!r}")
+    return skin
+
+
+def default_skin(hands: str) -> str:
+    """The skin a simulation of ``hands`` gets by default: the real robot's taxels for ``"urdf"``,
+    iCub_SIM's regions for ``"icub_sim"``."""
+    return "taxel" if hands == "urdf" else "region"
+
+
+def _part_contacts(sm: SimModel) -> dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, float]]]:
+    """The penetrating contact sides on skin parts, by (arm, skin part): world point, outward normal,
+    depth (m)."""
+    d = sm.data
+    out: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, float]]] = {}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if c.dist >= 0.0:
+            continue
+        n = c.frame[:3]
+        for g, outward in ((c.geom1, n), (c.geom2, -n)):
+            part = int(sm.geom_part[g])
+            if part:
+                out.setdefault((ARMS[int(sm.geom_arm[g])], part), []).append(
+                    (c.pos.copy(), outward.copy(), -float(c.dist))
+                )
+    return out
+
+
+def taxel_responses(
+    tx: taxels.TaxelSet, points: np.ndarray, outward: np.ndarray, depth: np.ndarray
+) -> np.ndarray:
+    """(k, n) response (skin units, 0..255) of each of ``tx``'s n taxels to each of k contacts at
+    ``points`` (link frame, m) with ``outward`` surface normals and penetration ``depth`` (m).
+
+    For taxel i at ``t_i`` with normal ``n_i`` and contact k at ``p_k``: the offset ``e = t_i - p_k``
+    splits into its part along the normal, ``h = e . n_i``, and the tangential distance
+    ``rho = |e - h n_i|``; the taxel feels the contact when ``n_i . o_k >= FACING_COS`` and
+    ``|h| <= NORMAL_REACH``, with ``255 (1 - exp(-d_k / D_PRESSURE)) max(0, 1 - rho / r_i)``: full at
+    the contact, none at the receptive radius ``r_i`` (:attr:`.taxels.TaxelSet.radius`).
+    """
+    e = tx.pos[None, :, :] - points[:, None, :]
+    h = np.einsum("kni,ni->kn", e, tx.normal)
+    rho = np.sqrt(np.maximum(np.einsum("kni,kni->kn", e, e) - h * h, 0.0))  # |e - h n|, n unit
+    near = np.maximum(1.0 - rho * tx.inv_radius, 0.0)
+    near[(outward @ tx.normal.T < FACING_COS) | (np.abs(h) > NORMAL_REACH)] = 0.0
+    return (255.0 * (1.0 - np.exp(-depth / D_PRESSURE)))[:, None] * near
+
+
+def _components(pos: np.ndarray, reach: np.ndarray) -> list[np.ndarray]:
+    """Index groups of the points ``pos`` (n, 3) joined when two lie within the sum of their ``reach``
+    (m), transitively: the connected clusters of active taxels, each sorted, by their first index.
+
+    Each point takes the smallest label among its neighbours until none changes (at most n rounds,
+    usually two or three)."""
+    d2 = np.sum((pos[:, None, :] - pos[None, :, :]) ** 2, axis=-1)
+    near = d2 <= (reach[:, None] + reach[None, :]) ** 2
+    if near.all():
+        return [np.arange(len(pos))]
+    label = np.arange(len(pos))
+    while True:
+        new = np.where(near, label[None, :], len(pos)).min(axis=1)
+        if np.array_equal(new, label):
+            break
+        label = new
+    return [np.flatnonzero(label == k) for k in np.unique(label)]
+
+
+def part_taxels(sm: SimModel, arm: str, part: int) -> taxels.TaxelSet:
+    """The taxels of ``arm``'s skin ``part`` on ``sm`` now (the fingertips' for the current hand
+    posture), link frame."""
+    if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
+        return taxels.hand_taxels(arm, tuple(sm.hand_deg[arm]), sm.name)
+    return taxels.forearm_taxels(arm, sm.name)
+
+
+def taxel_contacts(sm: SimModel) -> list[SkinContact]:
+    """Skin contacts of the current collision state as the real skin reports them (call
+    ``sm.collide()`` first): one per cluster of active taxels of a skin part.
+
+    A taxel is active when its response (:func:`taxel_responses`, the largest over the part's
+    penetrating contacts) reaches :data:`RESPONSE_MIN`; active taxels within the sum of their receptive
+    radii are one cluster. Per cluster (link frame), as skinManager computes them from the taxels: CoP =
+    the response-weighted mean taxel position, geometric centre = the mean active taxel position, normal
+    = the response-weighted mean taxel normal (unit), pressure = the mean response. The force is
+    ``K_CONTACT`` times the depth summed over the contacts that the cluster feels, along -normal;
+    moment = (CoP - centre) x F; ``region``: the region of the most responsive taxel (0: none). The
+    exact contact points are :func:`skin_contacts`' CoPs.
+    """
+    out: list[SkinContact] = []
+    for (arm, part), items in sorted(_part_contacts(sm).items(), key=lambda kv: kv[0][1]):
+        tx = part_taxels(sm, arm, part)
+        b_id = sm.body_id[tx.link]
+        rot, origin = sm.data.xmat[b_id].reshape(3, 3), sm.data.xpos[b_id]
+        pts = (np.array([p for p, _, _ in items]) - origin) @ rot  # world -> link: R^T (p - o)
+        outs = np.array([o for _, o, _ in items]) @ rot
+        depths = np.array([dd for _, _, dd in items])
+        resp = taxel_responses(tx, pts, outs, depths)
+        best = resp.max(axis=0)
+        active = np.flatnonzero(best >= RESPONSE_MIN)
+        if not len(active):
+            continue
+        is_hand = part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND)
+        for group in _components(tx.pos[active], tx.radius[active]):
+            idx = active[group]
+            w = best[idx]
+            w_sum = float(w.sum())
+            pos = tx.pos[idx]
+            cop = w @ pos / w_sum
+            geo = pos.sum(axis=0) / len(idx)
+            normal = w @ tx.normal[idx]
+            normal /= max(float(np.sqrt(normal @ normal)), 1e-12)
+            felt = np.flatnonzero(resp[:, idx].max(axis=1) >= RESPONSE_MIN)
+            fd = depths[felt]
+            force = -K_CONTACT * fd.sum() * normal
+            top = int(tx.regions[idx[int(np.argmax(w))]])
+            out.append(
+                SkinContact(
+                    arm,
+                    part,
+                    LINK_HAND if is_hand else LINK_FOREARM,
+                    top,
+                    tuple(tx.ids[idx].tolist()),
+                    cop,
+                    force,
+                    _cross(cop - geo, force),
+                    geo,
+                    normal,
+                    w_sum / len(idx),
+                    float(fd.max()),
+                )
+            )
+    return out
