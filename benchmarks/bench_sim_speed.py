@@ -24,6 +24,13 @@ Method, in one run on one machine:
    of ``record.run_trajectory``: sampling the streams and the skin) and writing (the recorder's
    ``flush``: stamps, formatting, the files).
 
+5. **The taxel skin's cost.** This version simulates :data:`TRAJECTORIES` trajectories with
+   ``--skin taxel`` and with ``--skin region`` (the same plans; 1 and 2 workers; alternated, the fastest
+   of :data:`REPEATS` each). Ratio: the region run's wall ÷ the taxel run's (the taxel skin's speed as a
+   share of the region skin's).
+
+Items 1 and 2 run this version with the region skin, the previous release's only one.
+
 Run as a script: ``python benchmarks/bench_sim_speed.py [--quick]`` (``--quick``: fewer trajectories).
 """
 
@@ -48,6 +55,8 @@ STAT_TRAJECTORIES = 1000
 BOUND_TRAJECTORIES = 20
 #: Runs of each case of item 1, alternated between the versions; the fastest of each counts.
 REPEATS = 2
+#: The skin each version simulates in items 1-2: the region skin, the only one of the previous release.
+_SKIN = {"this": "region", "previous": None}
 
 _DRIVER = """
 import json, sys, time
@@ -56,8 +65,9 @@ from bodyschema.sim import simulate
 from bodyschema.sim.model import get_model
 get_model()
 t1 = time.perf_counter()
+skin = {"skin_mode": sys.argv[5]} if len(sys.argv) > 5 else {}
 man = simulate(sys.argv[1], trajectories=int(sys.argv[2]), seed=int(sys.argv[3]), workers=int(sys.argv[4]),
-               progress=False)
+               progress=False, **skin)
 t2 = time.perf_counter()
 json.dump({"startup_s": t1 - t0, "simulate_s": t2 - t1, "robot_s": man["duration"],
            "trajectories": man["trajectories"]}, sys.stdout)
@@ -70,12 +80,15 @@ def _full_hash(rev: str) -> str | None:
     return res.stdout.strip() if res.returncode == 0 else None
 
 
-def _simulate(src: Path, out: Path, trajectories: int, seed: int, workers: int) -> dict:
-    """One simulation in a fresh process with ``src`` first on the path; its timings and manifest."""
+def _simulate(
+    src: Path, out: Path, trajectories: int, seed: int, workers: int, skin: str | None = None
+) -> dict:
+    """One simulation in a fresh process with ``src`` first on the path (with ``skin``, its skin
+    setting; the previous release has only the region skin); its timings and manifest."""
     t0 = time.perf_counter()
     res = subprocess.run(
         [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(src)!r})\n" + _DRIVER, str(out),
-         str(trajectories), str(seed), str(workers)],
+         str(trajectories), str(seed), str(workers), *([skin] if skin else [])],
         capture_output=True, text=True, check=False, env={"MUJOCO_GL": "egl", **os.environ},
     )  # fmt: skip
     wall = time.perf_counter() - t0
@@ -171,7 +184,7 @@ def _speed_rows(versions: dict[str, Path], tmp: Path, n: int) -> list[dict]:
     for w in (1, 2):
         for rep in range(REPEATS):  # alternated, the best of each: the host's speed drifts between runs
             for v, src in versions.items():
-                r = _simulate(src, tmp / f"{v}-{w}-{rep}", n, 0, w)
+                r = _simulate(src, tmp / f"{v}-{w}-{rep}", n, 0, w, _SKIN[v])
                 if (v, w) not in runs or r["wall_s"] < runs[v, w]["wall_s"]:
                     runs[v, w] = r
     rows = []
@@ -195,10 +208,34 @@ def _speed_rows(versions: dict[str, Path], tmp: Path, n: int) -> list[dict]:
     return rows
 
 
+def _skin_rows(tmp: Path, n: int) -> list[dict]:
+    """Item 5 of the module docstring."""
+    best: dict[tuple[str, int], dict] = {}
+    for w in (1, 2):
+        for rep in range(REPEATS):
+            for skin in ("taxel", "region"):
+                r = _simulate(ROOT / "src", tmp / f"skin-{skin}-{w}-{rep}", n, 0, w, skin)
+                if (skin, w) not in best or r["wall_s"] < best[skin, w]["wall_s"]:
+                    best[skin, w] = r
+    return [
+        {
+            "name": f"simulate {n} trajectories, {w} worker(s): the taxel skin against the region skin",
+            "peer": "--skin region, same run",
+            "wall_s": {k: round(best[k, w]["wall_s"], 2) for k in ("taxel", "region")},
+            "speed_ratio": round(best["region", w]["wall_s"] / best["taxel", w]["wall_s"], 3),
+            "speed_ratio_without_startup": round(
+                best["region", w]["simulate_s"] / best["taxel", w]["simulate_s"], 3
+            ),
+            "target": "taxel ÷ region speed >= 0.8",
+        }
+        for w in (1, 2)
+    ]
+
+
 def _statistics_row(versions: dict[str, Path], tmp: Path, n: int) -> dict:
     """Item 2 of the module docstring."""
     stats = {
-        key: _stats(_simulate(versions[v], tmp / f"stat-{key}", n, seed, 2)["trajectories"])
+        key: _stats(_simulate(versions[v], tmp / f"stat-{key}", n, seed, 2, _SKIN[v])["trajectories"])
         for key, v, seed in (("this", "this", 1), ("previous", "previous", 1), ("seed 2", "previous", 2))
     }
     this, before, other = stats["this"], stats["previous"], stats["seed 2"]
@@ -229,6 +266,7 @@ def run(quick: bool = False) -> list[dict]:
             versions["previous"] = wt / "src"
         try:
             out += _speed_rows(versions, tmp_p, n)
+            out += _skin_rows(tmp_p, n)
             if "previous" in versions:
                 out.append(_statistics_row(versions, tmp_p, n_stat))
         finally:

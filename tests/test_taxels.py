@@ -4,6 +4,8 @@ the skin events it makes."""
 from __future__ import annotations
 
 import json
+import re
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -247,3 +249,87 @@ def test_a_taxel_recording_reports_taxels_as_the_skin_does(taxel_run: Path) -> N
     # the touched regions follow from the taxels
     touched = set().union(*(set(t["touched_regions"]) for t in manifest["trajectories"]))
     assert touched and touched <= set(range(1, 43))
+
+
+def test_the_taxel_table_is_the_geometry() -> None:
+    for arm, hand_part, fore_part in (("left", 1, 2), ("right", 4, 5)):
+        fore = sorted(taxels.forearm_taxels(arm).ids.tolist())
+        assert body.TAXELS[body.TAXELS[:, 0] == fore_part, 1].tolist() == fore
+        ids = sorted(taxels.hand_taxels(arm, tuple(hand.DEFAULT_HAND_DEG)).ids.tolist())
+        assert body.TAXELS[body.TAXELS[:, 0] == hand_part, 1].tolist() == ids
+    assert sorted({int(i) // 12 for i in taxels.forearm_taxels("left").ids}) == list(body.FOREARM_MODULES)
+    assert body.N_TAXELS == 736 and (body.TAXEL_REGIONS > 0).sum() == sum(len(r.taxels) for r in body.REGIONS)
+
+
+def test_prepare_keeps_the_taxels_and_the_regions_follow_from_them(taxel_run: Path, tmp_path: Path) -> None:
+    from bodyschema import dataset
+
+    meta = dataset.prepare(taxel_run, tmp_path / "d.parquet", progress=False, taxels=True)
+    df = dataset.load(tmp_path / "d.parquet")
+    m = dataset.taxel_matrix(df)
+    assert m.shape == (len(df), body.N_TAXELS) and m.sum() > 0
+    regions = np.zeros((len(df), body.N_REGIONS), dtype=np.uint8)
+    for j in np.flatnonzero(body.TAXEL_REGIONS):
+        regions[:, body.TAXEL_REGIONS[j] - 1] |= m[:, j]
+    assert np.array_equal(regions, df[list(body.REGION_COLUMNS)].to_numpy())
+    bits = meta["taxel_bits"]
+    assert bits["bytes_per_record"] == 92 and bits["taxels_touched"] == int(m.any(axis=0).sum())
+    assert meta["skin"] == "taxel"
+    plain = dataset.load(
+        dataset.prepare(taxel_run, tmp_path / "p.parquet", progress=False) and tmp_path / "p.parquet"
+    )
+    with pytest.raises(dataset.DatasetError, match="prepare it with --taxels"):
+        dataset.taxel_matrix(plain)
+
+
+def test_a_taxel_the_skin_does_not_have_is_refused(taxel_run: Path, tmp_path: Path) -> None:
+    from bodyschema import dataset
+
+    bad = tmp_path / "bad"
+    shutil.copytree(taxel_run, bad)
+    log = bad / "skin_events" / "data.log"
+    lines = log.read_text().splitlines(keepends=True)
+    # a forearm contact's taxel list: after its ids and its five vectors
+    forearm = re.compile(r"(\(\(\d+ \d+ \d+ ([25])\)(?: \([^()]*\)){5} \()")
+    k = next(i for i, ln in enumerate(lines) if forearm.search(ln))
+    side = forearm.search(lines[k]).group(2)  # type: ignore[union-attr]
+    lines[k] = forearm.sub(r"\g<1>6 ", lines[k], count=1)  # module 0's thermal pad slot: no taxel
+    log.write_text("".join(lines))
+    with pytest.raises(dataset.DatasetError, match=rf"data\.log, line {k + 1}: taxel id 6 of skin part"):
+        dataset.prepare(bad, tmp_path / "d.parquet", progress=False, taxels=True)
+    meta = dataset.prepare(bad, tmp_path / "d.parquet", progress=False, taxels=True, skip_bad=True)
+    assert meta["bad_lines"]["skin_unknown_taxels"] == 1
+    dataset.prepare(bad, tmp_path / "r.parquet", progress=False)  # region-level: the id is no region's
+    counts = dataset.inspect_path(bad / "skin_events", progress=False)
+    assert counts["unknown_taxel_ids"] == {f"{side}:6": 1} and counts["taxels_listed"] > 10
+
+
+def test_the_real_recording_keeps_working_with_taxels(real_recording: Path, tmp_path: Path) -> None:
+    from bodyschema import dataset
+
+    meta = dataset.prepare(real_recording, tmp_path / "d.parquet", progress=False, taxels=True)
+    plain = dataset.prepare(real_recording, tmp_path / "p.parquet", progress=False)
+    a, b = dataset.load(tmp_path / "d.parquet"), dataset.load(tmp_path / "p.parquet")
+    assert a.drop(columns=[dataset.TAXEL_COLUMN]).equals(b) and meta["records"] == plain["records"]
+    assert meta["taxel_bits"]["taxels_touched"] > 20  # iCub_SIM lit whole regions
+
+
+def test_the_exact_contacts_are_the_region_skins_force_weighted() -> None:
+    sm = get_model()
+    rec = record.run_trajectory(0, 4, 12, skin_mode="taxel")
+    t = np.linspace(rec.plan.touch_start, rec.plan.touch_end, 5)
+    for arm in ARMS:
+        sm.set_hand(arm, rec.plan.hand_deg[arm])
+    checked = 0
+    for a, b in zip(rec.plan.joints("left", t), rec.plan.joints("right", t), strict=True):
+        sm.set_arms(a, b)
+        sm.collide()
+        _, exact = skin.feel_taxels(sm)
+        regions = skin.skin_contacts(sm)
+        for e in exact:
+            mine = [c for c in regions if c.arm == e.arm and c.skin_part == e.skin_part]
+            w = np.array([np.linalg.norm(c.force) for c in mine])
+            assert np.allclose(e.cop, w @ np.array([c.cop for c in mine]) / w.sum(), atol=1e-12)
+            assert np.isclose(np.linalg.norm(e.force), w.sum())
+            checked += 1
+    assert checked >= 5

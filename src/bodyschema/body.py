@@ -274,3 +274,48 @@ def touch_vector(skin_part: np.ndarray | int, taxel: np.ndarray | int) -> np.nda
     vec = np.zeros(N_REGIONS, dtype=np.uint8)
     vec[numbers[numbers > 0] - 1] = 1
     return vec
+
+
+# The skin taxel by taxel. The iCub v2 forearm has 24 skin modules (the URDF's ``*_forearm_skin_N``
+# frames and icub-main's skinGui ``*_forearm_V2`` positions); Table B.1 names two more, 21 and 26, from
+# the earlier forearm, which the simulator places beside modules 29 and 24 (:mod:`bodyschema.sim.taxels`).
+# A hand patch has the five fingertips' 12 taxels each (ids 0..59) and the palm's 48 (ids 96..143).
+#: The forearm modules with taxels, sorted.
+FOREARM_MODULES: tuple[int, ...] = (*range(18), 19, 21, 22, 24, 25, 26, 28, 29)
+HAND_TAXEL_IDS: tuple[int, ...] = (*range(60), *range(96, 144))
+
+
+def _taxel_table() -> np.ndarray:
+    rows = []
+    for hand, forearm in (
+        (SkinPart.LEFT_HAND, SkinPart.LEFT_FOREARM),
+        (SkinPart.RIGHT_HAND, SkinPart.RIGHT_FOREARM),
+    ):
+        rows += [(int(hand), t) for t in HAND_TAXEL_IDS]
+        rows += [(int(forearm), t) for m in FOREARM_MODULES for t in _module(m)]
+    table = np.array(rows, dtype=np.int64)
+    table.setflags(write=False)
+    return table
+
+
+#: Every taxel of the hands and forearms, in the order of per-taxel data (datasets, models): rows of (skin
+#: part, taxel id); per arm, left first, the hand's ids then the forearm modules' 10 each. Shape (736, 2).
+TAXELS: np.ndarray = _taxel_table()
+N_TAXELS = len(TAXELS)
+_TAXEL_COLUMN = np.full((max(SkinPart) + 1, TAXELS_PER_PART), -1, dtype=np.int64)
+_TAXEL_COLUMN[TAXELS[:, 0], TAXELS[:, 1]] = np.arange(N_TAXELS)
+_TAXEL_COLUMN.setflags(write=False)
+#: Region number (1..42, 0: none) of each taxel of :data:`TAXELS`.
+TAXEL_REGIONS: np.ndarray = region_numbers(TAXELS[:, 0], TAXELS[:, 1]).astype(np.int64)
+
+
+def taxel_columns(skin_part: np.ndarray | int, taxel: np.ndarray | int) -> np.ndarray:
+    """Row of each (skin part, taxel id) pair in :data:`TAXELS`, broadcast; -1 where it is not a taxel
+    of the hands and forearms (other skin parts, thermal pads, absent modules, :data:`FAKE_TAXEL`)."""
+    part = np.asarray(skin_part, dtype=np.int64)
+    tax = np.asarray(taxel, dtype=np.int64)
+    part, tax = np.broadcast_arrays(part, tax)
+    ok = (part >= 0) & (part < _TAXEL_COLUMN.shape[0]) & (tax >= 0) & (tax < TAXELS_PER_PART)
+    out = np.full(part.shape, -1, dtype=np.int64)
+    out[ok] = _TAXEL_COLUMN[part[ok], tax[ok]]
+    return out

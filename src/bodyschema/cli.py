@@ -178,6 +178,7 @@ def cmd_prepare(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         max_staleness_s=None if args.max_staleness is None else args.max_staleness / 1000.0,
         overwrite=args.overwrite,
+        taxels=args.taxels,
     )
     print("\n".join(dataset.summary(meta, args.output)))
     return 0
@@ -482,6 +483,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--left", help="left-arm port folder (default joints_leftArm)")
     sp.add_argument("--right", help="right-arm port folder (default joints_rightArm)")
     sp.add_argument("--skin", help="skin-events port folder (default skin_events)")
+    sp.add_argument(
+        "--taxels",
+        action="store_true",
+        help="keep which of the hands' and forearms' 736 taxels each record's event lists, beside the 42 "
+        "regions (bit-packed, 92 bytes a record)",
+    )
 
     sp = add(
         "inspect", cmd_inspect, "print a JSON summary of a dump folder or file, a recording or a dataset"

@@ -33,6 +33,12 @@ Split (thesis: train:test = 3:1) by whole trajectories: the trajectories are shu
 single trajectory (like the 2015 iCub_SIM one) is first cut into 4 contiguous blocks of (nearly) equal
 record counts, numbered 0..3 as trajectories, so that both splits exist and no pair spans two blocks.
 
+Taxels (``taxels=True``, ``prepare --taxels``): beside the 42 regions, each record keeps which of the
+hands' and forearms' 736 taxels (:data:`bodyschema.body.TAXELS`) its event lists, bit-packed in the
+column ``taxels`` (92 bytes a record, :func:`taxel_matrix` unpacks them). A listed id that is none of
+them (and not the fake taxel) on a hand or forearm is a bad line: an error naming it, or with
+``skip_bad`` a counted skip.
+
 Learning pairs (thesis §3.3): input ``(q_t, a_t = q_{t+1} - q_t)``, targets ``(q_{t+1}, touch_{t+1})``,
 from consecutive records of one trajectory; ``touch_target="current"`` takes touch at t instead (the
 variant of the thesis code).
@@ -67,6 +73,7 @@ __all__ = [
     "load",
     "prepare",
     "summary",
+    "taxel_matrix",
 ]
 
 #: Folder of each stream in a recording; "torso" is optional and only reported.
@@ -76,6 +83,8 @@ DEFAULT_FOLDERS = {
     "skin": "skin_events",
     "torso": "joints_torso",
 }
+#: The column of per-taxel touch bits (``prepare --taxels``).
+TAXEL_COLUMN = "taxels"
 #: Parquet key-value metadata key holding the dataset's JSON metadata.
 METADATA_KEY = "bodyschema"
 TOUCH_TARGETS = ("next", "current")
@@ -248,6 +257,7 @@ class _SkinScan:
     path: str
     time: np.ndarray
     touch_bits: np.ndarray  # (n, 6) uint8, np.packbits of the (n, 42) touch matrix
+    taxel_bits: np.ndarray | None  # (n, 92) uint8, np.packbits of the (n, 736) taxel matrix, or None
     lines: np.ndarray
     stamps: tuple[str, ...]
     stamp: str
@@ -258,6 +268,7 @@ class _SkinScan:
     fake_taxel_contacts: int
     ignored_skin_part_contacts: int
     unknown_id_lines: int
+    unknown_taxel_lines: int
 
 
 @dataclass
@@ -314,11 +325,14 @@ def _skin_ids_ok(d: yarp.SkinDump, skip_bad: bool) -> np.ndarray:
     return ok
 
 
-def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) -> _SkinScan:
-    """Stream a skin dump: per kept line its time, touch bits and line number, and the counts."""
-    times, bits, lines = [], [], []
+def _scan_skin(
+    folder: Path, stamp: str | None, skip_bad: bool, progress: bool, taxels: bool = False
+) -> _SkinScan:
+    """Stream a skin dump: per kept line its time, touch bits (and with ``taxels`` taxel bits) and line
+    number, and the counts."""
+    times, bits, lines, tbits = [], [], [], []
     skipped: list[int] = []
-    contacts = fake = ignored = unknown = repeated = 0
+    contacts = fake = ignored = unknown = repeated = unknown_taxel = 0
     d: yarp.SkinDump | None = None
     for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
         skipped.extend(d.skipped_lines)
@@ -331,6 +345,12 @@ def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) 
         if not ok.all():
             unknown += int((~ok).sum())
             skipped.extend(int(x) for x in d.line_numbers[~ok])
+        if taxels:
+            known = _taxel_ids_ok(d, skip_bad)
+            unknown_taxel += int((ok & ~known).sum())
+            skipped.extend(int(x) for x in d.line_numbers[ok & ~known])
+            ok &= known
+            tbits.append(np.packbits(_taxel_matrix(d)[ok], axis=1))
         times.append(d.time()[ok])
         bits.append(np.packbits(touch[ok], axis=1))
         lines.append(d.line_numbers[ok])
@@ -339,6 +359,7 @@ def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) 
         path=d.path,
         time=np.concatenate(times),
         touch_bits=np.concatenate(bits),
+        taxel_bits=np.concatenate(tbits) if taxels else None,
         lines=np.concatenate(lines),
         stamps=d.stamps,
         stamp=d.stamp,
@@ -349,6 +370,7 @@ def _scan_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: bool) 
         fake_taxel_contacts=fake,
         ignored_skin_part_contacts=ignored,
         unknown_id_lines=unknown,
+        unknown_taxel_lines=unknown_taxel,
     )
 
 
@@ -517,6 +539,7 @@ def prepare(
     progress: bool = True,
     max_staleness_s: float | None = None,
     overwrite: bool = True,
+    taxels: bool = False,
 ) -> dict[str, Any]:
     """Merge a recording's arm and skin dumps into records and write them as one Parquet file ``out``.
 
@@ -527,7 +550,8 @@ def prepare(
     be dropped as stale. ``out`` may be missing or a dataset (replaced, atomically, only with
     ``overwrite``); anything else is refused (:func:`bodyschema._io.check_output`). The dumps are read
     in blocks (memory grows with the number of skin events, not with the size of the files).
-    Returns the metadata written into the file (key ``bodyschema``).
+    ``taxels``: keep the per-taxel touch bits too (module docstring). Returns the metadata written into
+    the file (key ``bodyschema``).
     """
     if not isinstance(every, int | np.integer) or every < 1:
         raise DatasetError(f"every={every!r}; expected an integer k >= 1")
@@ -545,7 +569,7 @@ def prepare(
     torso_dir = rec / names["torso"]
     no_info = [k for k in ("left", "right", "skin") if not _check_info(rec / names[k], skip_bad)]
     try:
-        skin = _scan_skin(rec / names["skin"], stamp, skip_bad, progress)
+        skin = _scan_skin(rec / names["skin"], stamp, skip_bad, progress, taxels)
         t_skin = skin.time
         left, right = (_scan_arm(rec / names[arm], t_skin, stamp, skip_bad, progress) for arm in ARMS)
         torso = (
@@ -622,6 +646,18 @@ def prepare(
     touch_df = pd.DataFrame(touch, columns=list(body.REGION_COLUMNS))
     df = pd.concat([df, joints, touch_df], axis=1)
     del q, touch, joints, touch_df
+    taxel_meta = None
+    if skin.taxel_bits is not None:
+        packed = np.ascontiguousarray(skin.taxel_bits[rows])
+        df[TAXEL_COLUMN] = [bytes(r) for r in packed]
+        hours = (float(df["time"].iloc[-1]) - float(df["time"].iloc[0])) / 3600.0
+        taxel_meta = {
+            "taxels": body.N_TAXELS,
+            "bytes_per_record": int(packed.shape[1]),
+            "bytes_per_hour": float(packed.nbytes / hours) if hours > 0 else None,
+            "records_touching": int(packed.any(axis=1).sum()),
+            "taxels_touched": int(np.unpackbits(packed, axis=1, count=body.N_TAXELS).any(axis=0).sum()),
+        }
 
     streams = {"left": left, "right": right, "skin": skin}
     meta: dict[str, Any] = {
@@ -630,6 +666,10 @@ def prepare(
         "recording": str(rec),
         # the simulator's hand geometry for a simulated recording (its manifest), None for a real one
         "hands": manifest.get("hands") if manifest is not None else None,
+        # what the simulator's skin reported ("taxel", "region"), None for a real recording
+        "skin": manifest.get("skin") if manifest is not None else None,
+        # the per-taxel touch bits (prepare --taxels), None without them
+        "taxel_bits": taxel_meta,
         "sources": {k: _source(rec / names[k]) for k in ("left", "right", "skin")}
         | ({"torso": _source(torso_dir)} if torso is not None else {}),
         "stamps": {k: s.stamp for k, s in streams.items()},
@@ -650,6 +690,7 @@ def prepare(
             "left_out_of_range": left.out_of_range_lines,
             "right_out_of_range": right.out_of_range_lines,
             "skin_unknown_ids": skin.unknown_id_lines,
+            "skin_unknown_taxels": skin.unknown_taxel_lines,
         },
         "missing_info_log": no_info,
         "skin_lines": len(t_skin),
@@ -747,6 +788,48 @@ def _touch_matrix(skin: yarp.SkinDump) -> np.ndarray:
         hit = reg > 0
         out[skin.taxel_line[hit], reg[hit] - 1] = 1
     return out
+
+
+def _taxel_matrix(skin: yarp.SkinDump) -> np.ndarray:
+    """(lines, 736) uint8: 1 where a line's events list taxel :data:`bodyschema.body.TAXELS` [j]."""
+    out = np.zeros((len(skin), body.N_TAXELS), dtype=np.uint8)
+    if skin.taxels.size:
+        col = body.taxel_columns(skin.skin_part[skin.taxel_contact], skin.taxels)
+        hit = col >= 0
+        out[skin.taxel_line[hit], col[hit]] = 1
+    return out
+
+
+def _taxel_ids_ok(d: yarp.SkinDump, skip_bad: bool) -> np.ndarray:
+    """(lines,) bool: lines whose hand and forearm contacts list only taxels of
+    :data:`bodyschema.body.TAXELS` (or the fake taxel); a bad one raises unless ``skip_bad``."""
+    ok = np.ones(len(d), dtype=bool)
+    if not d.taxels.size:
+        return ok
+    part = d.skin_part[d.taxel_contact]
+    bad = np.isin(part, body.REGION_SKIN_PARTS) & (d.taxels != body.FAKE_TAXEL)
+    bad &= body.taxel_columns(part, d.taxels) < 0
+    if not bad.any():
+        return ok
+    k = int(np.flatnonzero(bad)[0])
+    if not skip_bad:
+        raise DatasetError(
+            f"{d.path}, line {int(d.line_numbers[d.taxel_line[k]])}: taxel id {int(d.taxels[k])} of skin "
+            f"part {int(part[k])}, which the skin does not have; expected the hands' ids 0..59 and 96..143 "
+            f"and the forearm modules' {list(body.FOREARM_MODULES)} ids (12 m + 0..11 but the thermal pads "
+            "6, 10), or --skip-bad"
+        )
+    ok[d.taxel_line[bad]] = False
+    return ok
+
+
+def taxel_matrix(df: pd.DataFrame) -> np.ndarray:
+    """(records, 736) uint8: the per-taxel touch bits of a dataset prepared with ``taxels=True``, in the
+    order of :data:`bodyschema.body.TAXELS`."""
+    if TAXEL_COLUMN not in df.columns:
+        raise DatasetError(f"the dataset has no {TAXEL_COLUMN!r} column; prepare it with --taxels")
+    packed = np.frombuffer(b"".join(df[TAXEL_COLUMN].tolist()), dtype=np.uint8).reshape(len(df), -1)
+    return np.unpackbits(packed, axis=1, count=body.N_TAXELS)
 
 
 def _fake_contacts(skin: yarp.SkinDump) -> np.ndarray:
@@ -902,6 +985,8 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
     repeated: list[int] = []
     parts: Counter[int] = Counter()
     regions = np.zeros(body.N_REGIONS, dtype=np.int64)
+    taxels = np.zeros(body.N_TAXELS, dtype=np.int64)
+    unknown_taxels: Counter[tuple[int, int]] = Counter()
     span: list[float] = []
     d: yarp.SkinDump | None = None
     for d in yarp.iter_skin_dump(folder, stamp=stamp, skip_bad=skip_bad, progress=progress):
@@ -913,6 +998,11 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
         p, c = np.unique(d.skin_part, return_counts=True)
         parts.update(dict(zip(p.tolist(), c.tolist(), strict=True)))
         regions += _touch_matrix(d).sum(axis=0, dtype=np.int64)
+        taxels += _taxel_matrix(d).sum(axis=0, dtype=np.int64)
+        part = d.skin_part[d.taxel_contact]
+        other = np.isin(part, body.REGION_SKIN_PARTS) & (d.taxels != body.FAKE_TAXEL)
+        other &= body.taxel_columns(part, d.taxels) < 0
+        unknown_taxels.update(zip(part[other].tolist(), d.taxels[other].tolist(), strict=True))
         fake += int(_fake_contacts(d).sum())
         ignored += _ignored_part_contacts(d)
         t = d.time()
@@ -930,6 +1020,13 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
         "contacts": contacts,
         "contacts_per_skin_part": {int(p): int(parts[p]) for p in sorted(parts)},
         "region_counts": {r + 1: int(regions[r]) for r in range(body.N_REGIONS)},
+        # lines listing each taxel of the hands and forearms ("skin part:taxel id"), those listed only
+        "taxel_counts": {
+            f"{p}:{t}": int(n) for (p, t), n in zip(body.TAXELS.tolist(), taxels, strict=True) if n
+        },
+        "taxels_listed": int((taxels > 0).sum()),
+        # ids on a hand or forearm that are none of its taxels (prepare --taxels refuses them)
+        "unknown_taxel_ids": {f"{p}:{t}": n for (p, t), n in sorted(unknown_taxels.items())},
         "fake_taxel_contacts": fake,
         "ignored_skin_part_contacts": ignored,
         "skipped": len(skipped),

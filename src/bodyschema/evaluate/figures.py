@@ -383,6 +383,41 @@ def fig_skin_map(
     return _save(fig, path)
 
 
+#: Colour of each taxel source (:data:`bodyschema.sim.taxels.SOURCES`).
+SOURCE_COLOURS = {"measured": "black", "derived": "tab:orange", "modelled": "tab:blue"}
+
+
+def fig_taxels(
+    panels: Sequence[tuple[str, np.ndarray, Sequence[str], np.ndarray, str, str]],
+    path: str | os.PathLike[str],
+    *,
+    title: str,
+) -> Path:
+    """The skin's taxels, one panel per skin part: ``(title, xy (n, 2), source per taxel, region number
+    per taxel (0: none), x label, y label)``, each taxel a dot coloured by its source, each region's
+    number at the mean of its taxels."""
+    ncols = 2
+    fig, axes = _new(11.0, 4.2 * ((len(panels) + 1) // ncols), ncols=ncols, nrows=(len(panels) + 1) // ncols)
+    for ax, (name, xy, source, regions, xlabel, ylabel) in zip(axes.ravel(), panels, strict=False):
+        src = np.asarray(source)
+        for what, colour in SOURCE_COLOURS.items():
+            k = src == what
+            if k.any():
+                ax.scatter(xy[k, 0], xy[k, 1], s=14, c=colour, label=f"{what} ({int(k.sum())})", zorder=2)
+        for r in np.unique(regions[regions > 0]):
+            c = xy[regions == r].mean(axis=0)
+            ax.annotate(str(int(r)), c, fontsize=8, color="tab:red", ha="center", va="center", zorder=3)
+        ax.set_title(name, fontsize=11)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=8, loc="best")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.set_visible(False)
+    fig.suptitle(title, fontsize=12)
+    return _save(fig, path)
+
+
 __all__ = [
     "REGION_GROUPS",
     "fig_before_after_population",
@@ -390,6 +425,7 @@ __all__ = [
     "fig_learning_curves",
     "fig_mean_touch",
     "fig_skin_map",
+    "fig_taxels",
     "fig_touch_outputs",
     "fig_touch_over_time",
 ]

@@ -78,6 +78,12 @@ FIGURES: dict[str, tuple[str, str]] = {
         "Fig. 5.5: touch predicted with zero action in a touching posture",
     ),
     "skin_map": ("skin_map.png", "Skin map: touch rate per region, actual vs predicted (test records)"),
+    "taxels": (
+        "skin_taxels.png",
+        "The skin's taxels: measured (icub-main's published positions), derived (the v2 forearm's missing "
+        "ones, from the module template) and modelled (the fingertips, and Table B.1's forearm modules 21 "
+        "and 26); red: Table B.1's region numbers",
+    ),
 }
 
 
@@ -137,7 +143,31 @@ def draw_figures(
     _fig4_6(fg, drawn, fm, data, outputs, raw, y_test)
     _before_after(fg, drawn, codec, raw[ex], y_test[ex], ex, None if before is None else before[0])
     _touch_figures(fg, drawn, data, outputs, details)
+    drawn.draw("taxels", lambda p: fg.fig_taxels(taxel_panels(), p, title="The skin taxel by taxel"))
     return drawn.files
+
+
+def taxel_panels() -> list[tuple[str, np.ndarray, tuple[str, ...], np.ndarray, str, str]]:
+    """:func:`.figures.fig_taxels`' panels: each forearm unrolled (mm along the forearm's x axis, deg
+    round it about the taxels' mean y, z) and each hand in its DH frame (mm; the fingertips of the open
+    hand, :data:`bodyschema.sim.hand.DEFAULT_HAND_DEG`)."""
+    from bodyschema.sim import hand, model, taxels
+
+    sm = model.get_model()
+    panels = []
+    for arm in model.ARMS:
+        fa = taxels.forearm_taxels(arm)
+        yz = fa.pos[:, 1:] - fa.pos[:, 1:].mean(axis=0)
+        unrolled = np.column_stack([fa.pos[:, 0] * 1e3, np.degrees(np.arctan2(yz[:, 1], yz[:, 0]))])
+        panels.append(
+            (f"{arm} forearm", unrolled, fa.source, fa.regions, "along the forearm (mm)", "round it (deg)")
+        )
+    for arm in model.ARMS:
+        hs = taxels.hand_taxels(arm, tuple(hand.DEFAULT_HAND_DEG))
+        pos0, rot = sm.dh_frame[arm]
+        local = (hs.pos - pos0) @ rot * 1e3
+        panels.append((f"{arm} hand (DH frame)", local[:, :2], hs.source, hs.regions, "x (mm)", "y (mm)"))
+    return panels
 
 
 def _learning_curves(fg: Any, drawn: _Drawn, fm: Any, histories: Mapping[str, pd.DataFrame | None]) -> None:

@@ -65,9 +65,9 @@ PORTS = {
     "joints_rightArm": "/icubSim/right_arm/state:o",
     "skin_events": "/icubSim/skinManager/skin_events:o",
 }
-#: The ground-truth dump of a taxel-skin run (``skin_truth/``): at each skin sample, every contact with its
-#: exact point as CoP, as the region skin reports them (:func:`.skin.skin_contacts`). No robot has this
-#: port; the calibration's ``ideal`` measurement reads it.
+#: The ground-truth dump of a taxel-skin run (``skin_truth/``): at each skin sample, a contact per skin
+#: part in contact with its exact point as CoP (:func:`.skin.feel_taxels`). No robot has this port; the
+#: calibration's ``ideal`` measurement reads it.
 TRUTH_FOLDER = "skin_truth"
 TRUTH_PORT = "/bodyschema/sim/skin_truth:o"
 
@@ -108,7 +108,6 @@ def run_trajectory(
     by the regions' geometry (:mod:`.behaviour`), so the taxel skin feels the same movements."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
     sm = get_model(model, hands, true_body)
-    feel = skin.taxel_contacts if skin_mode == "taxel" else skin.skin_contacts
     plan = behaviour.plan_trajectory(sm, target, rng)  # poses both hands (the touching one points)
     arm_t, arm_q, arm_lat = {}, {}, {}
     for a in ARMS:
@@ -125,10 +124,12 @@ def run_trajectory(
     for t, a, b in zip(skin_t, ql, qr, strict=True):
         sm.set_arms(a, b)
         sm.collide()
-        cs = feel(sm) if sm.data.ncon else []
+        if truth is None:
+            cs = skin.skin_contacts(sm) if sm.data.ncon else []
+        else:
+            cs, exact = skin.feel_taxels(sm) if sm.data.ncon else ([], [])
+            truth.append(exact)
         events.append(cs)
-        if truth is not None:
-            truth.append(skin.skin_contacts(sm) if sm.data.ncon else [])
         if plan.touch_start <= t <= plan.touch_end:
             touched |= skin.touched(cs)
     return TrajectoryRecord(

@@ -428,23 +428,26 @@ def default_skin(hands: str) -> str:
     return "taxel" if hands == "urdf" else "region"
 
 
-def _part_contacts(sm: SimModel) -> dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, float]]]:
-    """The penetrating contact sides on skin parts, by (arm, skin part): world point, outward normal,
-    depth (m)."""
-    d = sm.data
-    out: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, float]]] = {}
-    for i in range(d.ncon):
-        c = d.contact[i]
-        if c.dist >= 0.0:
-            continue
-        n = c.frame[:3]
-        for g, outward in ((c.geom1, n), (c.geom2, -n)):
-            part = int(sm.geom_part[g])
-            if part:
-                out.setdefault((ARMS[int(sm.geom_arm[g])], part), []).append(
-                    (c.pos.copy(), outward.copy(), -float(c.dist))
-                )
-    return out
+def _part_contacts(sm: SimModel) -> dict[tuple[str, int], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The penetrating contact sides on skin parts, by (arm, skin part): world points (k, 3), outward
+    normals (k, 3) and depths (k,) (m), read from MuJoCo's contact arrays at once."""
+    c = sm.data.contact
+    n = sm.data.ncon
+    dist = c.dist[:n]
+    pen = np.flatnonzero(dist < 0.0)
+    out: dict[tuple[str, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    if not len(pen):
+        return out
+    pos, normal, depth = c.pos[pen], c.frame[pen, :3], -dist[pen]
+    for geoms, sign in ((c.geom1[pen], 1.0), (c.geom2[pen], -1.0)):  # the frame's normal: geom1 -> geom2
+        parts = sm.geom_part[geoms]
+        for k in np.flatnonzero(parts):
+            key = (ARMS[int(sm.geom_arm[geoms[k]])], int(parts[k]))
+            out.setdefault(key, ([], [], []))  # type: ignore[arg-type]
+            out[key][0].append(pos[k])  # type: ignore[union-attr]
+            out[key][1].append(sign * normal[k])  # type: ignore[union-attr]
+            out[key][2].append(depth[k])  # type: ignore[union-attr]
+    return {key: (np.array(p), np.array(o), np.array(d)) for key, (p, o, d) in out.items()}
 
 
 def taxel_responses(
@@ -473,6 +476,8 @@ def _components(pos: np.ndarray, reach: np.ndarray) -> list[np.ndarray]:
 
     Each point takes the smallest label among its neighbours until none changes (at most n rounds,
     usually two or three)."""
+    if len(pos) == 1 or float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0))) <= 2.0 * float(reach.min()):
+        return [np.arange(len(pos))]  # every pair is nearer than the box's diagonal: one cluster
     d2 = np.sum((pos[:, None, :] - pos[None, :, :]) ** 2, axis=-1)
     near = d2 <= (reach[:, None] + reach[None, :]) ** 2
     if near.all():
@@ -490,11 +495,22 @@ def part_taxels(sm: SimModel, arm: str, part: int) -> taxels.TaxelSet:
     """The taxels of ``arm``'s skin ``part`` on ``sm`` now (the fingertips' for the current hand
     posture), link frame."""
     if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
-        return taxels.hand_taxels(arm, tuple(sm.hand_deg[arm]), sm.name)
+        key = (sm.name, arm, sm.hand_deg[arm].tobytes())
+        if key not in _HAND_TAXELS:  # a run's hands take a few postures: their taxels, once each
+            _HAND_TAXELS[key] = taxels.hand_taxels(arm, tuple(sm.hand_deg[arm]), sm.name)
+        return _HAND_TAXELS[key]
     return taxels.forearm_taxels(arm, sm.name)
 
 
+_HAND_TAXELS: dict[tuple[str, str, bytes], taxels.TaxelSet] = {}
+
+
 def taxel_contacts(sm: SimModel) -> list[SkinContact]:
+    """The skin contacts of :func:`feel_taxels` (without the exact ones)."""
+    return feel_taxels(sm)[0]
+
+
+def feel_taxels(sm: SimModel) -> tuple[list[SkinContact], list[SkinContact]]:
     """Skin contacts of the current collision state as the real skin reports them (call
     ``sm.collide()`` first): one per cluster of active taxels of a skin part.
 
@@ -504,23 +520,30 @@ def taxel_contacts(sm: SimModel) -> list[SkinContact]:
     the response-weighted mean taxel position, geometric centre = the mean active taxel position, normal
     = the response-weighted mean taxel normal (unit), pressure = the mean response. The force is
     ``K_CONTACT`` times the depth summed over the contacts that the cluster feels, along -normal;
-    moment = (CoP - centre) x F; ``region``: the region of the most responsive taxel (0: none). The
-    exact contact points are :func:`skin_contacts`' CoPs.
+    moment = (CoP - centre) x F; ``region``: the region of the most responsive taxel (0: none).
+
+    Returns them and the exact contacts, the ground truth: per skin part in contact, CoP = the
+    depth-weighted mean contact point (what :func:`skin_contacts` gives, its contacts of the part
+    force-weighted together), normal the depth-weighted mean outward normal, force as above over all the
+    part's contacts, its taxels the active ones (none: the fake taxel).
     """
     out: list[SkinContact] = []
+    exact: list[SkinContact] = []
     for (arm, part), items in sorted(_part_contacts(sm).items(), key=lambda kv: kv[0][1]):
         tx = part_taxels(sm, arm, part)
         b_id = sm.body_id[tx.link]
         rot, origin = sm.data.xmat[b_id].reshape(3, 3), sm.data.xpos[b_id]
-        pts = (np.array([p for p, _, _ in items]) - origin) @ rot  # world -> link: R^T (p - o)
-        outs = np.array([o for _, o, _ in items]) @ rot
-        depths = np.array([dd for _, _, dd in items])
+        world, outward, depths = items
+        pts = (world - origin) @ rot  # world -> link: R^T (p - o)
+        outs = outward @ rot
         resp = taxel_responses(tx, pts, outs, depths)
         best = resp.max(axis=0)
         active = np.flatnonzero(best >= RESPONSE_MIN)
+        is_hand = part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND)
+        link_no = LINK_HAND if is_hand else LINK_FOREARM
+        exact.append(_exact(arm, part, link_no, pts, outs, depths, tuple(tx.ids[active].tolist())))
         if not len(active):
             continue
-        is_hand = part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND)
         for group in _components(tx.pos[active], tx.radius[active]):
             idx = active[group]
             w = best[idx]
@@ -538,7 +561,7 @@ def taxel_contacts(sm: SimModel) -> list[SkinContact]:
                 SkinContact(
                     arm,
                     part,
-                    LINK_HAND if is_hand else LINK_FOREARM,
+                    link_no,
                     top,
                     tuple(tx.ids[idx].tolist()),
                     cop,
@@ -550,4 +573,20 @@ def taxel_contacts(sm: SimModel) -> list[SkinContact]:
                     float(fd.max()),
                 )
             )
-    return out
+    return out, exact
+
+
+def _exact(
+    arm: str, part: int, link: int, pts: np.ndarray, outs: np.ndarray, depths: np.ndarray,
+    active: tuple[int, ...],
+) -> SkinContact:  # fmt: skip
+    """The exact contact of one skin part (:func:`feel_taxels`): link frame, m, N, N m."""
+    w = depths / depths.sum()
+    cop = w @ pts
+    normal = w @ outs
+    normal /= max(float(np.sqrt(normal @ normal)), 1e-12)
+    dmax = float(depths.max())
+    return SkinContact(
+        arm, part, link, 0, active or (body.FAKE_TAXEL,), cop, -K_CONTACT * float(depths.sum()) * normal,
+        np.zeros(3), cop, normal, 255.0 * (1.0 - np.exp(-dmax / D_PRESSURE)), dmax,
+    )  # fmt: skip
