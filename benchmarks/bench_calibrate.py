@@ -12,8 +12,9 @@ Method, in one run:
 3. **Figures** per body (:mod:`bodyschema.calibrate.score`): the touch-region error on the held-out
    postures with 50, 100 and 1,000 random touches (``dh`` on both arms, with and without the prior), the
    workspace errors with 1,000, informative against random selection at 50, the ``skin`` setting at
-   1,000, the default body fitted with ``offsets`` alone, and the offsets body's RMS offset error (deg)
-   with 50 and 200 touches. Each figure: the median and the worst over the bodies, beside its target.
+   1,000 (the taxel skin's CoPs: the recordings are made with ``--skin taxel``), the default body
+   fitted with ``offsets`` alone, and the offsets body's RMS offset error (deg) with 50 and 200
+   touches. Each figure: the median and the worst over the bodies, beside its target.
 4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
    ``dh`` on both arms (one start) of 50 and of 1,000 touches, after a first fit (which computes the
    parameter set's structural analysis once per process), best of three.
@@ -43,6 +44,8 @@ FIT_TRAJECTORIES = 400 if QUICK else 1100
 OFFSET_TRAJECTORIES = 250
 CHECK_TRAJECTORIES = 400 if QUICK else 1100
 WORK = Path("runs") / "bench-calibrate"
+#: The simulator's skin: ``skin`` reads the taxels' CoPs, ``ideal`` the exact points beside them.
+SKIN = "taxel"
 TARGETS = {
     "touch_region_50": 1.0,
     "touch_region_100": 0.7,
@@ -61,12 +64,13 @@ def _recording(name: str, trajectories: int, seed: int, spec: str | None, body_s
     from bodyschema import _io, sim
     from bodyschema.sim.body_error import parse_spec
 
-    out = WORK / f"{name}-{trajectories}"
+    out = WORK / f"{name}-{trajectories}-{SKIN}"
     if not _io.is_complete(out, "recording"):
         true_body = parse_spec(spec, body_seed) if spec else None
         sim.simulate(
-            out, trajectories=trajectories, seed=seed, workers=2, progress=False, true_body=true_body
-        )
+            out, trajectories=trajectories, seed=seed, workers=2, progress=False, true_body=true_body,
+            skin_mode=SKIN,
+        )  # fmt: skip
     return out
 
 

@@ -330,7 +330,7 @@ def test_evaluate_on_simulated_data_the_oracle_is_the_upper_bound(tmp_path: Path
         assert "icub_sim hands:" in html and "urdf hands (the dataset" in html
     for r in m["renders"]:
         assert (tmp_path / "out" / r["file"]).read_bytes()[:4] == b"\x89PNG"
-    assert oracle["notes"].endswith("urdf hands: touch only")  # the recording's, from its manifest
+    assert oracle["notes"].endswith("urdf hands, taxel skin: touch only")  # from the manifest
 
 
 def test_evaluate_wraps_bad_model_and_dataset_files(tmp_path: Path, synthetic_run) -> None:

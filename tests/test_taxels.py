@@ -333,3 +333,21 @@ def test_the_exact_contacts_are_the_region_skins_force_weighted() -> None:
             assert np.isclose(np.linalg.norm(e.force), w.sum())
             checked += 1
     assert checked >= 5
+
+
+def test_the_oracle_feels_with_the_datasets_skin() -> None:
+    from bodyschema import sim
+    from bodyschema.evaluate.predictors import Oracle
+
+    rec = record.run_trajectory(1, 4, 30, skin_mode="taxel")
+    hold = np.flatnonzero((rec.skin_t >= rec.plan.touch_start) & (rec.skin_t <= rec.plan.touch_end))[::10]
+    ql, qr = rec.plan.joints("left", rec.skin_t[hold]), rec.plan.joints("right", rec.skin_t[hold])
+    q = np.hstack([ql, qr])
+    got = sim.touch_matrix(q, touching=rec.plan.touching_arm, skin="taxel")
+    for row, i in zip(got, hold, strict=True):  # the taxel oracle is what the taxel skin recorded
+        assert set((np.flatnonzero(row) + 1).tolist()) == skin.touched(rec.skin[i])
+    assert got.any()
+    oracle = Oracle("urdf", skin="taxel")
+    assert "taxel skin" in oracle.notes
+    with pytest.raises(SimError, match="needs the URDF hands"):
+        sim.touch_matrix(q[:1], hands="icub_sim", skin="taxel")

@@ -65,6 +65,9 @@ class Data:
         #: The simulator's hand geometry that labelled a simulated dataset (``sim.HANDS``); None for a
         #: real recording (and datasets prepared before it was recorded).
         self.hands: str | None = meta.get("hands") if isinstance(meta, dict) else None
+        #: The simulator's skin that labelled it (``"taxel"``, ``"region"``); None for a real recording
+        #: (and datasets prepared before the taxel skin).
+        self.skin: str | None = meta.get("skin") if isinstance(meta, dict) else None
         self.train = np.flatnonzero(self.split == "train")
         self.test = np.flatnonzero(self.split == "test")
         for name, idx in (("test", self.test), ("training", self.train)):

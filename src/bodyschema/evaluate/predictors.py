@@ -261,14 +261,17 @@ class Oracle(Predictor):
     """The simulator's touch on the true next posture: ``sim.touch_matrix(q + action, hands=hands)``.
 
     ``hands``: the hand geometry of the simulator that made the dataset (``Data.hands``); None (a real
-    recording): the default, the URDF's hands."""
+    recording): the default, the URDF's hands. ``skin``: the skin that labelled it (``Data.skin``: the
+    taxels' regions, or whole regions); None: the region skin."""
 
     kind = "oracle"
 
     def __init__(
-        self, hands: str | None = None, name: str = "oracle", model: str | None = None, true_body: Any = None
-    ) -> None:
+        self, hands: str | None = None, name: str = "oracle", model: str | None = None, true_body: Any = None,
+        skin: str | None = None,
+    ) -> None:  # fmt: skip
         self.hands = hands
+        self.skin = skin
         self.model = model
         self.true_body = true_body
         body_text = (f", on {model}" if model else "") + (
@@ -276,8 +279,8 @@ class Oracle(Predictor):
         )
         super().__init__(
             name,
-            f"sim.touch_matrix on the true next posture (q + action), {hands or 'default'} hands{body_text}: "
-            "touch only",
+            f"sim.touch_matrix on the true next posture (q + action), {hands or 'default'} hands, "
+            f"{skin or 'region'} skin{body_text}: touch only",
         )
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
@@ -289,6 +292,8 @@ class Oracle(Predictor):
             kw["model"] = self.model
         if self.true_body is not None:
             kw["true_body"] = self.true_body
+        if self.skin:
+            kw["skin"] = self.skin
         touch = np.asarray(sim.touch_matrix(q_next, **kw), dtype=np.float64)
         if touch.shape != (len(q), body.N_REGIONS):
             raise EvaluateError(
@@ -353,15 +358,19 @@ def make_predictors(
                 unavailable,
             )
         )
-        out.append(Oracle(data.hands))
+        out.append(Oracle(data.hands, skin=data.skin))
     for oname, spec in (oracles or {}).items():
         out.append(
-            safely(oname, lambda oname=oname, spec=spec: oracle_of(oname, spec, data.hands), unavailable)
+            safely(
+                oname,
+                lambda oname=oname, spec=spec: oracle_of(oname, spec, data.hands, data.skin),
+                unavailable,
+            )
         )
     return [p for p in out if p is not None]
 
 
-def oracle_of(name: str, spec: str | os.PathLike[str], hands: str | None) -> Oracle:
+def oracle_of(name: str, spec: str | os.PathLike[str], hands: str | None, skin: str | None = None) -> Oracle:
     """An oracle named ``name`` on the body ``spec``: an iCub URDF file (e.g. a calibrated one), an
     icub-models robot name, or a simulated recording's folder (the body that made it: its model and, where
     its manifest has one, its true body, :mod:`bodyschema.sim.body_error`)."""
@@ -377,5 +386,5 @@ def oracle_of(name: str, spec: str | os.PathLike[str], hands: str | None) -> Ora
         doc = json.loads(mf.read_text(encoding="utf-8"))
         truth = doc.get("true_body")
         true_body = BodyError(**truth["sizes"], seed=int(truth["seed"])) if truth else None
-        return Oracle(hands, name, str(doc.get("model") or "iCubGazeboV2_5"), true_body)
-    return Oracle(hands, name, str(spec))
+        return Oracle(hands, name, str(doc.get("model") or "iCubGazeboV2_5"), true_body, skin)
+    return Oracle(hands, name, str(spec), skin=skin)

@@ -30,7 +30,7 @@ from bodyschema.sim.errors import SimError
 from bodyschema.sim.hand import DEFAULT_HANDS, HANDS
 from bodyschema.sim.model import DEFAULT_MODEL
 from bodyschema.sim.render import check_touching, pose, render, touching_arm
-from bodyschema.sim.skin import neighbours, skin_contacts, touched
+from bodyschema.sim.skin import check_skin, neighbours, skin_contacts, taxel_contacts, touched
 from bodyschema.sim.validate import hand_contact_agreement
 
 __all__ = [
@@ -64,6 +64,7 @@ def touch_regions(
     touching: str | None = "auto",
     hands: str = DEFAULT_HANDS,
     true_body: BodyError | None = None,
+    skin: str = "region",
 ) -> set[int]:
     """Regions (1..42) in contact (penetration > 0) for the two arms' 7 joints (deg), with the ``hands``
     geometry (:data:`.hand.HANDS`: ``"urdf"``, the default, or ``"icub_sim"``).
@@ -73,11 +74,15 @@ def touch_regions(
     touching hand does), the other is open; ``"auto"`` (default, the hands of
     :func:`simulate`'s data): the arm that :func:`touching_arm` picks points; None: both hands open
     (:data:`.hand.DEFAULT_HAND_DEG`, the iCub_SIM recording's hands). ``true_body``: a body that differs
-    from the model (:mod:`.body_error`), the joints read as its encoders.
+    from the model (:mod:`.body_error`), the joints read as its encoders. ``skin``: what feels the
+    contacts (:data:`.skin.SKINS`): whole regions (default) or the taxels, whose regions are touched.
     """
+    check_skin(skin, hands)
     sm, _ = pose(left_q_deg, right_q_deg, touching, model, "", hands, true_body)
     sm.collide()
-    return touched(skin_contacts(sm)) if sm.data.ncon else set()
+    if not sm.data.ncon:
+        return set()
+    return touched(taxel_contacts(sm) if skin == "taxel" else skin_contacts(sm))
 
 
 def touch_matrix(
@@ -87,10 +92,11 @@ def touch_matrix(
     touching: str | None = "auto",
     hands: str = DEFAULT_HANDS,
     true_body: BodyError | None = None,
+    skin: str = "region",
 ) -> np.ndarray:
     """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors
-    (column r - 1 for region r); ``touching``: the hand postures, ``hands``: their geometry, as in
-    :func:`touch_regions` (per row for ``"auto"``)."""
+    (column r - 1 for region r); ``touching``: the hand postures, ``hands``: their geometry, ``skin``:
+    what feels, as in :func:`touch_regions` (per row for ``"auto"``)."""
     q = np.asarray(q_deg, dtype=float)
     if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
         raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
@@ -98,7 +104,7 @@ def touch_matrix(
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
         for r in touch_regions(
-            row[:7], row[7:], model=model, touching=touching, hands=hands, true_body=true_body
+            row[:7], row[7:], model=model, touching=touching, hands=hands, true_body=true_body, skin=skin
         ):
             out[i, r - 1] = 1
     return out
