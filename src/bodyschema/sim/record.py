@@ -281,13 +281,15 @@ class _Recorder:
                 pending.append((folder, self.pool.apply_async(yarp.vector_lines, args, kw)))
         tx = np.concatenate(skin_tx)
         seq, rx = self._stamps("skin_events", tx, np.concatenate(skin_lat))
+        if self.truth:  # the same envelopes: the truth dump's line i is the skin dump's line i
+            kw = {"float_style": self.float_style, "folder": self.out / TRUTH_FOLDER}
+            if self.pool is None:
+                self.writers[TRUTH_FOLDER].write(yarp.skin_lines(seq, tx, rx, truth, **kw))
+            else:  # formatted in the pool while this process formats the skin dump, as the arm dumps are
+                job = self.pool.apply_async(yarp.skin_lines, (seq, tx, rx, truth), kw)
+                pending.append((TRUTH_FOLDER, job))
         lines = yarp.skin_lines(seq, tx, rx, events, float_style=self.float_style, folder=self.out)
         self.writers["skin_events"].write(lines)
-        if self.truth:  # the same envelopes: the truth dump's line i is the skin dump's line i
-            folder = self.out / TRUTH_FOLDER
-            self.writers[TRUTH_FOLDER].write(
-                yarp.skin_lines(seq, tx, rx, truth, float_style=self.float_style, folder=folder)
-            )
         for folder, job in pending:
             self.writers[folder].write(job.get())
 
