@@ -147,3 +147,21 @@ def test_a_demo_into_a_file_is_refused_with_one_line(tmp_path: Path) -> None:
     with pytest.raises(PipelineError, match="expected a run folder"):
         chain.run_demo(f, trajectories=1)
     assert f.read_text() == "x"
+
+
+def test_a_sweep_may_vary_the_skin(tmp_path: Path) -> None:
+    from bodyschema import sweep
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('[fixed]\ntrajectories = 2\n[grid]\nskin = ["taxel", "region"]\n')
+    s = sweep.load_spec(spec)
+    plans = [chain.trial_plan(tmp_path, t["id"], t["settings"]) for t in s.trials]
+    assert [p.steps[0].settings["skin_mode"] for p in plans] == ["taxel", "region"]
+    assert plans[0].steps[0].key != plans[1].steps[0].key
+    # without the setting, the URDF hands' default: the taxels (as the demo's)
+    default = chain.trial_plan(tmp_path, "d", {"trajectories": 2})
+    assert default.steps[0].settings["skin_mode"] == "taxel" == plans[0].steps[0].settings["skin_mode"]
+    assert default.steps[0].key == plans[0].steps[0].key
+    spec.write_text('[fixed]\nskin = "pixels"\n')
+    with pytest.raises(sweep.SweepError, match=r"line 2: fixed\.skin"):
+        sweep.load_spec(spec)

@@ -770,6 +770,12 @@ def summary(meta: dict[str, Any], out: str | os.PathLike[str] | None = None) -> 
             "repeated lines (the line before, again; dropped): "
             + ", ".join(f"{k} {v}" for k, v in repeated.items())
         )
+    bits = meta.get("taxel_bits")
+    if bits:
+        lines.append(
+            f"taxels: {bits['taxels_touched']} of {bits['taxels']} touched in {bits['records_touching']} "
+            f"records ({bits['bytes_per_record']} bytes a record)"
+        )
     if meta.get("missing_info_log"):
         lines.append(
             f"no info.log for: {', '.join(meta['missing_info_log'])} (stamps guessed from the lines)"
@@ -804,13 +810,10 @@ def _taxel_ids_ok(d: yarp.SkinDump, skip_bad: bool) -> np.ndarray:
     """(lines,) bool: lines whose hand and forearm contacts list only taxels of
     :data:`bodyschema.body.TAXELS` (or the fake taxel); a bad one raises unless ``skip_bad``."""
     ok = np.ones(len(d), dtype=bool)
-    if not d.taxels.size:
-        return ok
-    part = d.skin_part[d.taxel_contact]
-    bad = np.isin(part, body.REGION_SKIN_PARTS) & (d.taxels != body.FAKE_TAXEL)
-    bad &= body.taxel_columns(part, d.taxels) < 0
+    bad = _unknown_taxels(d)
     if not bad.any():
         return ok
+    part = d.skin_part[d.taxel_contact]
     k = int(np.flatnonzero(bad)[0])
     if not skip_bad:
         raise DatasetError(
@@ -821,6 +824,14 @@ def _taxel_ids_ok(d: yarp.SkinDump, skip_bad: bool) -> np.ndarray:
         )
     ok[d.taxel_line[bad]] = False
     return ok
+
+
+def _unknown_taxels(d: yarp.SkinDump) -> np.ndarray:
+    """(taxel entries,) bool: the ids listed on a hand or forearm that are none of its taxels
+    (:data:`bodyschema.body.TAXELS`) and not the fake taxel."""
+    part = d.skin_part[d.taxel_contact]
+    bad = np.isin(part, body.REGION_SKIN_PARTS) & (d.taxels != body.FAKE_TAXEL)
+    return bad & (body.taxel_columns(part, d.taxels) < 0)
 
 
 def taxel_matrix(df: pd.DataFrame) -> np.ndarray:
@@ -999,10 +1010,9 @@ def _inspect_skin(folder: Path, stamp: str | None, skip_bad: bool, progress: boo
         parts.update(dict(zip(p.tolist(), c.tolist(), strict=True)))
         regions += _touch_matrix(d).sum(axis=0, dtype=np.int64)
         taxels += _taxel_matrix(d).sum(axis=0, dtype=np.int64)
-        part = d.skin_part[d.taxel_contact]
-        other = np.isin(part, body.REGION_SKIN_PARTS) & (d.taxels != body.FAKE_TAXEL)
-        other &= body.taxel_columns(part, d.taxels) < 0
-        unknown_taxels.update(zip(part[other].tolist(), d.taxels[other].tolist(), strict=True))
+        other = _unknown_taxels(d)
+        part = d.skin_part[d.taxel_contact][other]
+        unknown_taxels.update(zip(part.tolist(), d.taxels[other].tolist(), strict=True))
         fake += int(_fake_contacts(d).sum())
         ignored += _ignored_part_contacts(d)
         t = d.time()

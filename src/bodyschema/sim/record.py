@@ -3,7 +3,8 @@
 Output folder: ``joints_leftArm/``, ``joints_rightArm/`` (arm state: 7 arm joints + 9 hand joints, deg;
 the hand joints are constant over a trajectory: the touching hand's pointing posture
 :data:`.hand.POINTING_HAND_DEG`, the target hand's open :data:`.hand.DEFAULT_HAND_DEG`),
-``skin_events/`` (``skinContactList``; a line for every sample, empty when nothing touches), each with
+``skin_events/`` (``skinContactList``; a line for every sample, empty when nothing touches), with the
+taxel skin also ``skin_truth/`` (the same lines' exact contacts, :data:`TRUTH_FOLDER`), each with
 ``data.log`` and ``info.log``, and ``manifest.json``.
 
 Sampling (thesis §4.1): each arm's state every 10-30 ms (uniform, independently per arm), skin events

@@ -18,6 +18,10 @@
   Modules of no region still report their own 10 taxel ids.
 * A contact on a region activates all of its taxels (as iCub_SIM did).
 
+The taxel skin (``simulate --skin taxel``, :func:`feel_taxels`): instead of whole regions, the single
+taxels of :mod:`.taxels` near a contact fire, and a contact's CoP and centre come from them (the firing
+rule: :func:`taxel_responses`; the regions follow from the taxels).
+
 Force model (kinematics only, no dynamics): a penetration of depth ``d`` (m) pushes with
 ``|F| = K_CONTACT * d`` (N) along the contact normal, into the skin. Per skin contact: CoP = force-weighted
 mean contact point (link frame, m), geometric centre = the region's (module's) centre (link frame, m),
@@ -432,22 +436,20 @@ def _part_contacts(sm: SimModel) -> dict[tuple[str, int], tuple[np.ndarray, np.n
     """The penetrating contact sides on skin parts, by (arm, skin part): world points (k, 3), outward
     normals (k, 3) and depths (k,) (m), read from MuJoCo's contact arrays at once."""
     c = sm.data.contact
-    n = sm.data.ncon
-    dist = c.dist[:n]
+    dist = c.dist[: sm.data.ncon]
     pen = np.flatnonzero(dist < 0.0)
-    out: dict[tuple[str, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    if not len(pen):
-        return out
-    pos, normal, depth = c.pos[pen], c.frame[pen, :3], -dist[pen]
-    for geoms, sign in ((c.geom1[pen], 1.0), (c.geom2[pen], -1.0)):  # the frame's normal: geom1 -> geom2
+    sides: dict[tuple[str, int], list[tuple[int, float]]] = {}  # (contact, sign of the frame's normal)
+    for geoms, sign in ((c.geom1[pen], 1.0), (c.geom2[pen], -1.0)):  # the normal points geom1 -> geom2
         parts = sm.geom_part[geoms]
         for k in np.flatnonzero(parts):
             key = (ARMS[int(sm.geom_arm[geoms[k]])], int(parts[k]))
-            out.setdefault(key, ([], [], []))  # type: ignore[arg-type]
-            out[key][0].append(pos[k])  # type: ignore[union-attr]
-            out[key][1].append(sign * normal[k])  # type: ignore[union-attr]
-            out[key][2].append(depth[k])  # type: ignore[union-attr]
-    return {key: (np.array(p), np.array(o), np.array(d)) for key, (p, o, d) in out.items()}
+            sides.setdefault(key, []).append((int(pen[k]), sign))
+    out = {}
+    for key, items in sides.items():
+        idx = np.array([i for i, _ in items])
+        signs = np.array([sg for _, sg in items])
+        out[key] = (c.pos[idx], signs[:, None] * c.frame[idx, :3], -dist[idx])
+    return out
 
 
 def taxel_responses(

@@ -22,6 +22,10 @@ never published. Every taxel here has a ``source``:
     measured), each first turned to the first complete module by the 2-D Procrustes angle
     ``theta = atan2(sum(x_i y'_i - y_i x'_i), sum(x_i x'_i + y_i y'_i))`` (the rotation about z that
     best maps the points ``(x, y)`` onto ``(x', y')`` in least squares);
+  - the modules near the wrist (17-29) are mounted mirrored: their slots run the other way round. Each
+    module's chirality is the one whose fit (below) has the smaller in-plane RMS error, when it is
+    :data:`CHIRALITY_RATIO` times smaller than the other's; where the measured taxels cannot tell (two
+    of them), the nearest decided module's; a mirrored template is ``T_s`` with y negated;
   - each module's ``theta_m`` is that angle from its measured taxels to the template's same slots;
   - a derived taxel is ``o_m + R_m Rz(theta_m) T_s`` (``o_m``, ``R_m``: the module frame in the link
     frame), its normal the frame's z axis. :func:`placement_residuals` gives the fit's error on the
@@ -91,7 +95,7 @@ SOURCES = ("measured", "derived", "modelled")
 class PositionsFile:
     """A parsed skinGui positions file: ``rows`` (n, 6), x y z (m) and the normal, DH frame; ``repr``:
     the ``taxel2Repr`` list when the file has one (the id that represents each taxel, -1 none);
-    ``source``: the repository, path and commit of the header, when given."""
+    ``provenance``: the repository, path and commit of the header, when given."""
 
     path: str
     rows: np.ndarray
@@ -195,14 +199,6 @@ class TaxelSet:
     def pitch(self) -> float:
         """Median nearest-neighbour distance between the taxels (m)."""
         return pitch(self.pos)
-
-    def select(self, keep: np.ndarray) -> TaxelSet:
-        """The taxels where ``keep`` (bool, (n,)) holds."""
-        k = np.asarray(keep, dtype=bool)
-        return TaxelSet(
-            self.arm, self.skin_part, self.link, self.ids[k], self.pos[k], self.normal[k],
-            tuple(s for s, x in zip(self.source, k, strict=True) if x), self.radius[k],
-        )  # fmt: skip
 
 
 def pitch(pos: np.ndarray) -> float:
