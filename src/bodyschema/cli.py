@@ -365,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument(
         "--skin",
-        choices=("taxel", "region"),
+        choices=("taxel", "region"),  # bodyschema.sim.skin.SKINS, without importing the simulator
         help="what the skin reports: 'taxel', the real skin's single taxels, each event's CoP and centre "
         "from the active taxels (default with --hands urdf); 'region', iCub_SIM's whole regions with the "
         "exact contact point (default, and the only choice, with --hands icub_sim)",

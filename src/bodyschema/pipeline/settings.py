@@ -18,6 +18,7 @@ from bodyschema.model.network import BIAS_MODES
 from bodyschema.model.recipes import RECIPES, TOUCH_LOSSES
 from bodyschema.pipeline.defaults import METRICS, PREPARE_DEFAULTS, SIM_DEFAULTS
 from bodyschema.sim.hand import HANDS
+from bodyschema.sim.skin import SKINS
 
 __all__ = [
     "METRICS",
@@ -103,7 +104,7 @@ SETTINGS: dict[str, tuple[str, Check]] = {
     "trajectories": ("simulate", integer(1)),
     "sim_seed": ("simulate", integer(0)),
     "hands": ("simulate", _one_of(*HANDS)),
-    "skin": ("simulate", _one_of("taxel", "region")),
+    "skin": ("simulate", _one_of(*SKINS)),
     "body_error": ("simulate", _body_error),
     "body_seed": ("simulate", integer(0)),
     "every": ("prepare", integer(1)),
