@@ -478,8 +478,6 @@ def _components(pos: np.ndarray, reach: np.ndarray) -> list[np.ndarray]:
 
     Each point takes the smallest label among its neighbours until none changes (at most n rounds,
     usually two or three)."""
-    if len(pos) == 1 or float(np.linalg.norm(pos.max(axis=0) - pos.min(axis=0))) <= 2.0 * float(reach.min()):
-        return [np.arange(len(pos))]  # every pair is nearer than the box's diagonal: one cluster
     d2 = np.sum((pos[:, None, :] - pos[None, :, :]) ** 2, axis=-1)
     near = d2 <= (reach[:, None] + reach[None, :]) ** 2
     if near.all():
@@ -497,14 +495,8 @@ def part_taxels(sm: SimModel, arm: str, part: int) -> taxels.TaxelSet:
     """The taxels of ``arm``'s skin ``part`` on ``sm`` now (the fingertips' for the current hand
     posture), link frame."""
     if part in (body.SkinPart.LEFT_HAND, body.SkinPart.RIGHT_HAND):
-        key = (sm.name, arm, sm.hand_deg[arm].tobytes())
-        if key not in _HAND_TAXELS:  # a run's hands take a few postures: their taxels, once each
-            _HAND_TAXELS[key] = taxels.hand_taxels(arm, tuple(sm.hand_deg[arm]), sm.name)
-        return _HAND_TAXELS[key]
+        return taxels.hand_taxels(arm, sm.hand_deg[arm], sm.name)
     return taxels.forearm_taxels(arm, sm.name)
-
-
-_HAND_TAXELS: dict[tuple[str, str, bytes], taxels.TaxelSet] = {}
 
 
 def taxel_contacts(sm: SimModel) -> list[SkinContact]:

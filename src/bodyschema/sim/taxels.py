@@ -50,6 +50,7 @@ Pitch. A part's taxel pitch is the median distance from each taxel to its neares
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -325,7 +326,7 @@ def _fit_chirality(md: _Module, template: np.ndarray) -> tuple[ModuleFit, Module
 
 
 @functools.cache
-def module_fits(model: str = DEFAULT_MODEL, arm: str = "left") -> dict[int, ModuleFit]:
+def module_fits(arm: str, model: str = DEFAULT_MODEL) -> dict[int, ModuleFit]:
     """The template's fit on each of ``arm``'s forearm modules: the chirality whose in-plane RMS error is
     :data:`CHIRALITY_RATIO` times smaller than the other's, else (too few taxels to tell) the nearest
     decided module's; the angle by :func:`procrustes_angle` for that chirality."""
@@ -357,7 +358,7 @@ def placement_residuals(model: str = DEFAULT_MODEL) -> dict[tuple[str, int], np.
     template (:func:`module_fits`), in slot order."""
     out = {}
     for arm in ARMS:
-        fits = module_fits(model, arm)
+        fits = module_fits(arm, model)
         for md in _forearm_modules(model, arm)[0]:
             f = fits[md.number]
             out[(arm, md.number)] = np.array(
@@ -371,7 +372,7 @@ def forearm_taxels(arm: str, model: str = DEFAULT_MODEL) -> TaxelSet:
     """Every taxel of ``arm``'s forearm modules (the URDF's ``*_forearm_skin_N``), link frame: measured
     where the file has its own row, derived from the module template otherwise."""
     mods, (_, r_dh) = _forearm_modules(model, arm)
-    fits = module_fits(model, arm)
+    fits = module_fits(arm, model)
     pf = _published(arm, "forearm")
     ids, pos, nor, src = [], [], [], []
     for md in mods:
@@ -448,25 +449,29 @@ def _spiral() -> np.ndarray:
     return np.column_stack([rho * np.cos(phi), rho * np.sin(phi), z])
 
 
-def fingertip_taxels(arm: str, hand_deg: tuple[float, ...], model: str = DEFAULT_MODEL) -> TaxelSet:
+def fingertip_taxels(
+    arm: str, hand_deg: Sequence[float] | np.ndarray, model: str = DEFAULT_MODEL
+) -> TaxelSet:
     """The modelled taxels of ``arm``'s five fingertips for the hand posture ``hand_deg`` (9 hand
-    joints, deg), hand link frame."""
-    return _fingertips(arm, tuple(float(v) for v in hand_deg), model)
+    joints, deg), hand link frame; computed once per posture."""
+    return _fingertips(arm, np.asarray(hand_deg, dtype=np.float64).tobytes(), model)
 
 
 @functools.cache
-def _fingertips(arm: str, hand_deg: tuple[float, ...], model: str) -> TaxelSet:
+def _fingertips(arm: str, hand_key: bytes, model: str) -> TaxelSet:
+    hand_deg = np.frombuffer(hand_key, dtype=np.float64)
     o, r = _hand_dh(model, arm)
     palm_out = np.array([0.0, 0.0, palm_sign(arm)])  # DH frame
     dirs = _spiral()
     ids, pos, nor = [], [], []
-    tips = {ph.finger: ph for ph in hand.phalanges(arm, np.array(hand_deg)) if ph.tip}
+    tips = {ph.finger: ph for ph in hand.phalanges(arm, hand_deg) if ph.tip}
     for f, finger in enumerate(hand.FINGER_ORDER):
         ph = tips[finger]
         u = (ph.p1 - ph.p0) / np.linalg.norm(ph.p1 - ph.p0)
-        x = palm_out - (palm_out @ u) * u
-        x = x / np.linalg.norm(x) if np.linalg.norm(x) > 1e-9 else np.cross(u, [0.0, 1.0, 0.0])
-        x = x / np.linalg.norm(x)
+        x = palm_out - (palm_out @ u) * u  # the palm side, square to the finger
+        if np.linalg.norm(x) < 1e-9:  # a finger along the palm normal: any square direction
+            x = np.cross(u, [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
         y = np.cross(u, x)
         d = dirs @ np.array([x, y, u])  # (12, 3) DH frame
         ids += list(range(FINGERTIP_TAXELS * f, FINGERTIP_TAXELS * (f + 1)))
@@ -481,14 +486,15 @@ def _fingertips(arm: str, hand_deg: tuple[float, ...], model: str) -> TaxelSet:
     )  # fmt: skip
 
 
-def hand_taxels(arm: str, hand_deg: tuple[float, ...], model: str = DEFAULT_MODEL) -> TaxelSet:
-    """The fingertips' (modelled, for ``hand_deg``) and the palm's (measured) taxels, hand link frame."""
-    return _hand_set(arm, tuple(float(v) for v in hand_deg), model)
+def hand_taxels(arm: str, hand_deg: Sequence[float] | np.ndarray, model: str = DEFAULT_MODEL) -> TaxelSet:
+    """The fingertips' (modelled, for ``hand_deg``, 9 hand joints in deg) and the palm's (measured)
+    taxels, hand link frame; computed once per posture (the simulator asks at every skin sample)."""
+    return _hand_set(arm, np.asarray(hand_deg, dtype=np.float64).tobytes(), model)
 
 
 @functools.cache
-def _hand_set(arm: str, hand_deg: tuple[float, ...], model: str) -> TaxelSet:
-    a, b = _fingertips(arm, hand_deg, model), palm_taxels(arm, model)
+def _hand_set(arm: str, hand_key: bytes, model: str) -> TaxelSet:
+    a, b = _fingertips(arm, hand_key, model), palm_taxels(arm, model)
     return TaxelSet(
         arm, a.skin_part, a.link, np.concatenate([a.ids, b.ids]), np.vstack([a.pos, b.pos]),
         np.vstack([a.normal, b.normal]), a.source + b.source, np.concatenate([a.radius, b.radius]),
