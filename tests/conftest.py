@@ -22,6 +22,16 @@ def real_recording() -> Path:
     return REAL_RECORDING
 
 
+@pytest.fixture(scope="session")
+def taxel_run(tmp_path_factory) -> Path:
+    """A small simulated recording on the taxel skin (8 trajectories, seed 4; the URDF hands)."""
+    from bodyschema.sim import record
+
+    out = tmp_path_factory.mktemp("taxel") / "rec"
+    record.simulate(out, trajectories=8, seed=4, progress=False)
+    return out
+
+
 _MEASUREMENTS: list[tuple[str, str]] = []
 
 

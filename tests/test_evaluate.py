@@ -105,6 +105,9 @@ def _check_artefacts(out: Path, metrics: dict[str, Any]) -> None:
         if key == "experience" and not on_disk["curve"]:
             assert key not in on_disk["figures"]  # drawn only when a curve was asked for
             continue
+        if key == "localization" and not on_disk["taxel_level"]:
+            assert key not in on_disk["figures"]  # drawn only for a dataset with per-taxel bits
+            continue
         assert on_disk["figures"][key] == fname, (key, on_disk["unavailable"].get(key))
         data = (out / fname).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n"

@@ -214,13 +214,6 @@ def test_the_skin_setting_is_checked() -> None:
         skin.check_skin("pixels", "urdf")
 
 
-@pytest.fixture(scope="module")
-def taxel_run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("taxel") / "rec"
-    record.simulate(out, trajectories=8, seed=4, progress=False)
-    return out
-
-
 def test_a_taxel_recording_reports_taxels_as_the_skin_does(taxel_run: Path) -> None:
     manifest = json.loads((taxel_run / "manifest.json").read_text())
     assert manifest["skin"] == "taxel"

@@ -212,6 +212,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         **({"mirror": False} if args.no_mirror else {}),
         **({"anneal": None} if args.no_anneal else {}),
         **({"onset_weight": args.onset_weight} if args.onset_weight is not None else {}),
+        **({"taxels": True} if args.taxels else {}),
     )
     _print_json(summary)
     return 0
@@ -523,6 +524,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-mirror",
         action="store_true",
         help="train on the recorded pairs only (schema also trains on their mirror images by default)",
+    )
+    sp.add_argument(
+        "--taxels",
+        action="store_true",
+        help="a touch output per taxel of the hands and forearms beside the 42 regions (a dataset from "
+        "'prepare --taxels')",
     )
     sp.add_argument(
         "--no-anneal",

@@ -53,7 +53,8 @@ of the last ``encode`` call, ``code.clipped_total`` the count since construction
 neurons of one joint together, joints in :data:`bodyschema.body.JOINT_NAMES` order):
 
 * input (490): 14 x 20 Gaussian joint codes, then 14 x 15 Gaussian action codes over [-25, 25] deg;
-* output (322): 14 x 20 sigmoidal (default) or Gaussian joint codes of the next state, then 42 touch.
+* output (322): 14 x 20 sigmoidal (default) or Gaussian joint codes of the next state, then 42 touch;
+  with ``taxels=True``, then the 736 taxels of :data:`bodyschema.body.TAXELS` (1058 outputs).
 """
 
 from __future__ import annotations
@@ -439,6 +440,10 @@ class NetworkCodec:
     * ``encode_targets(q_next, touch)``: -> (N, 322): 14 x ``joint_neurons`` codes of ``q_next``
       (sigmoidal, slope 1/deg, or Gaussian), then the 42 touch values in [0, 1].
     * ``decode_joints(Y)``, ``touch(Y)``: the inverse of the output layout.
+
+    ``taxels``: the output also has one touch unit per taxel of the hands and forearms, after the
+    regions (:data:`bodyschema.body.TAXELS` order; ``encode_targets(q_next, touch, taxels)``,
+    ``taxel_touch(Y)``). ``n_touch`` stays the 42 regions; ``n_taxels`` is 736 (0 without).
     """
 
     def __init__(
@@ -448,12 +453,14 @@ class NetworkCodec:
         action_range: tuple[float, float] = (-25.0, 25.0),
         joint_target: str = "sigmoid",
         slope: float = 1.0,
+        taxels: bool = False,
     ) -> None:
         if joint_target not in JOINT_TARGETS:
             raise CodingError(f"unknown joint target {joint_target!r}; expected one of {JOINT_TARGETS}")
         a_lo, a_hi = (float(v) for v in action_range)
         self.n_joints = len(body.JOINTS)
         self.n_touch = len(body.REGIONS)
+        self.n_taxels = body.N_TAXELS if taxels else 0
         self.joint_target = joint_target
         self.joint_in = GaussianCode(body.JOINT_LO, body.JOINT_HI, joint_neurons)
         self.action_in = GaussianCode(
@@ -470,11 +477,12 @@ class NetworkCodec:
             "action_range": [a_lo, a_hi],
             "joint_target": joint_target,
             "slope": float(slope),
+            "taxels": bool(taxels),
         }
         self.n_joint_in = self.n_joints * self.joint_in.n
         self.n_inputs = self.n_joint_in + self.n_joints * self.action_in.n
         self.n_joint_out = self.n_joints * self.joint_out.n
-        self.n_outputs = self.n_joint_out + self.n_touch
+        self.n_outputs = self.n_joint_out + self.n_touch + self.n_taxels
 
     def config(self) -> dict[str, Any]:
         """Settings that rebuild this codec with :meth:`from_config`, plus the layout sizes."""
@@ -490,6 +498,7 @@ class NetworkCodec:
                 action_range=tuple(config["action_range"]),
                 joint_target=config["joint_target"],
                 slope=config["slope"],
+                taxels=bool(config.get("taxels", False)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise CodingError(f"bad network codec description {config!r}: {exc}") from exc
@@ -499,6 +508,13 @@ class NetworkCodec:
                     f"network codec description has {key}={config[key]}, expected {getattr(codec, key)}"
                 )
         return codec
+
+    def regions_only(self) -> NetworkCodec:
+        """This codec without taxel outputs (itself where it has none): the layout of a region-level
+        network with the same joint and action codes."""
+        if not self.n_taxels:
+            return self
+        return NetworkCodec.from_config({**self._settings, "taxels": False})
 
     @property
     def clipped(self) -> dict[str, int]:
@@ -527,8 +543,10 @@ class NetworkCodec:
         Returns ``(inputs, outputs, known)``: the mirror image (:data:`bodyschema.body.MIRROR_JOINTS`,
         :data:`~bodyschema.body.MIRROR_REGIONS`) of a pair with input code ``x`` (N, 490) and target
         ``y`` (N, 322) has input code ``x[:, inputs]`` and target ``y[:, outputs]``, exact where ``known``
-        (322,) is True; it is False on the touch outputs of regions that have no mirror image. Exact
-        because both arms' joints share their ranges, so a joint's code is its image's code.
+        (322,) is True; it is False on the touch outputs of regions that have no mirror image, and on
+        every taxel output (a taxel's image is not one taxel: the palm patches and the forearm modules are
+        laid out differently on the two arms). Exact because both arms' joints share their ranges, so a
+        joint's code is its image's code.
         """
 
         def blocks(n: int) -> np.ndarray:  # joint-major blocks of n neurons, in mirrored joint order
@@ -537,8 +555,11 @@ class NetworkCodec:
         inputs = np.concatenate([blocks(self.joint_in.n), self.n_joint_in + blocks(self.action_in.n)])
         image = body.MIRROR_REGIONS
         touch = np.where(image > 0, image - 1, np.arange(self.n_touch))
-        outputs = np.concatenate([blocks(self.joint_out.n), self.n_joint_out + touch])
-        known = np.concatenate([np.ones(self.n_joint_out, dtype=bool), image > 0])
+        taxels = self.n_joint_out + self.n_touch + np.arange(self.n_taxels)
+        outputs = np.concatenate([blocks(self.joint_out.n), self.n_joint_out + touch, taxels])
+        known = np.concatenate(
+            [np.ones(self.n_joint_out, dtype=bool), image > 0, np.zeros(self.n_taxels, dtype=bool)]
+        )
         return inputs, outputs, known
 
     def _joints(self, a: Any, what: str) -> np.ndarray:
@@ -572,18 +593,38 @@ class NetworkCodec:
             raise CodingError(f"output buffer has shape {out.shape}; expected {shape}")
         return out
 
-    def encode_targets(self, q_next: Any, touch: Any, dtype: Any = np.float64) -> np.ndarray:
-        """Network target (N, 322): codes of ``q_next`` (deg), then ``touch`` (N, 42) in [0, 1]."""
+    def encode_targets(
+        self, q_next: Any, touch: Any, dtype: Any = np.float64, taxels: Any = None
+    ) -> np.ndarray:
+        """Network target (N, 322): codes of ``q_next`` (deg), then ``touch`` (N, 42) in [0, 1]; with
+        ``taxels`` (N, 736) in [0, 1] (a codec with taxel outputs), then those (N, 1058). Without
+        ``taxels``, a taxel codec's target is its first 322 columns: the joints and regions."""
         qa = self._joints(q_next, "q_next")
-        ta = np.asarray(touch, dtype=np.float64)
-        if ta.shape != (len(qa), self.n_touch):
-            raise CodingError(f"touch: expected shape ({len(qa)}, {self.n_touch}); got {ta.shape}")
-        if not np.all((ta >= 0) & (ta <= 1)):
-            raise CodingError("touch: expected values in [0, 1]")
-        out = np.empty((len(qa), self.n_outputs), dtype=dtype)
+        ta = self._unit(touch, (len(qa), self.n_touch), "touch")
+        xa = None
+        if taxels is not None:
+            if not self.n_taxels:
+                raise CodingError("taxels given, but this codec has no taxel outputs (taxels=False)")
+            xa = self._unit(taxels, (len(qa), self.n_taxels), "taxels")
+        n_out = self.n_outputs if xa is not None else self.n_joint_out + self.n_touch
+        out = np.empty((len(qa), n_out), dtype=dtype)
         _encode_blocks(self.joint_out, qa, out[:, : self.n_joint_out], count=True)
-        out[:, self.n_joint_out :] = ta
+        out[:, self.n_joint_out : self.n_joint_out + self.n_touch] = ta
+        if xa is not None:
+            out[:, self.n_joint_out + self.n_touch :] = xa
         return out
+
+    @staticmethod
+    def _unit(a: Any, shape: tuple[int, int], what: str) -> np.ndarray:
+        """``a`` as an array of ``shape`` with values in [0, 1]; else a :class:`CodingError`."""
+        arr = np.asarray(a)
+        if arr.shape != shape:
+            raise CodingError(f"{what}: expected shape {shape}; got {arr.shape}")
+        if arr.dtype != np.uint8 and not np.all((arr >= 0) & (arr <= 1)):
+            raise CodingError(f"{what}: expected values in [0, 1]")
+        if arr.dtype == np.uint8 and arr.size and arr.max() > 1:
+            raise CodingError(f"{what}: expected values in [0, 1]")
+        return arr
 
     def _outputs(self, y: Any) -> np.ndarray:
         ya = np.asarray(y)
@@ -611,8 +652,17 @@ class NetworkCodec:
         return out
 
     def touch(self, y: Any) -> np.ndarray:
-        """The 42 touch outputs (N, 42) of network outputs (N, 322)."""
+        """The 42 touch outputs (N, 42) of network outputs (N, 322; or N, 1058 with taxels)."""
         ya = self._outputs(y)
         if ya.shape[1] != self.n_outputs:
             raise CodingError(f"expected network outputs of shape (N, {self.n_outputs}); got {ya.shape}")
-        return ya[:, self.n_joint_out :]
+        return ya[:, self.n_joint_out : self.n_joint_out + self.n_touch]
+
+    def taxel_touch(self, y: Any) -> np.ndarray | None:
+        """The 736 taxel outputs (N, 736) of network outputs (N, 1058); None for a codec without them."""
+        if not self.n_taxels:
+            return None
+        ya = self._outputs(y)
+        if ya.shape[1] != self.n_outputs:
+            raise CodingError(f"expected network outputs of shape (N, {self.n_outputs}); got {ya.shape}")
+        return ya[:, self.n_joint_out + self.n_touch :]

@@ -114,7 +114,9 @@ class DatasetError(BodyschemaError):
 class Pairs:
     """Learning pairs: ``q`` (N, 14) deg at t, ``action`` = q_{t+1} - q_t (N, 14) deg, ``q_next`` (N, 14)
     deg, ``touch`` (N, 42) uint8 target (t+1, or t for ``touch_target="current"``), ``touch_now`` (N, 42)
-    touch at t, ``split`` (N,) ``"train"``/``"test"``, ``trajectory`` (N,) int, ``time`` (N,) s of t."""
+    touch at t, ``split`` (N,) ``"train"``/``"test"``, ``trajectory`` (N,) int, ``time`` (N,) s of t;
+    ``taxels`` and ``taxels_now`` (N, 736) uint8: the per-taxel touch bits (:data:`bodyschema.body.TAXELS`
+    order) at the touch target's record and at t, for ``learning_pairs(..., taxels=True)``, else None."""
 
     q: np.ndarray
     action: np.ndarray
@@ -125,6 +127,8 @@ class Pairs:
     trajectory: np.ndarray
     time: np.ndarray
     touch_target: str = "next"
+    taxels: np.ndarray | None = None
+    taxels_now: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.q)
@@ -142,6 +146,8 @@ class Pairs:
             self.trajectory[m],
             self.time[m],
             self.touch_target,
+            None if self.taxels is None else self.taxels[m],
+            None if self.taxels_now is None else self.taxels_now[m],
         )
 
 
@@ -938,11 +944,12 @@ def _check_columns(table: Any, p: Path) -> None:
             )
 
 
-def learning_pairs(df: pd.DataFrame, touch_target: str | None = None) -> Pairs:
+def learning_pairs(df: pd.DataFrame, touch_target: str | None = None, taxels: bool = False) -> Pairs:
     """Pairs of consecutive records (t, t+1) within one trajectory and split (thesis §3.3).
 
     ``touch_target``: ``"next"`` (touch at t+1) or ``"current"`` (touch at t); None: the dataset's
-    metadata, else ``"next"``.
+    metadata, else ``"next"``. ``taxels``: also the per-taxel bits (:func:`taxel_matrix`; a dataset
+    prepared without ``--taxels`` is a :class:`DatasetError`).
     """
     if touch_target is None:
         touch_target = df.attrs.get(METADATA_KEY, {}).get("touch_target", "next")
@@ -959,6 +966,7 @@ def learning_pairs(df: pd.DataFrame, touch_target: str | None = None) -> Pairs:
     ok = (traj[1:] == traj[:-1]) & (split[1:] == split[:-1]) & (time[1:] >= time[:-1])
     i = np.flatnonzero(ok)
     j = i + 1
+    bits = taxel_matrix(df) if taxels else None
     return Pairs(
         q=q[i],
         action=q[j] - q[i],
@@ -969,6 +977,8 @@ def learning_pairs(df: pd.DataFrame, touch_target: str | None = None) -> Pairs:
         trajectory=traj[i],
         time=time[i],
         touch_target=touch_target,
+        taxels=None if bits is None else bits[j] if touch_target == "next" else bits[i],
+        taxels_now=None if bits is None else bits[i],
     )
 
 

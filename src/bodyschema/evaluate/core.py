@@ -156,7 +156,7 @@ def evaluate(
             else {}
         )
         figs, renders = _draw(
-            run, out, fm, data, main, details, histories, curve_rows, entries, unavailable,
+            run, out, fm, data, scored, details, histories, curve_rows, entries, unavailable,
             figures=figures, render=render,
         )  # fmt: skip
         metrics = assemble(
@@ -195,7 +195,7 @@ def _draw(
     out: Path,
     fm: Any,
     data: Data,
-    main: scoring.Scored,
+    scored: Sequence[scoring.Scored],
     details: Mapping[str, Any],
     histories: Mapping[str, Any],
     curve_rows: Sequence[Mapping[str, Any]],
@@ -210,8 +210,8 @@ def _draw(
     figs: dict[str, str | None] = {}
     if figures:
         figs = run(
-            "figures", draw_figures, out, fm, data, main.outputs, details, histories, unavailable,
-            curve_rows, entries,
+            "figures", draw_figures, out, fm, data, scored[0].outputs, details, histories, unavailable,
+            curve_rows, entries, scored,
         )  # fmt: skip
     else:
         unavailable["figures"] = "figures switched off (figures=False)"

@@ -38,9 +38,15 @@ COLUMNS = (
     "touch_ap_macro",
     "touch_f1_macro",
     "onset_rate",
+    "taxel_auroc_macro",
+    "localization_mm_median",
+    "localization_mm_p90",
     "train_s",
     "path",
 )
+#: The columns that come from the point's scores (:func:`bodyschema.evaluate.scoring.score`); the taxel
+#: ones are None on a dataset without per-taxel bits, or for a model without taxel outputs.
+SCORED = COLUMNS[5:13]
 
 
 def _point(
@@ -54,7 +60,7 @@ def _point(
         "hours": ds.get("train_hours"),
         "requested_hours": requested,
         "train_pairs": ds.get("n_train"),
-        **{k: metrics.get(k) for k in COLUMNS[5:10]},
+        **{k: metrics.get(k) for k in SCORED},
         "train_s": summary.get("train_s"),
         "path": str(path),
     }

@@ -418,11 +418,47 @@ def fig_taxels(
     return _save(fig, path)
 
 
+def fig_localization(
+    lines: Sequence[tuple[str, np.ndarray, np.ndarray, str]],
+    panels: Sequence[tuple[str, Sequence[int]]],
+    path: str | os.PathLike[str],
+    *,
+    title: str,
+) -> Path:
+    """The localization error of touches as cumulative distributions, one panel per group of skin parts:
+    ``lines`` of ``(label, error per touch (mm; inf: undefined), part index per touch, line style)``,
+    ``panels`` of ``(title, part indices)``. A line ends below 1 by its share of undefined touches."""
+    fig, axes = _new(5.2 * len(panels), 4.2, ncols=len(panels))
+    for ax, (name, parts) in zip(axes.ravel(), panels, strict=True):
+        for k, (label, err, part, style) in enumerate(lines):
+            e = np.sort(np.asarray(err, dtype=np.float64)[np.isin(part, parts)])
+            if not e.size:
+                continue
+            share = np.arange(1, e.size + 1) / e.size
+            ok = np.isfinite(e)
+            med = np.percentile(e, 50, method="inverted_cdf")
+            ax.step(
+                np.maximum(e[ok], 0.1), share[ok], where="post", ls=style, color=f"C{k % 10}",
+                label=f"{label}: median {med:.1f} mm" if np.isfinite(med) else f"{label}: median undefined",
+            )  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_xlim(0.1, 300.0)
+        ax.set_ylim(0.0, 1.0)
+        ax.set_xlabel("localization error (mm, log scale; 0 drawn at 0.1)")
+        ax.set_ylabel("share of touches with error at most x")
+        ax.set_title(name, fontsize=11)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle(title, fontsize=12)
+    return _save(fig, path)
+
+
 __all__ = [
     "REGION_GROUPS",
     "fig_before_after_population",
     "fig_joint_population",
     "fig_learning_curves",
+    "fig_localization",
     "fig_mean_touch",
     "fig_skin_map",
     "fig_taxels",
@@ -441,6 +477,8 @@ CURVE_PANELS: tuple[tuple[str, str, bool], ...] = (
     ("touch_ap_macro", "touch AP, macro", False),
     ("touch_f1_macro", "touch F1, macro, at stored thresholds", False),
 )
+#: The panel added where the points localize touches by taxels (a taxel model on a ``--taxels`` dataset).
+LOCALIZATION_PANEL = ("localization_mm_median", "touch localization error, median (mm)", True)
 _REF_STYLE = {"no_change": ("0.35", "--"), "knn": ("tab:purple", ":"), "oracle": ("tab:red", "-.")}
 
 
@@ -452,13 +490,17 @@ def fig_experience_curve(
     """Test metrics against hours of training experience (h, log scale), one line per model, with the
     reference predictors ``refs`` (name -> scored summary: no change, k-NN, oracle) as horizontal lines.
 
-    ``rows``: curve points with ``model``, ``hours`` and the :data:`CURVE_PANELS` metrics.
+    ``rows``: curve points with ``model``, ``hours`` and the :data:`CURVE_PANELS` metrics (and
+    :data:`LOCALIZATION_PANEL`'s, drawn where some point has it).
     """
     df = pd.DataFrame(list(rows))
-    fig, axes = _new(4.2 * len(CURVE_PANELS), 3.9, ncols=len(CURVE_PANELS))
+    panels = CURVE_PANELS
+    if LOCALIZATION_PANEL[0] in df and df[LOCALIZATION_PANEL[0]].notna().any():
+        panels = (*CURVE_PANELS, LOCALIZATION_PANEL)
+    fig, axes = _new(4.2 * len(panels), 3.9, ncols=len(panels))
     colours = itertools.cycle(["tab:blue", "tab:orange", "tab:green", "tab:brown", "tab:pink"])
     lines = {name: next(colours) for name in dict.fromkeys(df["model"].tolist())} if len(df) else {}
-    for ax, (key, label, log) in zip(axes[0], CURVE_PANELS, strict=True):
+    for ax, (key, label, log) in zip(axes[0], panels, strict=True):
         for name, colour in lines.items():
             d = df[(df["model"] == name) & df[key].notna()].sort_values("hours")
             ax.plot(d["hours"], d[key], "o-", color=colour, label=name, lw=1.8, ms=4)

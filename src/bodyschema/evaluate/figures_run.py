@@ -84,6 +84,12 @@ FIGURES: dict[str, tuple[str, str]] = {
         "ones, from the module template) and modelled (the fingertips, and Table B.1's forearm modules 21 "
         "and 26); red: Table B.1's region numbers",
     ),
+    "localization": (
+        "localization.png",
+        "Where a touch is predicted: the distance (mm) from each test touch's actual centre (its firing "
+        "taxels' mean, in the link's frame) to the predicted one, from the taxel outputs (solid) and from "
+        "the region outputs at the regions' centres (dashed)",
+    ),
 }
 
 
@@ -116,6 +122,7 @@ def draw_figures(
     unavailable: dict[str, str],
     curve_rows: Sequence[Mapping[str, Any]],
     entries: Mapping[str, Mapping[str, Any]],
+    scored: Sequence[Any] = (),
 ) -> dict[str, str | None]:
     """Draw every figure of :data:`FIGURES` into ``out`` from the main model's test ``outputs`` and
     ``details`` (:func:`bodyschema.evaluate.scoring.main_details`), the variants' ``histories``, the
@@ -144,7 +151,38 @@ def draw_figures(
     _before_after(fg, drawn, codec, raw[ex], y_test[ex], ex, None if before is None else before[0])
     _touch_figures(fg, drawn, data, outputs, details)
     drawn.draw("taxels", lambda p: fg.fig_taxels(taxel_panels(), p, title="The skin taxel by taxel"))
+    if data.taxels is not None:
+        drawn.draw("localization", lambda p: _fig_localization(fg, p, data, scored))
     return drawn.files
+
+
+def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) -> None:
+    """The localization figure: the test touches' errors (:func:`bodyschema.evaluate.taxels.touch_errors`)
+    of every scored predictor with taxel outputs, and of every model from its region outputs."""
+    from bodyschema.evaluate import taxels as tx
+
+    te = data.test
+    geometry = data.taxel_geometry
+    truth, now = data.taxels[te], data.taxels_now[te]  # type: ignore[index]
+    lines = []
+    for s in scored:
+        out, name = s.outputs, s.predictor.name
+        if out.taxels is not None:
+            t = tx.touch_errors(geometry, truth, now, taxel_scores=out.taxels)
+            lines.append((f"{name}, taxels", t["error_mm"], t["part"], "-"))
+        if s.predictor.kind == "model":
+            t = tx.touch_errors(geometry, truth, now, region_scores=out.touch)
+            lines.append((f"{name}, region centres", t["error_mm"], t["part"], "--"))
+    if not lines:
+        raise EvaluateError("no predictor to localize touches with")
+    hands = [k for k, (n, _p) in enumerate(tx.PARTS) if n.endswith("hand")]
+    forearms = [k for k, (n, _p) in enumerate(tx.PARTS) if n.endswith("forearm")]
+    fg.fig_localization(
+        lines,
+        [("touches on the hands (fingertips, palm)", hands), ("touches on the forearms", forearms)],
+        path,
+        title=f"Localization of the {int(np.isfinite(lines[0][1]).size)} test touches",
+    )
 
 
 def taxel_panels() -> list[tuple[str, np.ndarray, tuple[str, ...], np.ndarray, str, str]]:
@@ -265,15 +303,15 @@ def _before_after(
             missing_before=missing,
         ),
     )
-    n_j = codec.n_joint_out
+    regions = slice(codec.n_joint_out, codec.n_joint_out + body.N_REGIONS)  # not a model's taxels
     drawn.draw(
         "fig5_2",
         lambda p: fg.fig_touch_outputs(
             [
-                ("(a) before training (untrained network)", None if before is None else before[n_j:]),
-                ("(b) after training", after[n_j:]),
+                ("(a) before training (untrained network)", None if before is None else before[regions]),
+                ("(b) after training", after[regions]),
             ],
-            target[n_j:],
+            target[regions],
             p,
             title=f"Touch outputs vs targets, test pair {ex}",
             missing=missing,

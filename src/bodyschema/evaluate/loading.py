@@ -8,6 +8,7 @@ naming the path.
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,8 @@ class Data:
         self.path = path
         #: The touch target the pairs are labelled with (``dataset.TOUCH_TARGETS``; None: the dataset's own).
         self.touch_target = touch_target
-        p = dataset.learning_pairs(df, touch_target=touch_target)
+        has_taxels = dataset.TAXEL_COLUMN in df.columns
+        p = dataset.learning_pairs(df, touch_target=touch_target, taxels=has_taxels)
         self.q = np.asarray(p.q, dtype=np.float64)
         self.action = np.asarray(p.action, dtype=np.float64)
         self.q_next = np.asarray(p.q_next, dtype=np.float64)
@@ -61,6 +63,10 @@ class Data:
         self.split = np.asarray(p.split).astype(str)
         self.trajectory = np.asarray(p.trajectory)
         self.time = np.asarray(p.time, dtype=np.float64)
+        #: The per-taxel bits (N, 736) uint8 at the target record and at t, of a dataset prepared with
+        #: ``--taxels``; None otherwise.
+        self.taxels: np.ndarray | None = p.taxels
+        self.taxels_now: np.ndarray | None = p.taxels_now
         meta = df.attrs.get("bodyschema") or {}
         #: The simulator's hand geometry that labelled a simulated dataset (``sim.HANDS``); None for a
         #: real recording (and datasets prepared before it was recorded).
@@ -76,6 +82,16 @@ class Data:
                     f"{path}: the dataset has no {name} records (column 'split' == "
                     f"'{'test' if name == 'test' else 'train'}'); expected some"
                 )
+
+    @functools.cached_property
+    def taxel_geometry(self) -> Any:
+        """Where the test pairs' taxels are (:class:`bodyschema.evaluate.taxels.Geometry`, from the
+        simulator), for localizing their touches; None without per-taxel bits. Computed once."""
+        from bodyschema.evaluate.taxels import Geometry
+
+        if self.taxels is None:
+            return None
+        return Geometry.of(self.q_next[self.test], self.taxels[self.test], self.hands)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], touch_target: str | None = None) -> Data:

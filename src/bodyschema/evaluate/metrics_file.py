@@ -42,6 +42,10 @@ NOTES: tuple[str, ...] = (
     "anticipation: ms by which the predicted any-region touch began before each actual onset in a "
     "test trajectory; negative = late; never-predicted onsets counted apart",
     "zero action: predictions with action = 0 at touching test postures, against the posture's own touch",
+    "taxel_level (datasets prepared with --taxels): per-taxel AUROC/AP macro over the taxels touched in "
+    "the test pairs; localization: mm from each test touch's actual centre (the mean of its firing "
+    "taxels, in the link's frame) to the predicted one (the score-weighted mean of the part's taxels, or "
+    "of its regions' centres for region_localization); undefined predictions count as infinite errors",
 )
 
 
@@ -97,8 +101,25 @@ def assemble(
         "variants": dict(variant_info),
         "curve": list(curve_rows),
         "further": dict(further_scores),
+        "taxel_level": {
+            n: _taxel_entry(e, keep_per_taxel=n == main.predictor.name)
+            for n, e in entries.items()
+            if e.get("available") and ("region_localization" in e or "taxel_metrics" in e)
+        },
         "notes": list(NOTES),
     }
+
+
+def _taxel_entry(e: Mapping[str, Any], keep_per_taxel: bool) -> dict[str, Any]:
+    """A predictor's taxel-level metrics in detail (:func:`bodyschema.evaluate.taxels.score_taxels`),
+    the per-taxel values only where ``keep_per_taxel``."""
+    out = {k: e[k] for k in ("localization", "region_localization") if k in e}
+    if "taxel_metrics" in e:
+        tm = dict(e["taxel_metrics"])
+        if not keep_per_taxel:
+            tm.pop("per_taxel", None)
+        out["taxels"] = tm
+    return out
 
 
 def _dataset_entry(dataset_path: Any, data: Data) -> dict[str, Any]:

@@ -38,8 +38,9 @@ from bodyschema.evaluate.metrics import EvaluateError
 
 T = TypeVar("T")
 
-#: Neighbours of the k-NN baseline.
+#: Neighbours of the k-NN baseline, and the pairs whose neighbours' taxels it averages at a time.
 KNN_K = 10
+KNN_BLOCK = 4096
 #: Epoch cap of the scikit-learn MLP baseline (Adam, minibatch 200), and the most training pairs it
 #: fits (a seeded draw): bounded for time.
 MLP_MAX_ITER = 40
@@ -52,7 +53,9 @@ class Outputs:
 
     ``q_next`` (N, 14) deg or None (no joint prediction); ``touch`` (N, 42) scores in [0, 1];
     ``touched`` (N, 42) bool decisions; ``raw`` (N, n_out) the output code where the predictor works in
-    code space, else None; ``decodings``: other decodings of the joints (decoder name -> (N, 14) deg).
+    code space, else None; ``decodings``: other decodings of the joints (decoder name -> (N, 14) deg);
+    ``taxels`` (N, 736) per-taxel touch scores in [0, 1] (:data:`bodyschema.body.TAXELS` order) of a
+    predictor that has them, else None.
     """
 
     q_next: np.ndarray | None
@@ -60,6 +63,7 @@ class Outputs:
     touched: np.ndarray
     raw: np.ndarray | None = None
     decodings: dict[str, np.ndarray] = field(default_factory=dict)
+    taxels: np.ndarray | None = None
 
 
 class Predictor:
@@ -132,6 +136,7 @@ class ModelPredictor(Predictor):
             touched=np.asarray(p.touched, dtype=bool),
             raw=raw,
             decodings=by_decoder,
+            taxels=None if p.taxels is None else np.asarray(p.taxels, dtype=np.float64),
         )
 
     def describe(self) -> dict[str, Any]:
@@ -160,7 +165,8 @@ class NoChange(Predictor):
 class KNearest(Predictor):
     """k-NN regression of (q_next, touch) on standardised (q, action); thresholds on the training pairs'
     leave-one-out touch (with their onsets where ``trajectory`` gives the pairs' trajectories, in record
-    order)."""
+    order). With ``taxels`` (the training pairs' per-taxel bits), the taxels' scores too: the share of
+    the k neighbours whose taxel fires."""
 
     def __init__(
         self,
@@ -170,6 +176,7 @@ class KNearest(Predictor):
         touch: np.ndarray,
         k: int = KNN_K,
         trajectory: np.ndarray | None = None,
+        taxels: np.ndarray | None = None,
     ) -> None:
         from sklearn.neighbors import KNeighborsRegressor
         from sklearn.preprocessing import StandardScaler
@@ -193,12 +200,20 @@ class KNearest(Predictor):
         weights /= np.maximum(weights.sum(axis=1, keepdims=True), 1.0)
         self.train_touch = np.einsum("nk,nkr->nr", weights, touch[idx])
         self.thresholds, _ = choose_thresholds(self.train_touch, touch, trajectory)
+        self._taxels = None if taxels is None else np.asarray(taxels, dtype=np.uint8)
         self.fit_s = time.perf_counter() - t0
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
-        out = self._reg.predict(self._scaler.transform(np.hstack([q, action])))
+        feats = self._scaler.transform(np.hstack([q, action]))
+        out = self._reg.predict(feats)
         touch = np.clip(out[:, self._nq :], 0.0, 1.0)
-        return Outputs(q_next=out[:, : self._nq], touch=touch, touched=self._decide(touch))
+        taxels = None
+        if self._taxels is not None:  # the neighbours' bits, averaged block by block (uint8 sums)
+            taxels = np.empty((len(q), self._taxels.shape[1]))
+            for s in range(0, len(q), KNN_BLOCK):
+                idx = self._reg.kneighbors(feats[s : s + KNN_BLOCK], return_distance=False)
+                taxels[s : s + KNN_BLOCK] = self._taxels[idx].sum(axis=1, dtype=np.int64) / idx.shape[1]
+        return Outputs(q_next=out[:, : self._nq], touch=touch, touched=self._decide(touch), taxels=taxels)
 
 
 class SklearnMLP(Predictor):
@@ -262,16 +277,18 @@ class Oracle(Predictor):
 
     ``hands``: the hand geometry of the simulator that made the dataset (``Data.hands``); None (a real
     recording): the default, the URDF's hands. ``skin``: the skin that labelled it (``Data.skin``: the
-    taxels' regions, or whole regions); None: the region skin."""
+    taxels' regions, or whole regions); None: the region skin. ``taxels``: also the taxels that fire
+    (:func:`bodyschema.sim.touch_taxels`; the taxel skin only)."""
 
     kind = "oracle"
 
     def __init__(
         self, hands: str | None = None, name: str = "oracle", model: str | None = None, true_body: Any = None,
-        skin: str | None = None,
+        skin: str | None = None, taxels: bool = False,
     ) -> None:  # fmt: skip
         self.hands = hands
         self.skin = skin
+        self.taxels = taxels and skin == "taxel"
         self.model = model
         self.true_body = true_body
         body_text = (f", on {model}" if model else "") + (
@@ -292,14 +309,19 @@ class Oracle(Predictor):
             kw["model"] = self.model
         if self.true_body is not None:
             kw["true_body"] = self.true_body
-        if self.skin:
-            kw["skin"] = self.skin
-        touch = np.asarray(sim.touch_matrix(q_next, **kw), dtype=np.float64)
+        bits = None
+        if self.taxels:
+            regions, bits = sim.touch_taxels(q_next, **kw)
+            touch = regions.astype(np.float64)
+        else:
+            touch = np.asarray(sim.touch_matrix(q_next, **kw, **({"skin": self.skin} if self.skin else {})))
+            touch = touch.astype(np.float64)
         if touch.shape != (len(q), body.N_REGIONS):
             raise EvaluateError(
                 f"the oracle returned shape {touch.shape}; expected {(len(q), body.N_REGIONS)}"
             )
-        return Outputs(q_next=None, touch=touch, touched=touch > 0.5)
+        taxels = None if bits is None else bits.astype(np.float64)
+        return Outputs(q_next=None, touch=touch, touched=touch > 0.5, taxels=taxels)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -348,17 +370,25 @@ def make_predictors(
         hidden = int(hidden if np.isscalar(hidden) else hidden[0])
         q, a, qn, t, traj = data.q[tr], data.action[tr], data.q_next[tr], data.touch[tr], data.trajectory[tr]
         out.append(NoChange())
-        out.append(safely("knn", lambda: KNearest(q, a, qn, t, trajectory=traj), unavailable))
+        bits = None if data.taxels is None else data.taxels[tr]
+        out.append(safely("knn", lambda: KNearest(q, a, qn, t, trajectory=traj, taxels=bits), unavailable))
         out.append(
             safely(
                 "sklearn_mlp",
                 lambda: SklearnMLP(
-                    fm.codec, q, a, qn, t, hidden=hidden, max_iter=mlp_max_iter, trajectory=traj
+                    fm.codec.regions_only(),
+                    q,
+                    a,
+                    qn,
+                    t,
+                    hidden=hidden,
+                    max_iter=mlp_max_iter,
+                    trajectory=traj,
                 ),
                 unavailable,
             )
         )
-        out.append(Oracle(data.hands, skin=data.skin))
+        out.append(Oracle(data.hands, skin=data.skin, taxels=data.taxels is not None))
     for oname, spec in (oracles or {}).items():
         out.append(
             safely(

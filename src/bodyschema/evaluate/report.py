@@ -15,6 +15,7 @@ from typing import Any
 
 from bodyschema._io import atomic_open
 from bodyschema.coding import DECODERS
+from bodyschema.evaluate.taxels import PARTS
 from bodyschema.model.thresholds import ONSET_RECALL
 
 _CSS = """
@@ -141,32 +142,26 @@ def summary_table(predictors: Mapping[str, Mapping[str, Any]], best: str | None)
 
 
 def _curve_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    cols = [
+        ("model", "model"),
+        ("experience (h)", "hours"),
+        ("training pairs", "train_pairs"),
+        ("RMSE (deg)", "joint_rmse_deg_mean"),
+        ("AUROC", "touch_auroc_macro"),
+        ("AP", "touch_ap_macro"),
+        ("F1 @thr.", "touch_f1_macro"),
+        ("onsets", "onset_rate"),
+        ("taxel AUROC", "taxel_auroc_macro"),
+        ("localization median (mm)", "localization_mm_median"),
+        ("localization p90 (mm)", "localization_mm_p90"),
+        ("train (s)", "train_s"),
+    ]
+    # the taxel columns only where some point has them
+    taxel_keys = ("taxel", "localization")
+    cols = [c for c in cols if not c[1].startswith(taxel_keys) or any(r.get(c[1]) for r in rows)]
     return _table(
-        [
-            "model",
-            "experience (h)",
-            "training pairs",
-            "RMSE (deg)",
-            "AUROC",
-            "AP",
-            "F1 @thr.",
-            "onsets",
-            "train (s)",
-        ],
-        [
-            [
-                str(r.get("model")),
-                r.get("hours"),
-                r.get("train_pairs"),
-                r.get("joint_rmse_deg_mean"),
-                r.get("touch_auroc_macro"),
-                r.get("touch_ap_macro"),
-                r.get("touch_f1_macro"),
-                r.get("onset_rate"),
-                r.get("train_s"),
-            ]
-            for r in rows
-        ],
+        [label for label, _k in cols],
+        [[str(r.get(k)) if k == "model" else r.get(k) for _label, k in cols] for r in rows],
     )
 
 
@@ -239,7 +234,61 @@ def _tables(m: Mapping[str, Any]) -> list[str]:
             f"{_fmt(g.get('test_trajectories'))} trajectories, none seen in training.</p>",
             summary_table(g.get("predictors") or {}, None),
         ]
-    return [*parts, *_touch_table(m), *_joint_table(m)]
+    return [*parts, *_taxel_tables(m), *_touch_table(m), *_joint_table(m)]
+
+
+def _taxel_tables(m: Mapping[str, Any]) -> list[str]:
+    """Touch at taxel resolution (a dataset prepared with ``--taxels``): per predictor, the per-taxel
+    AUROC/AP and the localization error (mm) of the test touches from its taxels and from its regions'
+    centres, overall, at the onsets and per skin part."""
+    level = m.get("taxel_level") or {}
+    if not level:
+        return []
+
+    def loc(e: Mapping[str, Any], key: str, what: str, p: str) -> Any:
+        return ((e.get(key) or {}).get(what) or {}).get(p)
+
+    rows, part_rows = [], []
+    for name, e in level.items():
+        t = e.get("taxels") or {}
+        rows.append(
+            [
+                name,
+                t.get("auroc_macro"),
+                t.get("ap_macro"),
+                t.get("n_touched"),
+                *(loc(e, k, w, p) for k in _LOCS for w in ("all", "onset") for p in ("p50_mm", "p90_mm")),
+                loc(e, "region_localization", "all", "n"),
+            ]
+        )
+        for key, how in (("localization", "taxels"), ("region_localization", "region centres")):
+            parts = (e.get(key) or {}).get("parts") or {}
+            if parts:
+                part_rows.append(
+                    [f"{name}, {how}", *(_Raw(_part_cell(parts.get(n) or {})) for n in _PART_NAMES)]
+                )
+    return [
+        "<h2>Touch at taxel resolution</h2>",
+        "<p>Per-taxel AUROC and AP: macro over the taxels touched in the test pairs. Localization: the "
+        "distance (mm) from each test touch's actual centre (the mean of the part's firing taxels, in its "
+        "link's frame) to the predicted one (the score-weighted mean of the part's taxels, or of its "
+        "regions' centres); a touch whose part gets no score counts as an infinite error.</p>",
+        _table(_TAXEL_HEADER, rows),
+        "<p>Per skin part: median / 90th percentile (mm), and the touches.</p>",
+        _table(["predictor", *_PART_NAMES], part_rows),
+    ]
+
+
+_LOCS = ("localization", "region_localization")
+_TAXEL_HEADER = (
+    "predictor", "taxel AUROC", "taxel AP", "taxels touched", "median (mm)", "p90 (mm)", "onset median",
+    "onset p90", "region centres: median", "p90", "onset median", "onset p90", "touches",
+)  # fmt: skip
+_PART_NAMES = tuple(name for name, _part in PARTS)
+
+
+def _part_cell(s: Mapping[str, Any]) -> str:
+    return f"{_fmt(s.get('p50_mm'), 3)} / {_fmt(s.get('p90_mm'), 3)} ({_fmt(s.get('n'))})"
 
 
 def _touch_table(m: Mapping[str, Any]) -> list[str]:

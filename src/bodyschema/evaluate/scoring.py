@@ -35,6 +35,7 @@ from bodyschema import body
 from bodyschema.coding import DECODERS
 from bodyschema.evaluate import metrics as mt
 from bodyschema.evaluate import predictors as pr
+from bodyschema.evaluate import taxels as tx
 from bodyschema.evaluate.loading import Data
 
 #: The headline numbers of the summary table: key, label, whether higher is better.
@@ -69,7 +70,10 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
     predictor's own decoding, and each decoding it offers), touch AUROC/AP/F1 (:func:`mt.touch_metrics`,
     F1 at 0.5 and at the predictor's thresholds), touch onsets predicted per region within one record
     (:func:`mt.onset_hits`), and the anticipation of touch onsets (:func:`mt.touch_onset_leads`, on the
-    predictor's decisions); ``predict_s``: its prediction's wall time, s.
+    predictor's decisions); ``predict_s``: its prediction's wall time, s. On a dataset with per-taxel
+    bits, also the taxel-level metrics (:func:`bodyschema.evaluate.taxels.score_taxels`: per-taxel
+    AUROC/AP of a predictor with taxel scores, the localization error of its touches from its taxels
+    and from its regions' centres; the geometry from the simulator, recorded as unavailable without it).
     """
     te = data.test
     t0 = time.perf_counter()
@@ -81,9 +85,8 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
         raw = own.encode_targets(out.q_next, np.clip(out.touch, 0.0, 1.0))
     m: dict[str, Any] = {"name": predictor.name, **predictor.describe(), "available": True}
     if raw is not None and own is not None:
-        m["test_mse"] = mt.output_mse(
-            raw, own.encode_targets(data.q_next[te], data.touch[te]), own.n_joint_out
-        )
+        target = own.encode_targets(data.q_next[te], data.touch[te])  # the joints and the 42 regions
+        m["test_mse"] = mt.output_mse(raw[:, : target.shape[1]], target, own.n_joint_out)
     else:
         m["test_mse"] = {"all": None, "joints": None, "touch": mt.mse(out.touch, data.touch[te])}
     m["joints"] = None if out.q_next is None else _joint_entry(out.q_next, data.q_next[te])
@@ -104,6 +107,13 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
     )
     m["anticipation_ms_median"] = m["anticipation"]["median_ms"]
     m["predict_s"] = round(predict_s, 3)
+    if data.taxels is not None:
+        geometry = pr.safely("taxel_geometry", lambda: data.taxel_geometry, m.setdefault("unavailable", {}))
+        m.update(
+            tx.score_taxels(geometry, data.taxels[te], data.taxels_now[te], out.taxels, out.touch)  # type: ignore[index]
+        )
+        if not m["unavailable"]:
+            del m["unavailable"]
     return Scored(predictor, m, out)
 
 
@@ -162,6 +172,7 @@ def summary(m: Mapping[str, Any]) -> dict[str, Any]:
         "joint_rmse_deg_mean", "joint_mae_deg_mean", *(f"joint_rmse_deg_mean_{d}" for d in DECODERS),
         "touch_auroc_macro", "touch_ap_macro", "touch_f1_macro_at_0.5", "touch_f1_micro_at_0.5",
         "touch_f1_macro", "touch_f1_micro", "onset_rate", "anticipation_ms_median", "fit_s", "predict_s",
+        *tx.SUMMARY_KEYS,
     )  # fmt: skip
     out = {k: m.get(k) for k in keep if k in m}
     o = m.get("onsets") or {}
@@ -205,7 +216,7 @@ def main_details(fm: Any, data: Data, scored: Scored) -> dict[str, Any]:
     if idx.size:
         zero_touch = main.predict(data.q[idx], np.zeros_like(data.action[idx]), decodings=False).touch
     return {
-        "train_mse": mt.output_mse(p_train.raw, y_train, fm.codec.n_joint_out),
+        "train_mse": mt.output_mse(p_train.raw[:, : y_train.shape[1]], y_train, fm.codec.n_joint_out),
         "train_touch": p_train.touch,
         "zero_idx": idx,
         "zero_touch": zero_touch,

@@ -72,7 +72,7 @@ def training_memory_gb(hours: float) -> float:
 
 
 #: Settings of the codec that ``train(**kw)`` passes to :class:`bodyschema.coding.NetworkCodec`.
-CODEC_SETTINGS = ("joint_neurons", "action_neurons", "action_range", "slope")
+CODEC_SETTINGS = ("joint_neurons", "action_neurons", "action_range", "slope", "taxels")
 
 
 def recipe_config(fm: ForwardModel) -> dict[str, Any]:
@@ -145,7 +145,8 @@ def train(
     ``joint_target``: ``"sigmoid"`` (thesis) or ``"gaussian"`` (Fig. 4.3a). ``hours``: train on the first
     ``hours`` h of the dataset's training experience only (:func:`bodyschema.model.data.experience_subset`;
     the test pairs stay all of the dataset's); None: all of it.
-    Further settings: codec (``joint_neurons``, ``action_neurons``, ``action_range``, ``slope``),
+    Further settings: codec (``joint_neurons``, ``action_neurons``, ``action_range``, ``slope``, and
+    ``taxels``: one more touch output per taxel, trained on a dataset prepared with ``--taxels``),
     ``touch_target`` (passed to :func:`bodyschema.dataset.learning_pairs`), and the recipe's own
     (thesis: ``alpha``, ``momentum``; thesis-online: ``alpha``, ``shuffle``; fast and schema: ``lr``,
     ``batch_size``, ``patience``, ``val_fraction``, ``layers``, ``warm_start``, ``ridge``, ``skip``,

@@ -2,7 +2,8 @@
 
 A dataset (Parquet path or DataFrame, see :mod:`bodyschema.dataset`) gives learning pairs
 ``(q, action) -> (q_next, touch)`` (deg; action = next - current, eq. 4.1). They are encoded by a
-:class:`bodyschema.coding.NetworkCodec`: inputs (N, 490), targets (N, 322).
+:class:`bodyschema.coding.NetworkCodec`: inputs (N, 490), targets (N, 322), or (N, 1058) for a codec
+with taxel outputs (the per-taxel bits of a dataset prepared with ``--taxels``).
 """
 
 from __future__ import annotations
@@ -125,7 +126,10 @@ def encode_dataset(
     if hours is not None:
         df, experience = experience_subset(df, hours)
         source = f"{source}, first {experience:.3g} h of training experience"
-    pairs = ds.learning_pairs(df, touch_target=touch_target)
+    try:
+        pairs = ds.learning_pairs(df, touch_target=touch_target, taxels=bool(codec.n_taxels))
+    except ds.DatasetError as exc:
+        raise ModelError(f"dataset {source}: {exc}") from exc
     split = np.asarray(pairs.split).astype(str)
     train, test = split == "train", split == "test"
     if not train.any() or not test.any():
@@ -153,7 +157,8 @@ def encode_dataset(
             X[s:e] = codec.encode_inputs(pairs.q[s:e], pairs.action[s:e], dtype)
             clipped["q"] += codec.joint_in.clipped
             clipped["action"] += codec.action_in.clipped
-            Y[s:e] = codec.encode_targets(pairs.q_next[s:e], pairs.touch[s:e], dtype)
+            taxels = None if pairs.taxels is None else pairs.taxels[s:e]
+            Y[s:e] = codec.encode_targets(pairs.q_next[s:e], pairs.touch[s:e], dtype, taxels)
             clipped["q_next"] += codec.joint_out.clipped
     except CodingError as exc:
         raise ModelError(f"dataset {source}: {exc}") from exc

@@ -33,7 +33,8 @@ class Prediction:
 
     ``q_next`` (N, 14) deg, decoded; ``touch`` (N, 42) activations in [0, 1] (a view of ``raw``);
     ``touched`` (N, 42) bool, ``touch > thresholds`` per region; ``raw`` (N, 322) the network's output
-    code; ``clipped`` how many input values lay outside their coding range (clipped before encoding).
+    code; ``clipped`` how many input values lay outside their coding range (clipped before encoding);
+    ``taxels`` (N, 736) the taxel outputs in [0, 1] of a model with them (a view of ``raw``), else None.
     """
 
     q_next: np.ndarray
@@ -41,6 +42,7 @@ class Prediction:
     raw: np.ndarray
     touched: np.ndarray
     clipped: dict[str, int] = field(default_factory=dict)
+    taxels: np.ndarray | None = None
 
 
 class ForwardModel:
@@ -176,7 +178,12 @@ class ForwardModel:
                 in_threads(block, blocks, n_workers)
             except CodingError as exc:
                 raise ModelError(str(exc)) from exc
-        touch = raw[:, codec.n_joint_out :]
+        touch = codec.touch(raw)
         return Prediction(
-            q_next=q_next, touch=touch, raw=raw, touched=touch > self.thresholds, clipped=clipped
+            q_next=q_next,
+            touch=touch,
+            raw=raw,
+            touched=touch > self.thresholds,
+            clipped=clipped,
+            taxels=codec.taxel_touch(raw),
         )

@@ -21,15 +21,15 @@ test evaluations. A tqdm bar on stderr shows progress unless ``progress=False``.
   initial weights, then (``warm_start="ridge"``, default) the output layer set by ridge regression of the
   target logits on the initial hidden activations (:func:`ridge_output_layer`; ``ridge = 1e-3``). Shuffled
   minibatches (``batch_size``; default ``min(128, max(8, n // 16))`` for n fitting pairs), Adam (``lr`` =
-  3e-3, betas 0.9/0.999, eps 1e-8) on the MSE (or, with ``touch_loss="bce"``, binary cross-entropy on the
-  42 touch outputs, the joint outputs keeping the squared error), early stopping on a validation split
-  carved from the training pairs (whole trajectories when there are at least two, else the last
-  ``val_fraction`` = 15 % of the training rows in time): training stops after ``patience`` = 10 epochs
-  without a better validation MSE (``stop_on="mse"``; or its own loss, ``"loss"``, or a better validation
-  touch AP, ``"ap"``, macro over the regions touched there), at most 200 epochs, and keeps the best
-  weights. With ``anneal`` (``schema``: 0.1), the first plateau does not end the run: the best weights
-  come back and the learning rate drops to ``lr * anneal`` for a last stretch of epochs. ``train_mse``
-  is the mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
+  3e-3, betas 0.9/0.999, eps 1e-8) on the MSE (or, with ``touch_loss="bce"``, binary cross-entropy on the 42
+  touch outputs and a taxel codec's 736 more, the joint outputs keeping the squared error), early stopping
+  on a validation split carved from the training pairs (whole trajectories when there are at least two, else
+  the last ``val_fraction`` = 15 % of the training rows in time): training stops after ``patience`` = 10
+  epochs without a better validation MSE (``stop_on="mse"``; or its own loss, ``"loss"``, or a better
+  validation touch AP, ``"ap"``, macro over the regions touched there), at most 200 epochs, and keeps the
+  best weights. With ``anneal`` (``schema``: 0.1), the first plateau does not end the run: the best weights
+  come back and the learning rate drops to ``lr * anneal`` for a last stretch of epochs. ``train_mse`` is
+  the mean over the epoch's minibatches, each before its update; ``wall_s`` includes the warm start. The
   history starts with epoch 0: the initial (warm-started) network, before any update.
 """
 
@@ -518,7 +518,10 @@ def fit_fast(
     logged = history_rows(len(enc.X_test))
     test = _Evaluator(enc.X_test[logged], enc.Y_test[logged], f32)
     n0, n_out = len(Xf), sizes[-1]
-    n_joint = n_out - body.N_REGIONS  # the touch outputs are the last 42
+    # the touch outputs follow the joint codes: the 42 regions (what the AP criterion reads), then the
+    # taxels of a codec that has them
+    n_joint = codec.n_joint_out if codec is not None else n_out - body.N_REGIONS
+    regions = slice(n_joint, n_joint + body.N_REGIONS)
     # rows n0..2 n0 - 1 of an epoch are the images of rows 0..n0 - 1 (gathered, never stored)
     n = 2 * n0 if mirror else n0
     mirrored = layout.mirror_layout() if layout is not None and mirror else None
@@ -548,7 +551,7 @@ def fit_fast(
 
     # without validation pairs (val_fraction 0) every criterion falls back to the training MSE; without
     # a touch among them (AP undefined), "ap" falls back to the loss
-    val_touched = validate.Y[:, n_joint:] > 0.5  # the validation touch labels, for the AP
+    val_touched = validate.Y[:, regions] > 0.5  # the validation region labels, for the AP
     stopped_on = stop_on if len(validate.X) else "mse"
     if stopped_on == "ap" and not val_touched.any():
         stopped_on = "loss"
@@ -559,7 +562,7 @@ def fit_fast(
         if stopped_on == "loss":
             loss = objective(validate.out, validate.Y, n_joint, touch_loss)
             return loss, {"val_loss": loss}
-        ap = macro_average_precision(validate.out[:, n_joint:], val_touched)
+        ap = macro_average_precision(validate.out[:, regions], val_touched)
         return -ap, {"val_ap": ap}
 
     on_val = stopped_on != "mse"

@@ -10,8 +10,8 @@ Two hand geometries (``hands=``): ``"urdf"`` (default, the real robot's hand) an
 skin emulation of the hands; see :mod:`.hand`, :mod:`.model`, :mod:`.skin`).
 
 Public API: :func:`simulate`, :func:`touch_regions`, :func:`touch_matrix`, :func:`neighbours`,
-:func:`render`, :func:`touching_arm`, :func:`hand_contact_agreement` (:mod:`.validate`), :data:`HANDS`,
-:class:`SimError`.
+:func:`render`, :func:`touching_arm`, :func:`hand_contact_agreement` (:mod:`.validate`), :func:`touch_taxels`,
+:func:`taxel_positions`, :data:`HANDS`, :class:`SimError`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from bodyschema.sim import record
 from bodyschema.sim.body_error import BodyError
 from bodyschema.sim.errors import SimError
 from bodyschema.sim.hand import DEFAULT_HANDS, HANDS
-from bodyschema.sim.model import DEFAULT_MODEL
+from bodyschema.sim.model import DEFAULT_MODEL, get_model
 from bodyschema.sim.render import check_touching, pose, render, touching_arm
 from bodyschema.sim.skin import check_skin, neighbours, skin_contacts, taxel_contacts, touched
 from bodyschema.sim.validate import hand_contact_agreement
@@ -40,8 +40,10 @@ __all__ = [
     "neighbours",
     "render",
     "simulate",
+    "taxel_positions",
     "touch_matrix",
     "touch_regions",
+    "touch_taxels",
     "touching_arm",
 ]
 
@@ -108,3 +110,68 @@ def touch_matrix(
         ):
             out[i, r - 1] = 1
     return out
+
+
+def touch_taxels(
+    q_deg: np.ndarray,
+    *,
+    model: str = DEFAULT_MODEL,
+    hands: str = DEFAULT_HANDS,
+    true_body: BodyError | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The taxel skin's oracle: (N, 14) joint angles (deg, body.JOINTS order) -> the (N, 42) uint8
+    region touch (as :func:`touch_matrix` with ``skin="taxel"``) and the (N, 736) uint8 taxel bits, in
+    :data:`bodyschema.body.TAXELS` order, of the taxels that fire (hands as ``touching="auto"``)."""
+    q = np.asarray(q_deg, dtype=float)
+    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
+        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    check_skin("taxel", hands)
+    regions = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
+    bits = np.zeros((len(q), body.N_TAXELS), dtype=np.uint8)
+    for i, row in enumerate(q):
+        sm, _ = pose(row[:7], row[7:], "auto", model, "", hands, true_body)
+        sm.collide()
+        if not sm.data.ncon:
+            continue
+        contacts = taxel_contacts(sm)
+        for r in touched(contacts):
+            regions[i, r - 1] = 1
+        for c in contacts:
+            cols = body.taxel_columns(int(c.skin_part), np.asarray(c.taxels, dtype=np.int64))
+            bits[i, cols[cols >= 0]] = 1
+    return regions, bits
+
+
+def taxel_positions(
+    q_deg: np.ndarray, *, model: str = DEFAULT_MODEL, hands: str = DEFAULT_HANDS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the taxels of :data:`bodyschema.body.TAXELS` are, each in its own link's frame (m), for
+    postures ``q_deg`` (N, 14) deg: ``(positions, pointing)``.
+
+    The forearm and palm taxels are fixed in their links; the fingertips' follow the hand posture, and
+    a posture's hands are those of ``touching="auto"``: the touching arm (:func:`touching_arm`) points,
+    the other hand is open. ``positions`` (2, 736, 3): with the left arm pointing, then the right;
+    ``pointing`` (N,) int: the row of ``positions`` of each posture (0 left, 1 right).
+    """
+    from bodyschema.sim import hand as handgeo
+    from bodyschema.sim import taxels
+
+    q = np.asarray(q_deg, dtype=float)
+    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
+        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    point, open_ = handgeo.touching_hand_deg(hands), handgeo.DEFAULT_HAND_DEG
+    positions = np.full((2, body.N_TAXELS, 3), np.nan)
+    for k, pointer in enumerate(body.ARMS):
+        for arm in body.ARMS:
+            for ts in (
+                taxels.forearm_taxels(arm, model),
+                taxels.hand_taxels(arm, point if arm == pointer else open_, model),
+            ):
+                positions[k, body.taxel_columns(int(ts.skin_part), ts.ids)] = ts.pos
+    if np.isnan(positions).any():
+        raise SimError("taxel_positions: some taxels of body.TAXELS have no position; expected all 736")
+    pointing = np.zeros(len(q), dtype=np.int64)
+    sm = get_model(model, handgeo.check_hands(hands))
+    for i, row in enumerate(q):
+        pointing[i] = body.ARMS.index(touching_arm(sm, row[:7], row[7:]))
+    return positions, pointing
