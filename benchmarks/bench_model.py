@@ -36,6 +36,9 @@ Measurements (all on one dataset, in one run, BLAS limited to 1 thread for every
   matrix products and one ``np.exp`` over every value predict exponentiates (the 490 input codes and every
   logistic unit), and nothing else (no direct path, bias, decoding or input checks). ``predict`` can be no
   faster than this on the host that runs it; ``schema_predict_vs_bound`` is the share it reaches.
+* ``schema_taxels``: the same two for the ``schema`` model with a touch output per taxel
+  (``train --taxels``: 1058 outputs), on a dataset with per-taxel bits (the simulated one);
+  ``schema_taxels_vs_schema`` is its throughput over the region model's.
 """
 
 from __future__ import annotations
@@ -232,6 +235,19 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
     (X_tr, Y_tr), (X_te, Y_te) = model.learning_arrays(df)
     sk = _sklearn(X_tr, Y_tr, X_te, Y_te, target)
     schema_rate, bound = _throughput(fm_schema), _arithmetic_bound(fm_schema)
+    taxel_rows: dict[str, Any] = {}
+    if dataset.TAXEL_COLUMN in df.columns:
+        tx_dir = work / f"{name}-schema-taxels"
+        model.train(df, tx_dir, recipe="schema", epochs=2, taxels=True, progress=False)
+        fm_taxels = model.load(tx_dir)
+        rate, taxel_bound = _throughput(fm_taxels), _arithmetic_bound(fm_taxels)
+        taxel_rows = {
+            "predict_records_per_s_schema_taxels": rate,
+            "schema_taxels_arithmetic_bound": taxel_bound,
+            "schema_taxels_predict_vs_bound": rate / taxel_bound,
+            "schema_taxels_vs_schema": rate / schema_rate,
+            "schema_taxels_layers": fm_taxels.network.sizes,
+        }
     return {
         "dataset": name,
         "n_train": thesis["n_train"],
@@ -260,6 +276,7 @@ def bench_dataset(df: pd.DataFrame, name: str, work: Path) -> dict[str, Any]:
         "schema_predict_vs_bound": schema_rate / bound,
         "schema_decoder": fm_schema.decoder,
         "schema_layers": fm_schema.network.sizes,
+        **taxel_rows,
     }
 
 
@@ -273,7 +290,7 @@ def run(dataset_path: str | Path | None = None, synthetic: bool = False) -> list
             sets.append((Path(dataset_path).stem, dataset.load(dataset_path)))
         else:
             sim.simulate(work / "sim", trajectories=200, seed=0, workers=2, progress=False)
-            dataset.prepare(work / "sim", work / "sim.parquet", every=5, progress=False)
+            dataset.prepare(work / "sim", work / "sim.parquet", every=5, progress=False, taxels=True)
             sets.append(("simulated-default", dataset.load(work / "sim.parquet")))
             if (REAL_RECORDING / "skin_events" / "data.log").is_file():
                 dataset.prepare(REAL_RECORDING, work / "real.parquet", every=5, progress=False)

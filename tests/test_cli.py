@@ -15,7 +15,7 @@ import pytest
 
 from bodyschema import body, cli
 from bodyschema.model import recipes
-from bodyschema.pipeline.defaults import DEMO_VARIANTS
+from bodyschema.pipeline.defaults import DEMO_VARIANTS, TAXEL_MODEL
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -113,8 +113,8 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr[-3000:]
     report = out / "report" / "report.html"
     assert f"report: {report}" in res.stdout
-    # the six trainings ran side by side on the two workers
-    assert "steps 3, 4, 5, 6, 7, 8 run side by side on 2 processes" in res.stderr
+    # the seven trainings ran side by side on the two workers
+    assert "steps 3, 4, 5, 6, 7, 8, 9 run side by side on 2 processes" in res.stderr
     for port in ("joints_leftArm", "joints_rightArm", "skin_events"):
         assert (out / "recording" / port / "data.log").stat().st_size > 0
         assert (out / "recording" / port / "info.log").is_file()
@@ -123,14 +123,21 @@ def test_demo_chain_end_to_end(tmp_path: Path) -> None:
     df = pd.read_parquet(out / "dataset.parquet")
     assert list(df.columns[3:17]) == list(body.JOINT_NAMES)
     assert set(df["trajectory"]) == {0, 1, 2, 3}
-    for name in ("thesis", "fast", "schema", *DEMO_VARIANTS):
+    for name in ("thesis", "fast", "schema", TAXEL_MODEL, *DEMO_VARIANTS):
         assert (out / "models" / name / "model.json").is_file()
         assert (out / "models" / name / "history.csv").is_file()
     metrics = json.loads((out / "report" / "metrics.json").read_text())
     for key in ("test_mse", "joint_rmse_deg", "touch_auroc_macro", "touch_f1_macro"):
         assert key in metrics
     assert "anticipation_ms_median" in metrics
-    assert {"thesis", "schema", "fast", "no_change", "knn", "oracle"} <= set(metrics["predictors"])
+    names = {"thesis", "schema", TAXEL_MODEL, "fast", "no_change", "knn", "oracle"}
+    assert names <= set(metrics["predictors"])
+    # the skin is the taxels: the taxel model, k-NN and the oracle localize touches by them, the rest by
+    # their regions' centres
+    for name in (TAXEL_MODEL, "knn", "oracle"):
+        assert metrics["taxel_level"][name]["taxels"]["n_touched"] > 0, name
+    assert "taxels" not in metrics["taxel_level"]["schema"]
+    assert metrics["figures"]["localization"] == "localization.png"
     assert metrics["best"] in metrics["predictors"]
     assert set(metrics["further"]) == {"seed 1, 0.25 h"}
     # the calibration step: a perturbed body, calibrated from its self-touches

@@ -116,7 +116,7 @@ def experience_curve(
                 path,
                 **{**kwargs, "hours": h, "progress": progress and not side_by_side},
             ),
-            model.training_memory_gb(h),
+            model.training_memory_gb(h, bool(kwargs.get("taxels"))),
         )
         for i, (_, h, path, kwargs) in enumerate(todo)
     ]

@@ -448,7 +448,7 @@ def fig_localization(
         ax.set_ylabel("share of touches with error at most x")
         ax.set_title(name, fontsize=11)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=12)
     return _save(fig, path)
 

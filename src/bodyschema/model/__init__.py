@@ -61,14 +61,17 @@ __all__ = [
 #: 5th record), above :data:`TRAIN_BASE_GB`: ``schema`` peaked at 8.5 GB on 30 h. An estimate, for
 #: deciding which trainings may run side by side (:mod:`bodyschema._parallel`).
 TRAIN_GB_PER_HOUR = 0.3
+#: The same for a model with taxel outputs (``taxels=True``; 1058 outputs instead of 322): ``schema`` with
+#: them peaked at 6.8 GB on 15 h (its layers 256, 256, 256).
+TAXEL_GB_PER_HOUR = 0.45
 #: A training process's memory before its data (the interpreter and the imports), in GB.
 TRAIN_BASE_GB = 0.3
 
 
-def training_memory_gb(hours: float) -> float:
+def training_memory_gb(hours: float, taxels: bool = False) -> float:
     """Estimated peak memory (GB) of training on ``hours`` h of experience:
-    ``TRAIN_BASE_GB + TRAIN_GB_PER_HOUR * hours``."""
-    return TRAIN_BASE_GB + TRAIN_GB_PER_HOUR * max(0.0, float(hours))
+    ``TRAIN_BASE_GB + TRAIN_GB_PER_HOUR * hours`` (``TAXEL_GB_PER_HOUR`` with ``taxels``)."""
+    return TRAIN_BASE_GB + (TAXEL_GB_PER_HOUR if taxels else TRAIN_GB_PER_HOUR) * max(0.0, float(hours))
 
 
 #: Settings of the codec that ``train(**kw)`` passes to :class:`bodyschema.coding.NetworkCodec`.

@@ -99,10 +99,11 @@ def add_simulate(
 
 def add_prepare(
     plan: Plan, name: str, what: str, path: Path, recording: str, /, *, every: int, seed: int,
-    touch_target: str = "next",
+    touch_target: str = "next", taxels: bool = False,
 ) -> Step:  # fmt: skip
-    """A prepare step of the step ``recording``'s output: every ``every``-th record, split ``seed``."""
-    kw = {"every": every, "seed": seed, "touch_target": touch_target}
+    """A prepare step of the step ``recording``'s output: every ``every``-th record, split ``seed``;
+    ``taxels``: keep the per-taxel bits too (``prepare --taxels``)."""
+    kw = {"every": every, "seed": seed, "touch_target": touch_target, **({"taxels": True} if taxels else {})}
     return plan.add(name, "prepare", what, path, "dataset", kw, _prepare, {"recording": recording})
 
 
@@ -155,6 +156,7 @@ def demo_plan(
 ) -> Plan:
     """The demo's steps (:func:`run_demo`) into ``out``."""
     from bodyschema import model, sim
+    from bodyschema.sim.skin import default_skin
 
     if hours is None and trajectories is None:
         hours = st.DEMO_HOURS
@@ -163,13 +165,16 @@ def demo_plan(
     plan = Plan()
     what = f"simulate {_size_text(size)} with {workers} workers"
     add_simulate(plan, "simulate", what, out / "recording", seed=0, workers=workers, **size)
+    # the URDF hands feel with the taxels: the dataset keeps them, and a taxel model learns them
+    taxels = default_skin("urdf") == "taxel"
     add_prepare(plan, "prepare", "prepare the dataset", out / "dataset.parquet", "simulate",
-                every=st.DEMO_EVERY, seed=0)  # fmt: skip
+                every=st.DEMO_EVERY, seed=0, taxels=taxels)  # fmt: skip
     total_h = hours if trajectories is None else trajectories * sim.record.MEAN_TRAJECTORY_S / 3600.0
     one_hour = {"recipe": "thesis", "hours": st.THESIS_HOURS}
     # independent of each other: they run side by side, the longest (schema, on all of it) first
     trainings: dict[str, dict[str, Any]] = {
         "schema": {"recipe": "schema"},
+        **({st.TAXEL_MODEL: {"recipe": "schema", "taxels": True}} if taxels else {}),
         "thesis": one_hour,
         **(
             {n: {**one_hour, **kw, "epochs": st.VARIANT_EPOCHS} for n, kw in st.DEMO_VARIANTS.items()}
@@ -181,18 +186,19 @@ def demo_plan(
     for name, kw in trainings.items():
         kw = {**kw, "epochs": epochs if epochs is not None else kw.get("epochs")}
         of = _size_text(kw) if "hours" in kw else "all"
+        memory = model.training_memory_gb(min(kw.get("hours") or total_h, total_h), bool(kw.get("taxels")))
         add_train(
             plan, f"train {name}", f"train {name} ({kw['recipe']} recipe, {of} of it)", models / name,
-            "prepare", **kw, group="train",
-            memory_gb=model.training_memory_gb(min(kw.get("hours") or total_h, total_h)),
+            "prepare", **kw, group="train", memory_gb=memory,
         )  # fmt: skip
     fh = further_hours if further_hours is not None else max(0.25, round(total_h / 10.0, 2))
     what = f"simulate a further {fh:g} h with seed 1 (never trained on)"
     add_simulate(plan, "further simulate", what, out / "further" / "recording", seed=1, hours=fh,
                  workers=workers)  # fmt: skip
     add_prepare(plan, "further prepare", "prepare the further dataset", out / "further" / "dataset.parquet",
-                "further simulate", every=st.DEMO_EVERY, seed=1)  # fmt: skip
-    names = ("schema", "fast", *(st.DEMO_VARIANTS if variants else ()))
+                "further simulate", every=st.DEMO_EVERY, seed=1, taxels=taxels)  # fmt: skip
+    taxel_model = (st.TAXEL_MODEL,) if taxels else ()
+    names = ("schema", *taxel_model, "fast", *(st.DEMO_VARIANTS if variants else ()))
     inputs = {
         "model": "train thesis",
         "dataset": "prepare",
@@ -200,7 +206,7 @@ def demo_plan(
         **({f"variant:{n}": f"train {n}" for n in st.DEMO_VARIANTS} if variants else {}),
         f"further:seed 1, {fh:g} h": "further prepare",
     }
-    curve_hours = st.demo_curve(total_h) if curve else None
+    curve_hours = st.demo_curve(total_h, taxels) if curve else None
     what = "evaluate every model and baseline in one table" + (", with the experience curve" if curve else "")
     add_evaluate(plan, "evaluate", what, out / "report", inputs, workers=workers, name="thesis",
                  train_variants=variants, curve=curve_hours)  # fmt: skip
@@ -309,10 +315,14 @@ def inputs_plan(root: Path, settings: Mapping[str, Any], dataset: bool = True) -
     add_simulate(plan, "simulate", "simulate", root / "recordings" / key, **sim_args)
     if not dataset:
         return plan
+    from bodyschema.sim.skin import default_skin
+
     prep_args = {
         "every": prep_kw["every"],
         "seed": prep_kw["split_seed"],
         "touch_target": prep_kw["touch_target"],
+        # a recording on the taxel skin keeps its taxels (a trial's model may learn them: ``taxels``)
+        "taxels": sim_args.get("skin", default_skin(sim_args["hands"])) == "taxel",
     }
     key = plan.key("prepare", prep_args, {"recording": "simulate"})[:16]
     add_prepare(plan, "prepare", "prepare", root / "datasets" / f"{key}.parquet", "simulate", **prep_args)

@@ -37,14 +37,25 @@ DEMO_CALIBRATION = {"trajectories": 300, "seed": 2, "body_error": "default", "bo
 TINY_CALIBRATION = 12
 
 
-def demo_curve(hours: float) -> dict[str, list[float]]:
+def demo_curve(hours: float, taxels: bool = False) -> dict[str, list[float]]:
     """Experience-curve points (h) of a demo of ``hours`` h: :data:`CURVE_HOURS` below the run's own
-    experience for ``schema``, and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe (whose
-    full-batch epochs grow with the data)."""
-    return {
+    experience for ``schema`` (and with ``taxels`` for :data:`TAXEL_MODEL`, from
+    :data:`TAXEL_CURVE_MIN_HOURS`), and up to :data:`THESIS_CURVE_MAX_HOURS` for the thesis recipe
+    (whose full-batch epochs grow with the data)."""
+    points = {
         "schema": [h for h in CURVE_HOURS if h < hours],
         "thesis": [h for h in CURVE_HOURS if h < hours and h <= THESIS_CURVE_MAX_HOURS],
     }
+    if taxels:
+        points[TAXEL_MODEL] = [h for h in CURVE_HOURS if TAXEL_CURVE_MIN_HOURS <= h < hours]
+    return points
+
+
+#: The demo's body schema with a touch output per taxel (``schema`` with ``taxels``), trained beside
+#: ``schema`` where the skin is the taxels (the URDF hands'); its curve points start at
+#: ``TAXEL_CURVE_MIN_HOURS`` h (each costs about 1.5 times the ``schema`` point of the same experience).
+TAXEL_MODEL = "schema_taxels"
+TAXEL_CURVE_MIN_HOURS = 1.0
 
 
 #: Simulator settings that a trial does not name: 200 trajectories (the thesis's scale), seed 0.

@@ -127,6 +127,7 @@ SETTINGS: dict[str, tuple[str, Check]] = {
     "action_neurons": ("train", integer(2)),
     "action_range": ("train", _range),
     "slope": ("train", positive),
+    "taxels": ("train", lambda v: None if isinstance(v, bool) else "true or false"),
     "calibrate_params": ("calibrate", _one_of("offsets", "dh", "all")),
     "calibrate_touches": ("calibrate", integer(1)),
     "calibrate_select": ("calibrate", _one_of("random", "informative")),
