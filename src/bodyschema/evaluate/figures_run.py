@@ -163,7 +163,9 @@ def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) ->
 
     te = data.test
     geometry = data.taxel_geometry
-    truth, now = data.taxels[te], data.taxels_now[te]  # type: ignore[index]
+    if data.taxels is None or data.taxels_now is None:
+        raise EvaluateError("the dataset has no per-taxel bits (prepare --taxels)")
+    truth, now = data.taxels[te], data.taxels_now[te]
     lines = []
     for s in scored:
         out, name = s.outputs, s.predictor.name
@@ -181,7 +183,7 @@ def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) ->
         lines,
         [("touches on the hands (fingertips, palm)", hands), ("touches on the forearms", forearms)],
         path,
-        title=f"Localization of the {int(np.isfinite(lines[0][1]).size)} test touches",
+        title=f"Localization of the {len(lines[0][1])} test touches",
     )
 
 

@@ -193,7 +193,8 @@ class KNearest(Predictor):
         touch = np.asarray(touch, dtype=np.float64)
         self._nq = np.shape(q_next)[1]
         k = max(1, min(k, len(ftr) - 1))
-        self._reg = KNeighborsRegressor(n_neighbors=k).fit(ftr, np.hstack([q_next, touch]))
+        self._targets = np.hstack([q_next, touch])
+        self._reg = KNeighborsRegressor(n_neighbors=k).fit(ftr, self._targets)
         # leave-one-out touch on train: the k + 1 nearest include the pair itself (distance 0)
         idx = self._reg.kneighbors(ftr, n_neighbors=min(k + 1, len(ftr)), return_distance=False)
         weights = (idx != np.arange(len(ftr))[:, None]).astype(np.float64)
@@ -205,14 +206,16 @@ class KNearest(Predictor):
 
     def predict(self, q: np.ndarray, action: np.ndarray) -> Outputs:
         feats = self._scaler.transform(np.hstack([q, action]))
-        out = self._reg.predict(feats)
-        touch = np.clip(out[:, self._nq :], 0.0, 1.0)
-        taxels = None
-        if self._taxels is not None:  # the neighbours' bits, averaged block by block (uint8 sums)
+        if self._taxels is None:
+            out, taxels = self._reg.predict(feats), None
+        else:  # one neighbour search for both: the targets' and the bits' means, block by block
+            out = np.empty((len(q), self._targets.shape[1]))
             taxels = np.empty((len(q), self._taxels.shape[1]))
             for s in range(0, len(q), KNN_BLOCK):
                 idx = self._reg.kneighbors(feats[s : s + KNN_BLOCK], return_distance=False)
+                out[s : s + KNN_BLOCK] = self._targets[idx].mean(axis=1)
                 taxels[s : s + KNN_BLOCK] = self._taxels[idx].sum(axis=1, dtype=np.int64) / idx.shape[1]
+        touch = np.clip(out[:, self._nq :], 0.0, 1.0)
         return Outputs(q_next=out[:, : self._nq], touch=touch, touched=self._decide(touch), taxels=taxels)
 
 

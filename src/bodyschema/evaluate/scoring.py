@@ -107,13 +107,12 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
     )
     m["anticipation_ms_median"] = m["anticipation"]["median_ms"]
     m["predict_s"] = round(predict_s, 3)
-    if data.taxels is not None:
-        geometry = pr.safely("taxel_geometry", lambda: data.taxel_geometry, m.setdefault("unavailable", {}))
-        m.update(
-            tx.score_taxels(geometry, data.taxels[te], data.taxels_now[te], out.taxels, out.touch)  # type: ignore[index]
-        )
-        if not m["unavailable"]:
-            del m["unavailable"]
+    if data.taxels is not None and data.taxels_now is not None:
+        why: dict[str, str] = {}
+        geometry = pr.safely("geometry", lambda: data.taxel_geometry, why)
+        m.update(tx.score_taxels(geometry, data.taxels[te], data.taxels_now[te], out.taxels, out.touch))
+        if why:
+            m["localization_unavailable"] = why["geometry"]
     return Scored(predictor, m, out)
 
 

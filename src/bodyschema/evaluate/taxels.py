@@ -263,4 +263,5 @@ SUMMARY_KEYS: Sequence[str] = (
     "region_localization_mm_p90",
     "region_localization_onset_mm_median",
     "region_localization_onset_mm_p90",
+    "localization_unavailable",
 )
