@@ -532,6 +532,8 @@ def fig_experience_curve(
     for ax in axes[0]:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, h)
-    axes[0][-1].legend(list(handles.values()), list(handles), fontsize=8, loc="lower right")
+    # the legend in a corner the last panel's lines leave free: scores rise to the upper right, errors fall
+    corner = "upper right" if panels[-1] is LOCALIZATION_PANEL else "lower right"
+    axes[0][-1].legend(list(handles.values()), list(handles), fontsize=8, loc=corner)
     fig.suptitle("Experience curve: the same held-out test trajectories at every point", fontsize=12)
     return _save(fig, path)

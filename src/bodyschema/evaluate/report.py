@@ -482,8 +482,9 @@ def _region_table(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def text_table(metrics: Mapping[str, Any]) -> str:
     """The summary table of ``metrics["predictors"]`` as plain text, for a terminal: one row per
-    predictor, the best marked with ``*``."""
-    cols = (
+    predictor, the best marked with ``*``; on a dataset with per-taxel bits, also each predictor's
+    median localization error (mm), from its taxels and from its regions' centres."""
+    cols: tuple[tuple[str, str, int], ...] = (
         ("next-joint RMSE deg", "joint_rmse_deg_mean", 3),
         ("AUROC", "touch_auroc_macro", 4),
         ("AP", "touch_ap_macro", 3),
@@ -492,6 +493,13 @@ def text_table(metrics: Mapping[str, Any]) -> str:
         ("onsets", "onset_rate", 3),
     )
     preds = metrics.get("predictors") or {}
+    if metrics.get("taxel_level"):
+        cols = (
+            *cols,
+            ("taxel AUROC", "taxel_auroc_macro", 4),
+            ("where mm, taxels", "localization_mm_median", 3),
+            ("where mm, regions", "region_localization_mm_median", 3),
+        )
     best = metrics.get("best")
     width = max([len("predictor"), *(len(n) + 2 for n in preds)])
     lines = ["predictor".ljust(width) + "".join(f"{c[0]:>21}" for c in cols)]
