@@ -620,9 +620,7 @@ class NetworkCodec:
         arr = np.asarray(a)
         if arr.shape != shape:
             raise CodingError(f"{what}: expected shape {shape}; got {arr.shape}")
-        if arr.dtype != np.uint8 and not np.all((arr >= 0) & (arr <= 1)):
-            raise CodingError(f"{what}: expected values in [0, 1]")
-        if arr.dtype == np.uint8 and arr.size and arr.max() > 1:
+        if not np.all((arr >= 0) & (arr <= 1)):  # NaN fails too
             raise CodingError(f"{what}: expected values in [0, 1]")
         return arr
 

@@ -62,8 +62,9 @@ class Geometry:
     def __post_init__(self) -> None:
         k = len(self.positions)
         self.centres = np.zeros((k, body.N_REGIONS, 3))
+        of_taxel = body.TAXEL_REGIONS
         for r in range(body.N_REGIONS):
-            cols = np.flatnonzero(np.int64(r + 1) == body.TAXEL_REGIONS)
+            cols = np.flatnonzero(of_taxel == r + 1)
             if len(cols):
                 self.centres[:, r] = self.positions[:, cols].mean(axis=1)
 
