@@ -321,9 +321,11 @@ def inputs_plan(root: Path, settings: Mapping[str, Any], dataset: bool = True) -
         "every": prep_kw["every"],
         "seed": prep_kw["split_seed"],
         "touch_target": prep_kw["touch_target"],
-        # a recording on the taxel skin keeps its taxels (a trial's model may learn them: ``taxels``)
-        "taxels": sim_args.get("skin", default_skin(sim_args["hands"])) == "taxel",
     }
+    # a recording on the taxel skin keeps its taxels (a trial's model may learn them: ``taxels``); the
+    # setting is named only then, as the step's key names it (:func:`add_prepare`)
+    if sim_args.get("skin", default_skin(sim_args["hands"])) == "taxel":
+        prep_args["taxels"] = True
     key = plan.key("prepare", prep_args, {"recording": "simulate"})[:16]
     add_prepare(plan, "prepare", "prepare", root / "datasets" / f"{key}.parquet", "simulate", **prep_args)
     return plan
