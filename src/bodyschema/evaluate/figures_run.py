@@ -33,6 +33,8 @@ from bodyschema.model import recipe_config
 N_RENDERS = 3
 #: Trajectories shown in Fig. 5.4 (the thesis shows 7).
 FIG54_TRAJECTORIES = 7
+#: Models drawn at their regions' centres in the localization figure: the best, by median error.
+FIG_REGION_LINES = 2
 #: Thesis Fig. 4.6's example target of the first DoF, deg.
 FIG46_EXAMPLE_DEG = -60.9
 #: Touch columns (0-based) of the left fingertips and of the right forearm: Fig. 5.5's preferred posture.
@@ -158,7 +160,8 @@ def draw_figures(
 
 def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) -> None:
     """The localization figure: the test touches' errors (:func:`bodyschema.evaluate.taxels.touch_errors`)
-    of every scored predictor with taxel outputs, and of every model from its region outputs."""
+    of every scored predictor with taxel outputs, and of the :data:`FIG_REGION_LINES` models that
+    localize best from their region outputs."""
     from bodyschema.evaluate import taxels as tx
 
     te = data.test
@@ -166,7 +169,7 @@ def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) ->
     if data.taxels is None or data.taxels_now is None:
         raise EvaluateError("the dataset has no per-taxel bits (prepare --taxels)")
     truth, now = data.taxels[te], data.taxels_now[te]
-    lines = []
+    lines, by_regions = [], []
     for s in scored:
         out, name = s.outputs, s.predictor.name
         if out.taxels is not None:
@@ -174,7 +177,10 @@ def _fig_localization(fg: Any, path: Path, data: Data, scored: Sequence[Any]) ->
             lines.append((f"{name}, taxels", t["error_mm"], t["part"], "-"))
         if s.predictor.kind == "model":
             t = tx.touch_errors(geometry, truth, now, region_scores=out.touch)
-            lines.append((f"{name}, region centres", t["error_mm"], t["part"], "--"))
+            by_regions.append((f"{name}, region centres", t["error_mm"], t["part"], "--"))
+    # of the models at their regions' centres, the FIG_REGION_LINES best (median error) only
+    by_regions.sort(key=lambda line: np.percentile(line[1], 50) if len(line[1]) else np.inf)
+    lines += by_regions[:FIG_REGION_LINES]
     if not lines:
         raise EvaluateError("no predictor to localize touches with")
     hands = [k for k, (n, _p) in enumerate(tx.PARTS) if n.endswith("hand")]
