@@ -69,17 +69,13 @@ class Geometry:
                 self.centres[:, r] = self.positions[:, cols].mean(axis=1)
 
     @classmethod
-    def of(
-        cls, q_next: np.ndarray, taxels: np.ndarray, hands: str | None, model: str | None = None
-    ) -> Geometry:
+    def of(cls, q_next: np.ndarray, taxels: np.ndarray, hands: str | None) -> Geometry:
         """The simulator's taxel geometry (:func:`bodyschema.sim.taxel_positions`) for the pairs'
         target postures ``q_next`` (N, 14) deg. The hand configuration only matters where a hand's
         taxels fire (``taxels`` (N, 736), the pairs' bits): the others keep configuration 0."""
         from bodyschema import sim
 
         kw: dict[str, Any] = {"hands": hands} if hands else {}
-        if model:
-            kw["model"] = model
         hand_cols = np.isin(body.TAXELS[:, 0], [int(body.SkinPart.LEFT_HAND), int(body.SkinPart.RIGHT_HAND)])
         rows = np.flatnonzero(np.asarray(taxels)[:, hand_cols].any(axis=1))
         positions, pointing = sim.taxel_positions(np.asarray(q_next)[rows], **kw)
@@ -149,14 +145,15 @@ def touch_errors(
 
     ``truth``, ``truth_now`` (N, 736): the taxel bits at each pair's target and current record. Exactly
     one of ``taxel_scores`` (N, 736) and ``region_scores`` (N, 42) gives the prediction. Returns arrays
-    over the touches: ``error_mm`` (inf where undefined), ``onset`` (bool), ``part`` (index into
-    :data:`PARTS`), ``row`` (the pair).
+    over the touches: ``error_mm`` (inf where undefined), ``onset`` (bool) and ``part`` (index into
+    :data:`PARTS`).
     """
     if (taxel_scores is None) == (region_scores is None):
         raise mt.EvaluateError("touch_errors: expected exactly one of taxel_scores and region_scores")
     truth = np.asarray(truth) > 0
     now = np.asarray(truth_now) > 0
-    errs, onsets, parts, rows_all = [], [], [], []
+    scores = np.asarray(taxel_scores if taxel_scores is not None else region_scores, dtype=np.float64)
+    errs, onsets, parts = [], [], []
     regions = part_regions()
     for k, (name, cols) in enumerate(part_columns().items()):
         rows = np.flatnonzero(truth[:, cols].any(axis=1))
@@ -166,23 +163,19 @@ def touch_errors(
         x = geometry.positions[:, cols][cfg]  # (n, m, 3): each touch's configuration
         actual, _ = _weighted(truth[np.ix_(rows, cols)].astype(np.float64), x)
         if taxel_scores is not None:
-            w = np.asarray(taxel_scores, dtype=np.float64)[np.ix_(rows, cols)]
-            pred, ok = _weighted(w, x)
+            pred, ok = _weighted(scores[np.ix_(rows, cols)], x)
         else:
             rc = regions[name]
-            w = np.asarray(region_scores, dtype=np.float64)[np.ix_(rows, rc)]
-            pred, ok = _weighted(w, geometry.centres[:, rc][cfg])
+            pred, ok = _weighted(scores[np.ix_(rows, rc)], geometry.centres[:, rc][cfg])
         e = np.full(len(rows), np.inf)
         e[ok] = 1e3 * np.linalg.norm(pred[ok] - actual[ok], axis=1)
         errs.append(e)
         onsets.append(~now[np.ix_(rows, cols)].any(axis=1))
         parts.append(np.full(len(rows), k))
-        rows_all.append(rows)
     return {
         "error_mm": _joined(errs, np.float64),
         "onset": _joined(onsets, bool),
         "part": _joined(parts, np.int64),
-        "row": _joined(rows_all, np.int64),
     }
 
 

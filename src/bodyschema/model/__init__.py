@@ -62,7 +62,7 @@ __all__ = [
 #: deciding which trainings may run side by side (:mod:`bodyschema._parallel`).
 TRAIN_GB_PER_HOUR = 0.3
 #: The same for a model with taxel outputs (``taxels=True``; 1058 outputs instead of 322): ``schema`` with
-#: them peaked at 6.8 GB on 15 h (its layers 256, 256, 256).
+#: them (and layers of 256, 256, 256) reached 6.8 GB on 15 h, in its ridge warm start.
 TAXEL_GB_PER_HOUR = 0.45
 #: A training process's memory before its data (the interpreter and the imports), in GB.
 TRAIN_BASE_GB = 0.3

@@ -87,6 +87,14 @@ def touch_regions(
     return touched(taxel_contacts(sm) if skin == "taxel" else skin_contacts(sm))
 
 
+def _postures(q_deg: np.ndarray) -> np.ndarray:
+    """``q_deg`` as (N, 14) joint angles (deg, body.JOINTS order); another shape is a :class:`SimError`."""
+    q = np.asarray(q_deg, dtype=float)
+    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
+        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    return q
+
+
 def touch_matrix(
     q_deg: np.ndarray,
     *,
@@ -99,9 +107,7 @@ def touch_matrix(
     """Batched oracle: (N, 14) joint angles (deg, body.JOINTS order) -> (N, 42) uint8 touch vectors
     (column r - 1 for region r); ``touching``: the hand postures, ``hands``: their geometry, ``skin``:
     what feels, as in :func:`touch_regions` (per row for ``"auto"``)."""
-    q = np.asarray(q_deg, dtype=float)
-    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
-        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    q = _postures(q_deg)
     check_touching(touching)
     out = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     for i, row in enumerate(q):
@@ -122,9 +128,7 @@ def touch_taxels(
     """The taxel skin's oracle: (N, 14) joint angles (deg, body.JOINTS order) -> the (N, 42) uint8
     region touch (as :func:`touch_matrix` with ``skin="taxel"``) and the (N, 736) uint8 taxel bits, in
     :data:`bodyschema.body.TAXELS` order, of the taxels that fire (hands as ``touching="auto"``)."""
-    q = np.asarray(q_deg, dtype=float)
-    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
-        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    q = _postures(q_deg)
     check_skin("taxel", hands)
     regions = np.zeros((len(q), body.N_REGIONS), dtype=np.uint8)
     bits = np.zeros((len(q), body.N_TAXELS), dtype=np.uint8)
@@ -156,9 +160,7 @@ def taxel_positions(
     from bodyschema.sim import hand as handgeo
     from bodyschema.sim import taxels
 
-    q = np.asarray(q_deg, dtype=float)
-    if q.ndim != 2 or q.shape[1] != len(body.JOINTS):
-        raise SimError(f"q_deg: expected shape (N, 14) in deg, got {q.shape}")
+    q = _postures(q_deg)
     point, open_ = handgeo.touching_hand_deg(hands), handgeo.DEFAULT_HAND_DEG
     positions = np.full((2, body.N_TAXELS, 3), np.nan)
     for k, pointer in enumerate(body.ARMS):
