@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CORE := $(VENV)/.installed-core
 
-.PHONY: demo test bench lint format clean
+.PHONY: demo test bench lint format clean yarp
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -21,6 +21,30 @@ $(STAMP): pyproject.toml | $(BIN)/python
 $(CORE): pyproject.toml | $(BIN)/python
 	@if [ -f $(STAMP) ] && [ $(STAMP) -nt pyproject.toml ]; then :; else $(BIN)/pip install -q -e .; fi
 	touch $(CORE)
+
+# YARP for play, live and their tests: YARP's own source distribution on PyPI (yarp-middleware), built
+# by pip with CMake. It needs ACE and SWIG (installed with apt-get when missing), a CMake policy level
+# that today's CMake no longer assumes, and standard headers that YARP 3.5 forgets to include and GCC 12
+# no longer pulls in. The first build takes about 25 min on 2 cores; the wheel is kept in YARP_WHEELS,
+# so that later installs (a fresh clone, a new venv) take seconds.
+YARP_VERSION := 3.5.0
+YARP_STAMP := $(VENV)/.installed-yarp
+YARP_WHEELS ?= $(HOME)/.cache/bodyschema/wheels
+YARP_HEADERS := utility cstdint limits iterator algorithm memory functional array cstring stdexcept mutex thread
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+yarp: $(YARP_STAMP)
+
+$(YARP_STAMP): pyproject.toml | $(STAMP)
+	@dpkg -s libace-dev swig >/dev/null 2>&1 || { $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q libace-dev swig; }
+	@if ! ls $(YARP_WHEELS)/yarp_middleware-$(YARP_VERSION)-*.whl >/dev/null 2>&1; then \
+	  echo "building YARP $(YARP_VERSION) (about 25 min on 2 cores, once)"; \
+	  CMAKE_POLICY_VERSION_MINIMUM=3.5 CXXFLAGS="$(foreach h,$(YARP_HEADERS),-include $(h))" \
+	    $(BIN)/pip wheel -q --no-deps -w $(YARP_WHEELS) yarp-middleware==$(YARP_VERSION); \
+	fi
+	$(BIN)/pip install -q --find-links $(YARP_WHEELS) -e '.[test,ray,yarp]'
+	$(BIN)/python -c "import yarp; yarp.Network.init(); yarp.Network.fini()"
+	touch $@
 
 demo: $(CORE)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(BIN)/bodyschema demo -o runs/demo

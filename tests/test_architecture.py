@@ -1,6 +1,6 @@
 """The pipeline flows one way: no stage imports a later one (body -> yarp -> sim -> dataset -> coding ->
-model -> evaluate -> pipeline -> sweep -> cli), and no modules import each other, round a circle of any
-length (imports inside functions included)."""
+model -> robot -> calibrate -> evaluate -> pipeline -> sweep -> cli), and no modules import each other,
+round a circle of any length (imports inside functions included)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ STAGES = [
     "dataset",
     "coding",
     "model",
+    "robot",
     "calibrate",
     "evaluate",
     "pipeline",

@@ -31,6 +31,7 @@ def _commands() -> list[str]:
 
 def test_the_commands_are_the_documented_ones() -> None:
     want = {"simulate", "prepare", "inspect", "validate", "calibrate", "train", "evaluate", "sweep", "demo"}
+    want |= {"play", "live"}
     assert set(_commands()) == want
 
 

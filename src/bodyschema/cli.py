@@ -9,6 +9,8 @@ Each sub-command is a thin wrapper over one stage's Python API::
     bodyschema train DATA -o MODEL        -> bodyschema.model.train
     bodyschema evaluate MODEL DATA -o DIR -> bodyschema.evaluate.evaluate
     bodyschema sweep SPEC -o DIR          -> bodyschema.sweep.sweep (Ray Tune)
+    bodyschema play RECORDING             -> bodyschema.robot.play (YARP)
+    bodyschema live MODEL                 -> bodyschema.robot.live (YARP)
     bodyschema demo [-o runs/demo]        -> bodyschema.pipeline.run_demo (all of the above)
 
 Stages are imported lazily, so ``bodyschema --help`` starts fast. Errors raised on purpose by a stage
@@ -313,6 +315,73 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _named(pairs: list[str] | None, flag: str) -> dict[str, str]:
+    """``KEY=VALUE`` options as a dict, or an error naming the flag."""
+    out: dict[str, str] = {}
+    for item in pairs or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key or not value:
+            raise BodyschemaError(f"{flag} {item!r}: expected KEY=VALUE")
+        out[key] = value
+    return out
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    from bodyschema.robot import RobotError, play, redump
+
+    say = None if args.quiet else _say
+    if args.dump is not None:
+        if args.port or args.readers:
+            raise RobotError(
+                "--dump plays on the recorded port names to its own dumpers: no --port or --readers"
+            )
+        report = redump(
+            args.recording,
+            args.dump,
+            speed=args.speed,
+            streams=args.stream,
+            seconds=args.seconds,
+            wait_s=args.wait,
+            say=say,
+        )
+    else:
+        report = play(
+            args.recording,
+            speed=args.speed,
+            ports=_named(args.port, "--port"),
+            streams=args.stream,
+            seconds=args.seconds,
+            readers=args.readers,
+            wait_s=args.wait,
+            say=say,
+        )
+    for line in report.summary():
+        _say(line)
+    return 0
+
+
+def cmd_live(args: argparse.Namespace) -> int:
+    from bodyschema.robot import live
+
+    inputs = {k: v for k, v in (("left", args.left), ("right", args.right), ("skin", args.skin)) if v}
+    report = live(
+        args.model,
+        inputs=inputs,
+        prefix=args.prefix,
+        step_s=args.step,
+        duration_s=args.duration,
+        max_predictions=args.predictions,
+        view=None if args.quiet else sys.stdout,
+        say=_say,
+    )
+    _say(report.summary())
+    if args.report is not None:
+        from bodyschema._io import write_json
+
+        write_json(args.report, report.as_dict())
+    return 0
+
+
 # ---------------------------------------------------------------------------------------------------
 # parser
 
@@ -603,6 +672,46 @@ def build_parser() -> argparse.ArgumentParser:
         help="Ray cluster to run on ('auto': this node's; default: an embedded local Ray)",
     )
     sp.add_argument("--max-concurrent", type=int, help="trials at a time (default: one per free CPU)")
+
+    sp = add("play", cmd_play, "write a recording's streams to YARP ports with their own timing (YARP)")
+    sp.add_argument("recording", type=Path, help="recording folder (dumper layout)")
+    sp.add_argument("--speed", type=float, default=1.0, help="times the recorded rate (default 1)")
+    sp.add_argument("--seconds", type=float, help="play the first seconds of robot time only")
+    sp.add_argument(
+        "--port",
+        action="append",
+        metavar="STREAM=PORT",
+        help="write stream folder STREAM on PORT (default: the port its info.log names); repeatable",
+    )
+    sp.add_argument(
+        "--stream",
+        action="append",
+        choices=("joints_leftArm", "joints_rightArm", "joints_torso", "skin_events"),
+        help="play this stream folder only; repeatable (default: every one the recording has)",
+    )
+    sp.add_argument(
+        "--readers", type=int, default=0, help="first wait until every port has this many readers"
+    )
+    sp.add_argument("--wait", type=float, default=30.0, help="longest wait for the readers, s (default 30)")
+    sp.add_argument(
+        "--dump",
+        type=Path,
+        metavar="DIR",
+        help="record the played streams with YARP's own yarpdatadumper into the new folder DIR",
+    )
+
+    sp = add("live", cmd_live, "run a forward model on the robot's YARP ports (YARP)")
+    sp.add_argument("model", type=Path, help="model folder")
+    sp.add_argument("--left", help="left arm state port (default /icub/left_arm/state:o)")
+    sp.add_argument("--right", help="right arm state port (default /icub/right_arm/state:o)")
+    sp.add_argument("--skin", help="skin events port (default /skinManager/skin_events:o)")
+    sp.add_argument(
+        "--prefix", default="/bodyschema", help="prefix of live's own ports (default /bodyschema)"
+    )
+    sp.add_argument("--step", type=float, help="the action's record step, s (default: the model's own)")
+    sp.add_argument("--duration", type=float, help="stop after this many seconds")
+    sp.add_argument("--predictions", type=int, help="stop after this many predictions")
+    sp.add_argument("--report", type=Path, help="write the counts and the latency as JSON to this file")
 
     sp = add("demo", cmd_demo, "run the whole chain (simulate, prepare, train, evaluate, calibrate)")
     sp.add_argument("-o", "--output", type=Path, default=Path("runs/demo"), help="output folder")

@@ -283,6 +283,7 @@ def train(
             "n_train": len(enc.X_train),
             "n_test": len(enc.X_test),
             "train_hours": enc.train_hours,
+            "step_s": enc.step_s,
             "clipped": enc.clipped,
             "attrs": json_safe(enc.attrs),
         },

@@ -45,6 +45,9 @@ class Encoded:
     clipped: dict[str, int]
     #: Robot time (h) of the training trajectories.
     train_hours: float = 0.0
+    #: The record step (s): the median time between a pair's record and the next pair's in one
+    #: trajectory, i.e. the span of one action (None with fewer than two pairs in a trajectory).
+    step_s: float | None = None
 
 
 def read_dataset(dataset: str | os.PathLike[str] | pd.DataFrame) -> tuple[pd.DataFrame, str]:
@@ -176,7 +179,17 @@ def encode_dataset(
         attrs=attrs if isinstance(attrs, dict) else {},
         clipped=clipped,
         train_hours=experience,
+        step_s=record_step(pairs.time, pairs.trajectory),
     )
+
+
+def record_step(time: np.ndarray, trajectory: np.ndarray) -> float | None:
+    """The median step (s) between consecutive pairs ``time`` of one ``trajectory``: the span of one
+    action ``a_t = q_{t+1} - q_t``; None when no trajectory has two pairs."""
+    t = np.asarray(time, dtype=np.float64)
+    tr = np.asarray(trajectory)
+    dt = np.diff(t)[(tr[1:] == tr[:-1]) & (np.diff(t) > 0)]
+    return float(np.median(dt)) if len(dt) else None
 
 
 def learning_arrays(
