@@ -160,21 +160,21 @@ def live_latency(rec: Path, root: Path, srv, seconds: float = 30.0) -> dict:
                     time.sleep(0.0001)
                     continue
                 reader.getEnvelope(stamp)
-                e2e.append((yarp.Time.now() - stamp.getTime()) * 1e3)
+                e2e.append((yarp.now() - stamp.getTime()) * 1e3)
                 prediction_fields(b)
             for arm, values in (("left", left), ("right", right)):
                 b = ports[arm].prepare()
                 b.clear()
                 for v in values[k % n].tolist():
                     b.addFloat64(v)
-                ports[arm].setEnvelope(yarp.Stamp(k, yarp.Time.now()))
+                ports[arm].setEnvelope(yarp.Stamp(k, yarp.now()))
                 ports[arm].write(True)
                 written += 1
             k += 1
         time.sleep(0.5)
         while (b := reader.read(False)) is not None:
             reader.getEnvelope(stamp)
-            e2e.append((yarp.Time.now() - stamp.getTime()) * 1e3)
+            e2e.append((yarp.now() - stamp.getTime()) * 1e3)
     finally:
         for p in (*ports.values(), reader):
             p.close()
@@ -199,30 +199,39 @@ def live_latency(rec: Path, root: Path, srv, seconds: float = 30.0) -> dict:
     }
 
 
-def run(minutes: float = 10.5) -> list[dict]:
-    try:
-        import yarp  # noqa: F401
-    except ImportError:
-        from bodyschema.robot import INSTALL_HINT
+def run(minutes: float = 10.5, parts: tuple[str, ...] = ("play", "live")) -> list[dict]:
+    """The records of ``parts`` (``play``: both speeds; ``live``) on one recording of ``minutes``."""
+    names = [
+        n for p in parts for n in (("play_dump_10x", "play_dump_1x") if p == "play" else ("live_latency",))
+    ]
+    from bodyschema.robot import INSTALL_HINT, LocalServer, RobotError, yarp_module
 
-        return [
-            {"name": n, "skipped": INSTALL_HINT} for n in ("play_dump_10x", "play_dump_1x", "live_latency")
-        ]
-    from bodyschema.robot import LocalServer
+    try:
+        yarp_module()  # YARP quiet on stdout, where this benchmark's JSON goes
+    except RobotError:
+        return [{"name": n, "skipped": INSTALL_HINT} for n in names]
 
     out: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench_yarp_") as tmp, LocalServer() as srv:
         root = Path(tmp)
         rec = root / "rec"
         simulate(rec, hours=minutes / 60, seed=3, workers=2, progress=False)
-        for speed in (10.0, 1.0):
-            out.append(play_dump(rec, root, speed))
-        out.append(live_latency(rec, root, srv))
+        jobs = [
+            (f"play_dump_{s:g}x", lambda s=s: play_dump(rec, root, s)) for s in (10.0, 1.0) if "play" in parts
+        ]
+        if "live" in parts:
+            jobs.append(("live_latency", lambda: live_latency(rec, root, srv)))
+        for name, job in jobs:
+            try:
+                out.append(job())
+            except Exception as exc:  # one broken part is reported; the others still run
+                out.append({"name": name, "error": f"{type(exc).__name__}: {exc}"})
     return out
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=10.5)
+    ap.add_argument("--parts", default="play,live", help="comma-separated: play, live")
     a = ap.parse_args()
-    print(json.dumps(run(a.minutes), default=str))
+    print(json.dumps(run(a.minutes, tuple(a.parts.split(","))), default=str))

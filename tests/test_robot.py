@@ -7,6 +7,7 @@ Every test talks to a private ``yarpserver`` on 127.0.0.1 (:class:`bodyschema.ro
 
 from __future__ import annotations
 
+import os
 import shutil
 import signal
 import subprocess
@@ -21,6 +22,7 @@ import pytest
 
 from bodyschema.robot import INSTALL_HINT
 
+os.environ.setdefault("YARP_QUIET", "1")  # as bodyschema.robot sets it: YARP's warnings, not its info
 yarp = pytest.importorskip("yarp", reason=INSTALL_HINT)
 
 from bodyschema import (  # noqa: E402

@@ -24,12 +24,13 @@ The backward pass implements the delta rule in batch form (eqs. 3.4-3.7):
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from bodyschema.errors import BodyschemaError
 
@@ -52,13 +53,22 @@ BLAS_THREADS = int(os.environ.get("BODYSCHEMA_BLAS_THREADS", "1"))
 
 @contextlib.contextmanager
 def blas_threads(n: int | None = None) -> Iterator[None]:
-    """Limit BLAS to ``n`` threads (default :data:`BLAS_THREADS`; 0 leaves BLAS as it is) inside the block."""
+    """Limit BLAS to ``n`` threads (default :data:`BLAS_THREADS`; 0 leaves BLAS as it is) inside the block.
+
+    The BLAS libraries are looked up once per process (:func:`_controller`): finding them reads the
+    process's memory map, about 1.5 ms, which a one-record ``predict`` would otherwise pay every call."""
     n = BLAS_THREADS if n is None else n
     if n <= 0:
         yield
         return
-    with threadpool_limits(limits=n, user_api="blas"):
+    with _controller().limit(limits=n, user_api="blas"):
         yield
+
+
+@functools.cache
+def _controller() -> ThreadpoolController:
+    """The thread pools of the BLAS libraries loaded when first asked (numpy's, loaded with numpy)."""
+    return ThreadpoolController()
 
 
 def layer_biases(bias: str, n_layers: int) -> tuple[bool, ...]:

@@ -149,8 +149,10 @@ class _Arm:
         """The latest state at or before ``t``, or None when every state is later."""
         if not self.t or self.t[0] > t:
             return None
-        i = int(np.searchsorted(np.fromiter(self.t, float, len(self.t)), t, side="right")) - 1
-        return self.q[i]
+        for i in range(len(self.t) - 1, -1, -1):  # from the newest: a step back is a few states back
+            if self.t[i] <= t:
+                return self.q[i]
+        return None  # pragma: no cover - the first state is at or before t
 
 
 def _arm_state(b: Any) -> np.ndarray | None:
@@ -363,7 +365,7 @@ def _loop(
                 continue
             rep.states[arm] += 1
             ports[arm].getEnvelope(envelope)
-            t = envelope.getTime() if envelope.isValid() else yarp.Time.now()
+            t = envelope.getTime() if envelope.isValid() else yarp.now()
             arms[arm].add(t, q)
             now_q = [arms[a].q[-1] if arms[a].q else None for a in ("left", "right")]
             back = [arms[a].at(t - step) for a in ("left", "right")]

@@ -48,7 +48,12 @@ class RobotError(BodyschemaError):
 
 
 def yarp_module() -> ModuleType:
-    """The ``yarp`` Python bindings, or :class:`RobotError` with :data:`INSTALL_HINT`."""
+    """The ``yarp`` Python bindings, or :class:`RobotError` with :data:`INSTALL_HINT`.
+
+    Unless ``YARP_QUIET`` is already set, it is set to 1 before the first import (YARP reads it then):
+    YARP's log prints its warnings and errors, not a line for every port opened or connected. The tools
+    started from this process inherit it."""
+    os.environ.setdefault("YARP_QUIET", "1")
     try:
         import yarp  # the optional extra
     except ImportError as exc:
