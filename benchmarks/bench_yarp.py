@@ -9,8 +9,8 @@ Recording: ``sim.simulate`` of ``minutes`` of robot time (default 10.5, seed 3, 
   ``yarpdatadumper`` each (``--txTime --rxTime``). Counted on both sides: the messages play wrote and the
   lines each dumper wrote; target 0 lost. ``prepare --stamp tx`` of the dumps (with the recording's
   ``manifest.json``, which holds the trajectories and is no stream) against the same of the original:
-  every record and label equal, the record times within the envelope's precision (YARP sends an
-  envelope's time as text with 15 significant digits, 10 us at Unix times). The transport delay is each
+  every record, label and time equal (the simulator's tx is already what a YARP 3 envelope carries:
+  15 significant digits, :func:`bodyschema.yarp.envelope_times`). The transport delay is each
   line's rx (the dumper's clock) minus the moment play began its write (this host's clock); play's lag
   is how late each write began against its schedule.
 * ``live_latency``: a ``schema`` model (the recipe's network; trained for one epoch on the recording,
@@ -75,7 +75,7 @@ def play_dump(rec: Path, root: Path, speed: float) -> dict:
     same = len(a) == len(b)
     if same:
         try:
-            pd.testing.assert_frame_equal(a.drop(columns="time"), b.drop(columns="time"))
+            pd.testing.assert_frame_equal(a, b)
         except AssertionError:
             same = False
     dt = float(np.abs(a["time"].to_numpy() - b["time"].to_numpy()).max()) if len(a) == len(b) else None

@@ -8,6 +8,7 @@ Every test talks to a private ``yarpserver`` on 127.0.0.1 (:class:`bodyschema.ro
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -41,7 +42,7 @@ ARM_PORTS = {
 #: live against a batched offline predict (float32 sums in another order): deg, and touch probability.
 LIVE_Q_DEG = 1e-4
 LIVE_P = 1e-5
-#: YARP sends an envelope's time as text with 15 significant digits: 10 us for a Unix time (~1.4e9 s).
+#: YARP 3 sends an envelope's time as text with 15 significant digits: 10 us at a Unix time (~1.4e9 s).
 ENVELOPE_S = 1e-5
 
 
@@ -70,7 +71,7 @@ def _payloads(path: Path) -> list[str]:
 
 def _same_dataset(a: pd.DataFrame, b: pd.DataFrame) -> None:
     """Every record and label equal; the record times (the skin events' tx) within the envelope's
-    precision."""
+    precision (a YARP 2 recording's microseconds, carried by YARP 3)."""
     assert len(a) == len(b)
     assert np.abs(a["time"].to_numpy() - b["time"].to_numpy()).max() <= ENVELOPE_S
     pd.testing.assert_frame_equal(a.drop(columns="time"), b.drop(columns="time"))
@@ -92,11 +93,9 @@ def test_play_dump_prepare_equals_the_original(server, taxel_run, tmp_path, spee
         original = (taxel_run / s / "data.log").read_text().splitlines()
         dumped = (redump / s / "data.log").read_text().splitlines()
         assert report.messages[s] == len(original) == len(dumped), s
-        # the envelopes come through: seq as recorded, tx to YARP's 15 significant digits (10 us here)
-        seq_a, tx_a = np.array([line.split(" ", 2)[:2] for line in original], dtype=np.float64).T
-        seq_b, tx_b = np.array([line.split(" ", 2)[:2] for line in dumped], dtype=np.float64).T
-        assert np.array_equal(seq_a, seq_b)
-        assert np.abs(tx_a - tx_b).max() <= ENVELOPE_S
+        # the envelopes come through: seq and tx as recorded (the simulator's tx is YARP 3's grid)
+        for x, y in zip(original, dumped, strict=True):
+            assert x.split(" ", 2)[:2] == y.split(" ", 2)[:2]
         assert _payloads(taxel_run / s / "data.log") == _payloads(redump / s / "data.log"), s
         info = dumps.read_info(redump / s)
         assert info.stamps == ("tx", "rx") and info.port == ARM_PORTS[s]
@@ -113,7 +112,7 @@ def test_play_dump_prepare_equals_the_original(server, taxel_run, tmp_path, spee
         )
     a = _prepared(taxel_run, tmp_path / "a.parquet")
     b = _prepared(redump, tmp_path / "b.parquet")
-    _same_dataset(a, b)
+    pd.testing.assert_frame_equal(a, b)
     assert len(a) > 100 and a[list(a.columns[a.columns.str.startswith("touch_")])].to_numpy().any()
 
 
@@ -243,6 +242,8 @@ def test_live_predicts_as_offline_predict(server, small_model, taxel_run, measur
         _, err = proc.communicate(20)
     assert report.messages["joints_leftArm"] > 100
     assert len(got) > 100, err
+    read = re.search(r"(\d+) predictions from \d+ left and \d+ right states, (\d+) skin events", err)
+    assert read is not None and int(read[1]) == len(got) and int(read[2]) > 0, err
     q = np.stack([g["q"] for g in got])
     a = np.stack([g["action"] for g in got])
     live_q = np.stack([g["q_next"] for g in got])

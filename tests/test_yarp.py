@@ -96,6 +96,21 @@ def test_format_float_yarp3_round_trips_exactly() -> None:
         assert float(yarp.format_float(x)) == x
 
 
+def test_envelope_times_are_what_yarp3_carries() -> None:
+    # measured on YARP 3.5's ports: a Stamp's time arrives with 15 significant digits
+    got = yarp.envelope_times(np.array([1450000000.027288, 12.3456789012345678, 0.1, 123456789.123456789]))
+    assert got.tolist() == [1450000000.02729, 12.3456789012346, 0.1, 123456789.123457]
+    assert yarp.envelope_times(got).tolist() == got.tolist()  # on the grid already: unchanged
+    assert yarp.envelope_times(np.zeros((0,))).shape == (0,)
+
+
+def test_simulated_tx_stamps_lie_on_the_envelope_grid(taxel_run: Path) -> None:
+    """A YARP 3 style recording's tx is what YARP 3 would have carried: replays through YARP keep it."""
+    d = yarp.read_vector_dump(taxel_run / "joints_leftArm")
+    assert np.array_equal(yarp.envelope_times(d.tx), d.tx)
+    assert not np.array_equal(yarp.envelope_times(d.rx), d.rx)  # rx is the dumper's clock: microseconds
+
+
 def test_format_float_rejects_unknown_style() -> None:
     with pytest.raises(YarpError, match="float style"):
         yarp.format_float(1.0, "yarp4")

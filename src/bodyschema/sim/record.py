@@ -10,6 +10,9 @@ taxel skin also ``skin_truth/`` (the same lines' exact contacts, :data:`TRUTH_FO
 Sampling (thesis §4.1): each arm's state every 10-30 ms (uniform, independently per arm), skin events
 every 30-70 ms; every stream has its own ``seq`` (from 0) and tx/rx stamps (s): rx = tx + a latency of
 0.2-3 ms, but never before the previous message's rx, as on one connection (:func:`receive_stamps`).
+With YARP 3 floats (``float_style="yarp3"``) the tx column holds what a YARP 3 envelope carries, the
+send time to 15 significant digits (:func:`bodyschema.yarp.envelope_times`: 10 us), as YARP's own
+dumper writes it; with ``"yarp2"`` the microseconds, as YARP 2 kept them.
 Time runs continuously across trajectories from ``EPOCH`` (s, the dump clock). Trajectory ``i`` uses
 the RNG ``SeedSequence(seed, spawn_key=(i,))`` (the i-th child of ``SeedSequence(seed).spawn``), so a
 run's output depends on the seed only, whatever the number of workers.
@@ -227,13 +230,16 @@ class _Recorder:
         if len(self.batch) >= WRITE_BATCH:
             self.flush()
 
-    def _stamps(self, folder: str, tx: np.ndarray, latency: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """This stream's next ``seq`` numbers and the receive stamps (s) of messages sent at ``tx``."""
+    def _stamps(
+        self, folder: str, tx: np.ndarray, latency: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This stream's next ``seq`` numbers, the tx its envelopes carry (module docstring) and the
+        receive stamps (s) of messages sent at ``tx``."""
         rx = np.maximum(receive_stamps(tx, latency), self.rx[folder])
         seq = np.arange(self.seq[folder], self.seq[folder] + len(tx))
         self.seq[folder] += len(tx)
         self.rx[folder] = rx[-1] if len(rx) else self.rx[folder]
-        return seq, rx
+        return seq, yarp.envelope_times(tx) if self.float_style == "yarp3" else tx, rx
 
     def flush(self) -> None:
         """Write the trajectories taken since the last flush."""
@@ -273,7 +279,7 @@ class _Recorder:
         pending = []
         for a, folder in (("left", "joints_leftArm"), ("right", "joints_rightArm")):
             tx = np.concatenate(arm[a][0])
-            seq, rx = self._stamps(folder, tx, np.concatenate(arm[a][1]))
+            seq, tx, rx = self._stamps(folder, tx, np.concatenate(arm[a][1]))
             args = (seq, tx, rx, np.vstack(arm[a][2]))
             kw = {"float_style": self.float_style, "folder": self.out / folder}
             if self.pool is None:
@@ -281,7 +287,7 @@ class _Recorder:
             else:
                 pending.append((folder, self.pool.apply_async(yarp.vector_lines, args, kw)))
         tx = np.concatenate(skin_tx)
-        seq, rx = self._stamps("skin_events", tx, np.concatenate(skin_lat))
+        seq, tx, rx = self._stamps("skin_events", tx, np.concatenate(skin_lat))
         if self.truth:  # the same envelopes: the truth dump's line i is the skin dump's line i
             kw = {"float_style": self.float_style, "folder": self.out / TRUTH_FOLDER}
             if self.pool is None:

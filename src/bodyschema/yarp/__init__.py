@@ -25,6 +25,9 @@ Floats. YARP 2 wrote a double with ``%f`` and trimmed trailing zeros, keeping on
 when the result reads as an integer (not for exponent forms, ``inf`` or ``nan``). See :func:`format_float`.
 Rewriting a parsed YARP 2 dump with ``float_style="yarp2"`` reproduces it byte for byte.
 
+Envelopes. YARP 3 sends an envelope's time as text with 15 significant digits, so a YARP 3 dump's tx
+stamps lie on a 10 us grid at Unix times (:func:`envelope_times`); YARP 2 kept the microseconds.
+
 Bad lines raise :class:`YarpError` naming the file, the 1-based line and what was expected;
 ``skip_bad=True`` skips and counts them instead. A truncated last line (no trailing newline, or a payload
 cut short) is always a counted skip: it is what a dumper killed mid-write leaves behind.
@@ -56,6 +59,7 @@ from bodyschema.yarp.core import (
     SkinDump,
     VectorDump,
     YarpError,
+    envelope_times,
     format_float,
     read_info,
 )
@@ -80,6 +84,7 @@ __all__ = [
     "SkinDump",
     "VectorDump",
     "YarpError",
+    "envelope_times",
     "format_float",
     "iter_skin_dump",
     "iter_vector_dump",

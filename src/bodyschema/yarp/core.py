@@ -29,6 +29,8 @@ DEFAULT_PORTS = {
     "skin_events": "/icubSim/skinManager/skin_events:o",
 }
 FLOAT_STYLES = ("yarp2", "yarp3")
+#: Significant digits of the time in an envelope as YARP 3 sends it (:func:`envelope_times`).
+ENVELOPE_DIGITS = 15
 STAMP_NAMES = ("tx", "rx")
 #: Largest rx - tx (s) accepted when guessing from the line structure that a line carries two stamps.
 _MAX_LATENCY_S = 5.0
@@ -263,6 +265,20 @@ def format_float(x: float, style: str = "yarp3") -> str:
     59 -> ``59.0``, 0.5 -> ``0.5``, 0.1 -> ``0.100000000000000005551``, 1e21 -> ``1e+21``.
     """
     return _format_many([float(x)], style)[0]
+
+
+def envelope_times(t: np.ndarray | Sequence[float]) -> np.ndarray:
+    """Sender times (s) as a YARP 3 envelope carries them to its reader: ``float("%.15g" % t)``.
+
+    YARP 3 sends a ``Stamp`` as text with :data:`ENVELOPE_DIGITS` significant digits, so a reader, and
+    a dumper's tx column, gets the time rounded to them: a Unix time (about 1.45e9 s) on a 10 us grid.
+    Measured on YARP 3.5's own ports: 1450000000.027288 is sent, 1450000000.02729 arrives. (The
+    dumper's rx is its own clock and is not rounded.)"""
+    flat = np.asarray(t, dtype=np.float64).ravel().tolist()
+    if not flat:
+        return np.zeros(np.shape(t))
+    text = (f"%.{ENVELOPE_DIGITS}g " * len(flat)) % tuple(flat)
+    return np.array(text.split(), dtype=np.float64).reshape(np.shape(t))
 
 
 def _format_stamp(x: float) -> str:
