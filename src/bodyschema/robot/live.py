@@ -230,6 +230,7 @@ class _View:
                 lines.append(
                     f"{body.REGION_NAMES[r - 1]:<26} {p:>9.3f}  {dec:<7}  {'yes' if r in felt else ''}"
                 )
+            lines.extend(rep.events[-3:])  # the latest connection events, which the redraw would hide
             self.out.write("\x1b[H\x1b[J" + "\n".join(lines) + "\n")
         else:
             self.out.write(lines[0] + "\n")
