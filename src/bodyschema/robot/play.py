@@ -92,6 +92,18 @@ def streams_of(recording: str | os.PathLike[str]) -> dict[str, Path]:
     return found
 
 
+def _selected(recording: str | os.PathLike[str], streams: list[str] | None) -> dict[str, Path]:
+    """The stream folders of ``recording`` that ``streams`` names (None: all), or :class:`RobotError`
+    naming a stream it does not have."""
+    folders = streams_of(recording)
+    if streams is None:
+        return folders
+    missing = sorted(set(streams) - set(folders))
+    if missing:
+        raise RobotError(f"{recording} has no stream {missing}: it has {list(folders)}")
+    return {s: f for s, f in folders.items() if s in streams}
+
+
 def _sender_time(d: dumps.VectorDump | dumps.SkinDump) -> tuple[np.ndarray, str]:
     return (d.tx, "tx") if d.tx is not None else (d.time(), d.stamps[0])
 
@@ -142,12 +154,7 @@ def play(
     Needs YARP's name server."""
     if not (speed > 0 and np.isfinite(speed)):
         raise RobotError(f"speed={speed}: expected a positive factor (1 = the recorded rate)")
-    folders = streams_of(recording)
-    if streams is not None:
-        missing = sorted(set(streams) - set(folders))
-        if missing:
-            raise RobotError(f"{recording} has no stream {missing}: it has {list(folders)}")
-        folders = {s: f for s, f in folders.items() if s in streams}
+    folders = _selected(recording, streams)
     ports = dict(ports or {})
     unknown = sorted(set(ports) - set(folders))
     if unknown:
@@ -187,8 +194,7 @@ def redump(
     out = Path(out)
     if out.exists():
         raise RobotError(f"{out} exists; expected a new folder for the dumps")
-    folders = streams_of(recording)
-    names = {s: _port_name(s, f) for s, f in folders.items() if streams is None or s in streams}
+    names = {s: _port_name(s, f) for s, f in _selected(recording, streams).items()}
     result: dict[str, Any] = {}
 
     def run() -> None:
