@@ -25,8 +25,8 @@ $(CORE): pyproject.toml | $(BIN)/python
 # YARP for play, live and their tests: YARP's own source distribution on PyPI (yarp-middleware), built
 # by pip with CMake. It needs ACE and SWIG (installed with apt-get when missing), a CMake policy level
 # that today's CMake no longer assumes, and standard headers that YARP 3.5 forgets to include and GCC 12
-# no longer pulls in. The first build takes about 25 min on 2 cores; the wheel is kept in YARP_WHEELS,
-# so that later installs (a fresh clone, a new venv) take seconds.
+# no longer pulls in. The first build takes about 8 min on 2 cores (up to 25 on a busy host); the wheel
+# is kept in YARP_WHEELS, so that later installs (a fresh clone, a new venv) take seconds.
 YARP_VERSION := 3.5.0
 YARP_STAMP := $(VENV)/.installed-yarp
 YARP_WHEELS ?= $(HOME)/.cache/bodyschema/wheels
@@ -38,7 +38,7 @@ yarp: $(YARP_STAMP)
 $(YARP_STAMP): pyproject.toml | $(STAMP)
 	@dpkg -s libace-dev swig >/dev/null 2>&1 || { $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q libace-dev swig; }
 	@if ! ls $(YARP_WHEELS)/yarp_middleware-$(YARP_VERSION)-*.whl >/dev/null 2>&1; then \
-	  echo "building YARP $(YARP_VERSION) (about 25 min on 2 cores, once)"; \
+	  echo "building YARP $(YARP_VERSION) into $(YARP_WHEELS) (8 min on 2 cores, up to 25 on a busy host; once)"; \
 	  CMAKE_POLICY_VERSION_MINIMUM=3.5 CXXFLAGS="$(foreach h,$(YARP_HEADERS),-include $(h))" \
 	    $(BIN)/pip wheel -q --no-deps -w $(YARP_WHEELS) yarp-middleware==$(YARP_VERSION); \
 	fi
