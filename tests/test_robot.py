@@ -174,6 +174,25 @@ def test_play_refuses_what_it_cannot_play(server, tmp_path, taxel_run):
         play(taxel_run, streams=["skin_events"], readers=1, wait_s=0.2)
 
 
+@pytest.mark.parametrize("conf", ["none", "dead"])
+def test_no_name_server_is_one_clear_error(tmp_path, taxel_run, conf):
+    """No name server configured (YARP would go on with anonymous ports), or one that does not answer."""
+    if conf == "dead":
+        (tmp_path / "_dead.conf").write_text("127.0.0.1 1 yarp\n")  # nothing listens on port 1
+    env = {**os.environ, "YARP_CONFIG_HOME": str(tmp_path), "YARP_NAMESPACE": f"/{conf}"}
+    res = subprocess.run(
+        [sys.executable, "-m", "bodyschema", "play", str(taxel_run), "--seconds", "1"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert res.returncode == 2
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("bodyschema: error: no YARP name server") and f"/{conf}" in last, res.stderr
+
+
 # ------------------------------------------------------------------------------------------------- live
 
 

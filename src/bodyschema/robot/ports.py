@@ -83,10 +83,17 @@ def tool(name: str) -> str:
 @contextlib.contextmanager
 def network(timeout_s: float = SERVER_TIMEOUT_S) -> Iterator[ModuleType]:
     """``yarp.Network`` initialised for the ``with`` block, once its name server answers within
-    ``timeout_s``; the bindings module is yielded."""
+    ``timeout_s``; the bindings module is yielded. No name server configured at all (where YARP itself
+    would go on with anonymous ports, which nobody can connect to) is a :class:`RobotError` too."""
     yarp = yarp_module()
     yarp.Network.init()
     try:
+        if not yarp.Network.getNameServerContact().isValid():  # YARP would go on with anonymous ports
+            raise RobotError(
+                f"no YARP name server is configured for namespace {yarp.Network.getNameServerName()}; "
+                "start 'yarpserver --write' (or 'yarp conf IP PORT'), or check YARP_CONFIG_HOME and "
+                "YARP_NAMESPACE"
+            )
         if not yarp.Network.checkNetwork(timeout_s):
             raise RobotError(
                 f"no YARP name server answers within {timeout_s:g} s (namespace "
