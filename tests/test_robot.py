@@ -60,10 +60,6 @@ def _wait_for(cond, timeout_s: float, what: str) -> None:
         time.sleep(0.05)
 
 
-def _exists(srv: LocalServer, port: str) -> bool:
-    return srv.run("yarp", "exists", port).returncode == 0
-
-
 def _payloads(path: Path) -> list[str]:
     """Each data.log line's payload (everything after ``seq tx rx``)."""
     return [line.split(" ", 3)[3] if line.count(" ") >= 3 else "" for line in path.read_text().splitlines()]

@@ -226,17 +226,6 @@ class LocalServer:
             time.sleep(0.05)
         raise RobotError(f"yarpserver did not listen on 127.0.0.1:{self.port} within {self.timeout_s:g} s")
 
-    def run(self, *args: str, timeout_s: float = 10.0) -> subprocess.CompletedProcess[str]:
-        """Run one of YARP's programs (``args[0]``, found by :func:`tool`) against this server."""
-        return subprocess.run(
-            [tool(args[0]), *args[1:]],
-            env=self.env,
-            capture_output=True,
-            text=True,
-            timeout=timeout_s,
-            check=False,
-        )
-
     def __exit__(self, *exc: Any) -> None:
         if self._proc is not None and self._proc.poll() is None:
             self._proc.terminate()
