@@ -25,7 +25,7 @@ def test_cli_play_refuses_a_bad_recording_or_port_in_one_line(tmp_path, capsys):
     assert cli.main(["play", str(tmp_path / "missing")]) == 2
     assert "not a recording folder" in capsys.readouterr().err
     assert cli.main(["play", str(tmp_path), "--port", "nonsense"]) == 2
-    assert "expected KEY=VALUE" in capsys.readouterr().err
+    assert "--port: expected NAME=VALUE, got 'nonsense'" in capsys.readouterr().err
 
 
 def test_record_step_is_the_median_step_within_trajectories():

@@ -315,17 +315,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _named(pairs: list[str] | None, flag: str) -> dict[str, str]:
-    """``KEY=VALUE`` options as a dict, or an error naming the flag."""
-    out: dict[str, str] = {}
-    for item in pairs or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key or not value:
-            raise BodyschemaError(f"{flag} {item!r}: expected KEY=VALUE")
-        out[key] = value
-    return out
-
-
 def cmd_play(args: argparse.Namespace) -> int:
     from bodyschema.robot import RobotError, play, redump
 
@@ -348,7 +337,7 @@ def cmd_play(args: argparse.Namespace) -> int:
         report = play(
             args.recording,
             speed=args.speed,
-            ports=_named(args.port, "--port"),
+            ports=_pairs(args.port, "--port"),
             streams=args.stream,
             seconds=args.seconds,
             readers=args.readers,
