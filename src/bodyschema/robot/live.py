@@ -238,22 +238,22 @@ class _View:
 
 
 def _write_prediction(port: Any, envelope: Any, pred: Any, q: np.ndarray, a: np.ndarray, arm: str) -> None:
+    """One prediction bottle (module docstring): its lists in their order, then ``(arm NAME)``."""
     b = port.prepare()
     b.clear()
-    for key, values in (("q_next", pred.q_next[0]), ("touch", pred.touch[0])):
+    fields = (
+        ("q_next", pred.q_next[0], "addFloat64"),
+        ("touch", pred.touch[0], "addFloat64"),
+        ("touched", np.flatnonzero(pred.touched[0]) + 1, "addInt32"),
+        ("q", q, "addFloat64"),
+        ("action", a, "addFloat64"),
+    )
+    for key, values, add in fields:
         lst = b.addList()
         lst.addString(key)
+        put = getattr(lst, add)
         for v in values.tolist():
-            lst.addFloat64(v)
-    lst = b.addList()
-    lst.addString("touched")
-    for r in (np.flatnonzero(pred.touched[0]) + 1).tolist():
-        lst.addInt32(r)
-    for key, values in (("q", q), ("action", a)):
-        lst = b.addList()
-        lst.addString(key)
-        for v in values.tolist():
-            lst.addFloat64(v)
+            put(v)
     lst = b.addList()
     lst.addString("arm")
     lst.addString(arm)
