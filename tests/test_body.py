@@ -76,6 +76,8 @@ def test_mirror_images_swap_the_arms_and_keep_the_place() -> None:
         assert image[m.number - 1] == r
     named = {body.region(int(r)).name: body.region(int(image[r - 1])).name for r in has}
     assert named["left_palm_3"] == "right_palm_3" and named["right_thumb_tip"] == "left_thumb_tip"
+    # Table B.1 groups the mirror-image palm patches differently: palms 1 and 2 trade places
+    assert named["left_palm_1"] == "right_palm_2" and named["left_palm_2"] == "right_palm_1"
     # the forearm modules run round the other way on the image: 4..11 -> 15 - k, 3 -> 3
     assert named["left_forearm_4"] == "right_forearm_11" and named["right_forearm_7"] == "left_forearm_8"
     assert named["left_forearm_3"] == "right_forearm_3"

@@ -22,7 +22,7 @@ from bodyschema.sim import (
     touch_matrix,
     touch_regions,
 )
-from bodyschema.sim.model import get_model
+from bodyschema.sim.model import get_model, palm_sign
 from bodyschema.sim.record import run_trajectory
 from bodyschema.sim.render import default_camera, touching_arm
 
@@ -124,12 +124,27 @@ def test_neighbours_are_symmetric_and_local():
             assert r.number in neighbours(s)
             assert body.region(s).arm == r.arm
             assert (body.region(s).kind == "forearm") == (r.kind == "forearm")
-    # adjacent palm tiles (distal row index side / centre) share an edge
+    # adjacent palm tiles (the distal row's centre and little-finger side) share an edge
     assert 7 in neighbours(6) and 28 in neighbours(27)
     # forearm regions 1 (modules 24, 25, 29) and 2 (17, 28) lie side by side on the top patch
     assert 12 in neighbours(11)
     with pytest.raises(body.BodyError):
         neighbours(43)
+
+
+def test_a_palm_tile_feels_on_its_face_only(sm):
+    # a URDF palm tile is a slab: its region is felt through the face (outward normal within 60 deg of
+    # the palm normal), not through its edges, where the real palm has no skin
+    for arm in ("left", "right"):
+        rot = sm.dh_frame[arm][1]
+        n_palm = rot[:, 2] * palm_sign(arm)
+        side = rot[:, 1]  # toward the little finger, across the palm
+        assert skin._on_palm_face(sm, arm, n_palm)
+        assert not skin._on_palm_face(sm, arm, side) and not skin._on_palm_face(sm, arm, -n_palm)
+        for deg, felt in ((59.0, True), (61.0, False)):
+            a = np.deg2rad(deg)
+            assert skin._on_palm_face(sm, arm, np.cos(a) * n_palm + np.sin(a) * side) == felt
+    assert {sm.geom_region[g] for g in sm.palm_tiles} == {6, 7, 8, 9, 10, 27, 28, 29, 30, 31}
 
 
 def _touch_posture(sm, target: int, left_hand=hand.DEFAULT_HAND_DEG) -> tuple[np.ndarray, np.ndarray]:

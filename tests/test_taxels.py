@@ -19,10 +19,15 @@ from bodyschema.sim.model import (
     ARM_PREFIX,
     ARMS,
     DEFAULT_MODEL,
-    PALM_TILES,
+    N_FINGERTIPS,
+    PALM_FACE_Z,
+    PALM_RIMS,
+    REGION_OFFSET,
     _fixed_child_poses,
     _urdf_root,
     get_model,
+    palm_sign,
+    palm_tiles,
 )
 
 
@@ -123,10 +128,22 @@ def test_the_palm_taxels_lie_on_the_hand_mesh_and_on_the_palm_tiles(arm: str, me
     )
     pos0, rot = sm.dh_frame[arm]
     local = (palm.pos - pos0) @ rot  # hand DH frame
-    inside = np.zeros(len(palm), dtype=bool)
-    for x0, x1, y0, y1 in PALM_TILES:
-        inside |= (local[:, 0] >= x0) & (local[:, 0] <= x1) & (local[:, 1] >= y0) & (local[:, 1] <= y1)
-    assert inside.all()
+    assert np.abs(local[:, 2] - palm_sign(arm) * PALM_FACE_Z).max() < 1e-4  # on the palm's collision face
+
+    def inside(tile: tuple[float, float, float, float]) -> np.ndarray:
+        x0, x1, y0, y1 = tile
+        return (local[:, 0] >= x0) & (local[:, 0] <= x1) & (local[:, 1] >= y0) & (local[:, 1] <= y1)
+
+    tiles, first = palm_tiles(arm), REGION_OFFSET[arm] + N_FINGERTIPS + 1
+    for i, tile in enumerate(tiles):
+        own = palm.regions == first + i
+        assert own.sum() >= 8 and inside(tile)[own].all()  # a region's taxels lie in its own tile
+        # the planner aims at the tile's centre: within one pitch of one of the region's taxels
+        x0, x1, y0, y1 = tile
+        gap = np.linalg.norm(local[own, :2] - [(x0 + x1) / 2, (y0 + y1) / 2], axis=1).min()
+        assert gap < palm.pitch, (arm, i + 1, gap)
+    for rim in PALM_RIMS:  # the skinless rims hold no taxel of a region
+        assert not np.any(inside(rim) & (palm.regions > 0))
 
 
 def test_the_fingertips_are_modelled_on_the_fingertip_pads() -> None:

@@ -213,16 +213,20 @@ for _r in REGIONS:
 _REGION_OF.setflags(write=False)
 
 
-# Bilateral symmetry. The two arms have the same joints, limits (Table A.1) and sign conventions: the
-# mirror image of a posture in the body's sagittal plane is the posture with the arms' joint angles
-# swapped. Fingertip and palm regions mirror by name (right_palm_3 is left_palm_3's image; their taxel ids
-# differ because the palm patches are mirror images). The forearm patch's modules are numbered round the
-# forearm the same way on both arms, so on the image they run the other way: forearm region k mirrors to
-# forearm region 15 - k for k = 4..11, and region 3 to itself. Forearm regions 1 and 2 (modules 24, 25, 29
-# and 17, 28, at the wrist end) have no image: on the URDF at the home posture, a left region's centre
-# mirrored lies 11 mm and 25 mm from the nearest right region's, where every other region's lies within
-# 2 mm (``tests/test_sim.py`` measures this, and the simulator's touch of mirrored postures).
+# Bilateral symmetry. The two arms have the same joints, limits (Table A.1) and sign conventions: the mirror
+# image of a posture in the body's sagittal plane is the posture with the arms' joint angles swapped.
+# Fingertips mirror by name. The palm patches are mirror images taxel by taxel (a taxel id lies at
+# mirror-image places on the two hands), but Table B.1 groups them differently on the two hands: by where
+# their taxels lie, left palm 1 (the distal row's centre) is right palm 2's image and left palm 2 (the distal
+# row's little-finger side) right palm 1's; palms 3-5 mirror by name. The forearm patch's modules are numbered
+# round the forearm the same way on both arms, so on the image they run the other way: forearm region k
+# mirrors to forearm region 15 - k for k = 4..11, and region 3 to itself. Forearm regions 1 and 2 (modules 24,
+# 25, 29 and 17, 28, at the wrist end) have no image: on the URDF at the home posture, a left region's centre
+# mirrored lies 11 mm and 25 mm from the nearest right region's, where every other region's lies within 2 mm
+# (``tests/test_sim.py`` measures this, and the simulator's touch of mirrored postures).
 _FOREARM_MIRROR = {1: 0, 2: 0, 3: 3, **{k: 15 - k for k in range(4, 12)}}
+#: Palm number (1..5) of each palm region's image on the other arm.
+_PALM_MIRROR = {1: 2, 2: 1, 3: 3, 4: 4, 5: 5}
 #: Column of each joint's mirror image in the 14-joint order: the other arm's same joint, shape (14,).
 MIRROR_JOINTS = np.array([(i + 7) % 14 for i in range(14)])
 
@@ -231,8 +235,10 @@ def _mirror_region(r: Region) -> int:
     """The number of region ``r``'s mirror image, 0 where it has none (see :data:`MIRROR_REGIONS`)."""
     other_arm = 21 if r.arm == "left" else 0  # the other arm's first region, less one
     within = (r.number - 1) % 21 + 1  # 1..21 on its own arm: 5 fingertips, 5 palm, 11 forearm regions
-    if r.kind != "forearm":
+    if r.kind == "fingertip":
         return other_arm + within
+    if r.kind == "palm":
+        return other_arm + 5 + _PALM_MIRROR[within - 5]
     k = _FOREARM_MIRROR[within - 10]
     return other_arm + 10 + k if k else 0
 

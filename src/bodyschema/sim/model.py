@@ -8,11 +8,11 @@ What is built (:func:`get_model`, cached per process and model name):
   (chest, torso, neck, head; bit 2). Arm geoms collide with the other arm and the trunk, never with their
   own arm; the trunk does not collide with itself; the legs collide with nothing. Links that touch
   each other in every posture (the shoulder assembly against the chest) are excluded pairwise.
-* The hand mesh is visual only. Each hand collides as primitives in its DH frame (see :mod:`.hand`),
-  driven by the 9 hand joints, in one of two geometries (``hands``): ``"urdf"`` (default): five palm
-  tiles (the palm regions), a back-of-hand box, and one capsule per phalanx along iCub's finger
-  kinematics; ``"icub_sim"``: iCub_SIM's own palm box and finger cylinders, moved as iCub_SIM moved
-  them. The forearm collides as its mesh (MuJoCo uses the convex hull).
+* The hand mesh is visual only. Each hand collides as primitives in its DH frame (see :mod:`.hand`), driven by
+  the 9 hand joints, in one of two geometries (``hands``): ``"urdf"`` (default): five palm tiles (the palm
+  regions, placed by the published palm taxels) and five skinless rims around them, a back-of-hand box, and
+  one capsule per phalanx along iCub's finger kinematics; ``"icub_sim"``: iCub_SIM's own palm box and finger
+  cylinders, moved as iCub_SIM moved them. The forearm collides as its mesh (MuJoCo uses the convex hull).
 * The forearm skin modules: the URDF's ``{l,r}_forearm_skin_N`` frames (fixed links that MuJoCo's URDF
   import fuses, so their poses are read from the URDF XML); each frame's origin is the module centre
   and its z axis the outward normal. Table B.1 names two modules that the model lacks (21 and 26): they
@@ -59,26 +59,60 @@ TRUNK_BIT = 4
 #: Body pairs that touch in every posture of the arm (mounting), excluded from collision.
 _ALWAYS_TOUCHING = ("shoulder_1", "shoulder_2", "shoulder_3")
 
-#: Palm tiles in the hand DH frame (x toward the fingers, y toward the little finger, z out of the palm
-#: surface; for the left hand z is mirrored): (x0, x1, y0, y1) in m, for palm regions 1..5.
-PALM_TILES = (
-    (-0.005, 0.030, -0.032, -0.011),  # 1: distal, index side
-    (-0.005, 0.030, -0.011, 0.010),  # 2: distal, centre
-    (-0.005, 0.030, 0.010, 0.030),  # 3: distal, little-finger side
-    (-0.045, -0.005, -0.032, -0.001),  # 4: proximal, thumb side
-    (-0.045, -0.005, -0.001, 0.030),  # 5: proximal, little-finger side
+#: The URDF palm's skin areas in the hand DH frame (x toward the fingers, y toward the little finger, z
+#: out of the palm for the right hand, mirrored for the left): (x0, x1, y0, y1) in m, by where they are.
+#: They cover the published palm taxels (``taxels.palm_taxels``: x = -38..+0.6 mm, y = -24..+26 mm) and
+#: nothing beyond them by more than about a half pitch (2.5 mm):
+#: - the cuts between areas are iCub_SIM's palm rectangles' (``skin.ICUB_SIM_PALM_RECTS`` without its
+#:   margins: x = -24 and -14 mm, and y = -5.5 and +10 mm across the distal strip), so that every
+#:   region's taxels lie in its own area;
+#: - the outer edges lie a half pitch beyond the outermost taxels of a region (x = +3 mm distally;
+#:   y = -27 mm on the index side, +24 mm on the little-finger side; y = -1.5 mm below the middle and
+#:   proximal regions, whose thumb side has no taxels); x = -38 mm proximally.
+PALM_AREAS: dict[str, tuple[float, float, float, float]] = {
+    "distal_index": (-0.014, 0.003, -0.027, -0.0055),
+    "distal_centre": (-0.014, 0.003, -0.0055, 0.010),
+    "distal_little": (-0.014, 0.003, 0.010, 0.024),
+    "middle": (-0.024, -0.014, -0.0015, 0.024),
+    "proximal": (-0.038, -0.024, -0.0015, 0.024),
+}
+#: The palm area of each of an arm's palm regions 1..5 (Table B.1's taxel lists: the two hands' palm
+#: patches are mirror images, so their first two regions sit at different places of the DH frame).
+PALM_REGION_AREAS = {
+    "left": ("distal_centre", "distal_little", "middle", "distal_index", "proximal"),
+    "right": ("distal_little", "distal_centre", "middle", "distal_index", "proximal"),
+}
+#: The palm face's parts without skin (region 0), same frame and units, which with the areas tile the
+#: hand's face (x = -45..+30 mm, y = -32..+30 mm): the knuckles beyond the taxels, the little-finger
+#: and index sides, the thenar (the thumb's base) and the proximal end.
+PALM_RIMS = (
+    (0.003, 0.030, -0.032, 0.030),
+    (-0.045, 0.003, 0.024, 0.030),
+    (-0.014, 0.003, -0.032, -0.027),
+    (-0.045, -0.014, -0.032, -0.0015),
+    (-0.045, -0.038, -0.0015, 0.024),
 )
-#: Palm surface height and the skin slab's thickness in the hand DH frame (m).
-PALM_FACE_Z = 0.008
+#: The palm face's height in the hand DH frame (m): the plane of the published palm taxels (their z is
+#: 0). The hand mesh lies 0-2 mm above it over the skin, and up to 10 mm on the thenar.
+PALM_FACE_Z = 0.0
+#: Thickness of the palm's skin slab, the tiles and rims (m), below the face.
 PALM_SLAB = 0.008
 #: Back of the hand under the palm slab: z from this to the slab (m).
 HAND_BACK_Z = -0.030
 #: Centre (x, y) and half extents (x, y) of the back-of-hand box in the hand DH frame (m).
 HAND_BACK_CENTRE_XY = (-0.0075, -0.001)
 HAND_BACK_HALF_XY = (0.0375, 0.031)
-#: A contact on iCub_SIM's palm box is on its skin cover (the palm face) when its outward normal is within
-#: 60 deg of the palm normal: the cosine. The box's faces are 90 deg apart, so any value in (0, 1) tells
-#: the palm face from the sides.
+
+
+def palm_tiles(arm: str) -> tuple[tuple[float, float, float, float], ...]:
+    """The URDF palm's tiles of ``arm``'s palm regions 1..5 (Table B.1 order): (x0, x1, y0, y1), m, in
+    the hand DH frame (:data:`PALM_AREAS`, :data:`PALM_REGION_AREAS`)."""
+    return tuple(PALM_AREAS[a] for a in PALM_REGION_AREAS[arm])
+
+
+#: A contact on iCub_SIM's palm box, or on a URDF palm tile, is on its skin cover (the palm face) when its
+#: outward normal is within 60 deg of the palm normal: the cosine. A box's faces are 90 deg apart, so any
+#: value in (0, 1) tells the palm face from the sides.
 ICUB_SIM_PALM_FACE_COS = 0.5
 #: Radius and half thickness (m) of the forearm module markers (visual only; a module is ~3 cm across).
 MODULE_MARKER_SIZE = (0.009, 0.0008)
@@ -296,6 +330,9 @@ class SimModel:
     sim_qadr: dict[str, np.ndarray | slice] = field(default_factory=dict)
     sim_dofadr: dict[str, np.ndarray] = field(default_factory=dict)
     sim_bodies: dict[str, frozenset[int]] = field(default_factory=dict)
+    # the URDF palm tiles' geoms (both arms): a contact on one is on its region's skin only on the palm
+    # face (:data:`ICUB_SIM_PALM_FACE_COS`), not on the slab's edges
+    palm_tiles: frozenset[int] = frozenset()
     # (arm, hand angles) -> the finger segment geoms' fields for that hand posture (:class:`_FingerGeoms`):
     # a posture's hands take one of a few hand postures, and recomputing their segments was most of the
     # oracle's time
@@ -617,12 +654,15 @@ def _build(
     finger_geoms: dict[str, list[int]] = {"left": [], "right": []}
     hand_geoms: dict[str, list[int]] = {"left": [], "right": []}
     palm_box: dict[str, int] = {}
+    palm_tiles: set[int] = set()
     for gname, arm, region, part in names:
         gid = m.geom(gname).id
         geom_region[gid], geom_part[gid], geom_arm[gid] = region, part, ARMS.index(arm)
         hand_geoms[arm].append(gid)
         if gname.endswith("_simpalm"):
             palm_box[arm] = gid
+        elif "_palm_" in gname and region:
+            palm_tiles.add(gid)
         elif "_palm_" not in gname and not gname.endswith("_hand_back"):
             finger_geoms[arm].append(gid)
     forearm_geom: dict[str, int] = {}
@@ -647,6 +687,7 @@ def _build(
     sm = SimModel(
         name, m, d, arm_qadr, arm_dofadr, body_id, hand_dh, modules, geom_region, geom_part, geom_arm,
         finger_geoms, hand_geoms, forearm_geom, hands, palm_box, {}, sim_qadr, sim_dofadr, sim_bodies,
+        frozenset(palm_tiles),
     )  # fmt: skip
     if perturb is not None and not perturb.is_nominal:
         links = {
@@ -694,16 +735,18 @@ def _add_hand_box(
 def _add_urdf_hand(
     hb: mujoco.MjsBody, arm: str, pos0: np.ndarray, rot: np.ndarray, names: list[tuple[str, str, int, int]]
 ) -> None:
-    """The URDF hand's collision primitives on the hand body ``hb``: palm tiles, back box, phalanx
+    """The URDF hand's collision primitives on the hand body ``hb``: palm tiles and rims, back box, phalanx
     capsules (DH frame ``pos0``, ``rot`` in the hand link frame); appends (geom, arm, region, part)."""
     p = ARM_PREFIX[arm]
     zsign = palm_sign(arm)
     first = REGION_OFFSET[arm] + 1
-    for i, (x0, x1, y0, y1) in enumerate(PALM_TILES):
+    slabs = [(f"{p}_palm_{i + 1}", t, first + N_FINGERTIPS + i) for i, t in enumerate(palm_tiles(arm))]
+    slabs += [(f"{p}_palm_rim_{k + 1}", t, 0) for k, t in enumerate(PALM_RIMS)]
+    for name, (x0, x1, y0, y1), region in slabs:
         c = np.array([(x0 + x1) / 2, (y0 + y1) / 2, zsign * (PALM_FACE_Z - PALM_SLAB / 2)])
         half = [(x1 - x0) / 2, (y1 - y0) / 2, PALM_SLAB / 2]
-        region = first + N_FINGERTIPS + i
-        _add_hand_box(hb, arm, f"{p}_palm_{i + 1}", half, c, pos0, rot, [0.2, 0.5, 0.9, 1.0], region, names)
+        rgba = [0.2, 0.5, 0.9, 1.0] if region else [0.6, 0.6, 0.6, 1.0]
+        _add_hand_box(hb, arm, name, half, c, pos0, rot, rgba, region, names)
     zb0, zb1 = HAND_BACK_Z, PALM_FACE_Z - PALM_SLAB
     c = np.array([*HAND_BACK_CENTRE_XY, zsign * (zb0 + zb1) / 2])
     half = [*HAND_BACK_HALF_XY, (zb1 - zb0) / 2]

@@ -49,11 +49,11 @@ from bodyschema.sim.model import (
     N_FINGERTIPS,
     N_PALM_TILES,
     PALM_FACE_Z,
-    PALM_TILES,
     REGION_OFFSET,
     SimModel,
     get_model,
     palm_sign,
+    palm_tiles,
     segments,
     tip_cap,
 )
@@ -128,7 +128,7 @@ def _palm_tile(sm: SimModel, arm: str, tile: int) -> tuple[np.ndarray, np.ndarra
     (4, 3) and the outward unit normal."""
     pos0, rot = sm.dh_frame[arm]
     zs = palm_sign(arm)
-    x0, x1, y0, y1 = PALM_TILES[tile]
+    x0, x1, y0, y1 = palm_tiles(arm)[tile]
     centre = pos0 + rot @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, zs * PALM_FACE_Z])
     corners = np.array([pos0 + rot @ np.array([x, y, zs * PALM_FACE_Z]) for x in (x0, x1) for y in (y0, y1)])
     return centre, corners, rot[:, 2] * zs
@@ -279,6 +279,8 @@ def _contact_groups(
                 key = int(sm.geom_region[g])
                 if g == sm.palm_box.get(arm):
                     key = _icub_sim_palm_key(sm, arm, sm.to_link(link, c.pos), sm.vec_to_link(link, outward))
+                elif g in sm.palm_tiles and not _on_palm_face(sm, arm, sm.vec_to_link(link, outward)):
+                    key = 0
             else:
                 link = f"{ARM_PREFIX[arm]}_forearm"
                 key = -1 - _nearest_module(sm, arm, sm.to_link(link, c.pos))
@@ -351,12 +353,19 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
     return out
 
 
+def _on_palm_face(sm: SimModel, arm: str, out_link: np.ndarray) -> bool:
+    """Whether a contact with outward normal ``out_link`` (hand link frame, unit) is on ``arm``'s palm
+    face: ``out . n_palm >= cos 60 deg`` (:data:`ICUB_SIM_PALM_FACE_COS`), not on a side of the box."""
+    rot = sm.dh_frame[arm][1]
+    return float(out_link @ (rot[:, 2] * palm_sign(arm))) >= ICUB_SIM_PALM_FACE_COS
+
+
 def _icub_sim_palm_key(sm: SimModel, arm: str, p_link: np.ndarray, out_link: np.ndarray) -> int:
     """Region of a contact on iCub_SIM's palm box at ``p_link`` with outward normal ``out_link`` (hand
     link frame): :func:`icub_sim_palm_region` on the palm face, else 0."""
-    pos0, rot = sm.dh_frame[arm]
-    if float(out_link @ (rot[:, 2] * palm_sign(arm))) < ICUB_SIM_PALM_FACE_COS:
+    if not _on_palm_face(sm, arm, out_link):
         return 0
+    pos0, rot = sm.dh_frame[arm]
     p = rot.T @ (p_link - pos0)
     return icub_sim_palm_region(arm, float(p[0]), float(p[1]))
 
