@@ -191,12 +191,14 @@ def test_a_positions_file_is_checked(tmp_path: Path) -> None:
         taxels.read_positions(tmp_path / "missing.txt")
 
 
-def _line_set(pos: np.ndarray, radius: float) -> taxels.TaxelSet:
+def _line_set(
+    pos: np.ndarray, radius: float, part: body.SkinPart = body.SkinPart.LEFT_FOREARM
+) -> taxels.TaxelSet:
     n = len(pos)
     normal = np.tile([0.0, 0.0, 1.0], (n, 1))
+    link = "l_forearm" if part == body.SkinPart.LEFT_FOREARM else "l_hand"
     return taxels.TaxelSet(
-        "left", body.SkinPart.LEFT_FOREARM, "l_forearm", np.arange(n), pos, normal, ("measured",) * n,
-        np.full(n, radius),
+        "left", part, link, np.arange(n), pos, normal, ("measured",) * n, np.full(n, radius)
     )  # fmt: skip
 
 
@@ -212,8 +214,15 @@ def test_the_firing_rule_by_hand() -> None:
     assert np.isclose((w @ tx.pos / w.sum())[0], 0.0015)
     # facing away, or beyond the reach along the normal: nothing
     assert not skin.taxel_responses(tx, np.array([[0.0015, 0.0, 0.0]]), -up, np.array([0.001])).any()
-    far = np.array([[0.0015, 0.0, skin.NORMAL_REACH + 0.001]])
+    far = np.array([[0.0015, 0.0, skin.NORMAL_REACH_FOREARM + 0.001]])
     assert not skin.taxel_responses(tx, far, up, np.array([0.001])).any()
+    # on a hand, whose collision surfaces carry the taxels, the reach is a press's depth: the 5 mm
+    # above is a finger over the palm, not the palm
+    hand = _line_set(tx.pos, 0.006, body.SkinPart.LEFT_HAND)
+    assert skin.NORMAL_REACH_HAND < 0.005
+    assert not skin.taxel_responses(hand, np.array([[0.0015, 0.0, 0.005]]), up, np.array([0.001])).any()
+    near = np.array([[0.0015, 0.0, skin.NORMAL_REACH_HAND - 0.001]])
+    assert np.allclose(skin.taxel_responses(hand, near, up, np.array([0.001])), got)
 
 
 def test_active_taxels_cluster_by_their_reach() -> None:

@@ -419,9 +419,14 @@ def _regions_of(part: int, taxel_ids: tuple[int, ...]) -> frozenset[int]:
 SKINS = ("taxel", "region")
 #: A taxel feels a contact whose outward normal is within 60 deg of its own normal (cosine) ...
 FACING_COS = 0.5
-#: ... and that lies within this distance (m) of it along its normal: the palm's collision face stands
-#: 8 mm proud of the mesh surface that carries the taxels, the forearm's convex hull up to 10 mm.
-NORMAL_REACH = 0.012
+#: ... and that lies within this distance (m) of it along its normal, on the forearm: its collision
+#: surface (the convex hull of the mesh) stands up to 9.6 mm above the taxels, and a contact point lies up
+#: to half a press (``behaviour.MAX_PLAN_DEPTH``, 4 mm) below the surface ...
+NORMAL_REACH_FOREARM = 0.012
+#: ... and on the hands, whose collision surfaces carry the taxels (the palm face lies on the plane of
+#: the palm's taxels, the fingertip taxels on the distal capsule): the depth of a press. A contact on a
+#: finger or the thumb above the palm is not felt by the palm's taxels.
+NORMAL_REACH_HAND = 0.004
 #: Responses under one skin unit (of 255) are below the skin's resolution: the taxel stays silent.
 RESPONSE_MIN = 1.0
 
@@ -470,14 +475,17 @@ def taxel_responses(
     For taxel i at ``t_i`` with normal ``n_i`` and contact k at ``p_k``: the offset ``e = t_i - p_k``
     splits into its part along the normal, ``h = e . n_i``, and the tangential distance
     ``rho = |e - h n_i|``; the taxel feels the contact when ``n_i . o_k >= FACING_COS`` and
-    ``|h| <= NORMAL_REACH``, with ``255 (1 - exp(-d_k / D_PRESSURE)) max(0, 1 - rho / r_i)``: full at
+    ``|h| <=`` the part's normal reach (:data:`NORMAL_REACH_FOREARM`, :data:`NORMAL_REACH_HAND`), with
+    ``255 (1 - exp(-d_k / D_PRESSURE)) max(0, 1 - rho / r_i)``: full at
     the contact, none at the receptive radius ``r_i`` (:attr:`.taxels.TaxelSet.radius`).
     """
     e = tx.pos[None, :, :] - points[:, None, :]
     h = np.einsum("kni,ni->kn", e, tx.normal)
     rho = np.sqrt(np.maximum(np.einsum("kni,kni->kn", e, e) - h * h, 0.0))  # |e - h n|, n unit
     near = np.maximum(1.0 - rho * tx.inv_radius, 0.0)
-    near[(outward @ tx.normal.T < FACING_COS) | (np.abs(h) > NORMAL_REACH)] = 0.0
+    forearm = tx.skin_part in (body.SkinPart.LEFT_FOREARM, body.SkinPart.RIGHT_FOREARM)
+    reach = NORMAL_REACH_FOREARM if forearm else NORMAL_REACH_HAND
+    near[(outward @ tx.normal.T < FACING_COS) | (np.abs(h) > reach)] = 0.0
     return (255.0 * (1.0 - np.exp(-depth / D_PRESSURE)))[:, None] * near
 
 
