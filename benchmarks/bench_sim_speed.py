@@ -9,8 +9,10 @@ Method, in one run on one machine:
    and excluded (the ``simulate`` call alone, after the imports and the model's build). Each case runs
    :data:`REPEATS` times, the versions alternated, and the fastest counts (a shared host's speed drifts
    by 10-20 % between runs). Ratio: the previous release's wall ÷ this one's (> 1: faster now).
-2. **The behaviour's statistics**, on :data:`STAT_TRAJECTORIES` trajectories of each version (seed 1),
-   and of the previous release with another seed (2) for the spread between seeds: the share of
+2. **The behaviour's statistics**, on :data:`STAT_TRAJECTORIES` trajectories of this version and of
+   :data:`BEHAVIOUR_BASE` (seed 1), and of that one with another seed (2) for the spread between seeds.
+   :data:`BEHAVIOUR_BASE` is the last commit that changed the behaviour on purpose (the URDF palm's
+   tiles placed by its taxels); every change since is to leave it as it is. The figures: the share of
    trajectories that end in touch, the total-variation distance between their touched-region
    frequencies (``TV(p, q) = 1/2 sum_r |p_r - q_r|``, over the 42 regions, each trajectory's touched
    regions counted once), and the mean trajectory and hold durations (s). A change in the behaviour
@@ -29,7 +31,7 @@ Method, in one run on one machine:
    of :data:`REPEATS` each). Ratio: the region run's wall ÷ the taxel run's (the taxel skin's speed as a
    share of the region skin's).
 
-Items 1 and 2 run this version with the region skin, the previous release's only one.
+Items 1 and 2 run every version with the region skin, the previous release's only one.
 
 Run as a script: ``python benchmarks/bench_sim_speed.py [--quick]`` (``--quick``: fewer trajectories).
 """
@@ -50,13 +52,16 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 #: The previous release of the simulator: the last commit before the changes to its speed.
 PREVIOUS = "fab820708d0310c08dfb717b64cf3b3fa65f0b64"
+#: The behaviour that the simulator's speed changes must keep: the commit that placed the URDF palm's
+#: tiles by its taxels (a change of the behaviour, made on purpose, after :data:`PREVIOUS`).
+BEHAVIOUR_BASE = "0d5a2d72afdd7dc176576b0615ab6f5696f06289"
 TRAJECTORIES = 200
 STAT_TRAJECTORIES = 1000
 BOUND_TRAJECTORIES = 20
 #: Runs of each case of item 1, alternated between the versions; the fastest of each counts.
 REPEATS = 2
 #: The skin each version simulates in items 1-2: the region skin, the only one of the previous release.
-_SKIN = {"this": "region", "previous": None}
+_SKIN = {"this": "region", "previous": None, "base": "region"}
 
 _DRIVER = """
 import json, sys, time
@@ -236,13 +241,14 @@ def _statistics_row(versions: dict[str, Path], tmp: Path, n: int) -> dict:
     """Item 2 of the module docstring."""
     stats = {
         key: _stats(_simulate(versions[v], tmp / f"stat-{key}", n, seed, 2, _SKIN[v])["trajectories"])
-        for key, v, seed in (("this", "this", 1), ("previous", "previous", 1), ("seed 2", "previous", 2))
+        for key, v, seed in (("this", "this", 1), ("base", "base", 1), ("base, seed 2", "base", 2))
     }
-    this, before, other = stats["this"], stats["previous"], stats["seed 2"]
+    this, before, other = stats["this"], stats["base"], stats["base, seed 2"]
     return {
-        "name": f"the behaviour's statistics, {n} trajectories: this version, the previous, another seed",
+        "name": f"the behaviour's statistics, {n} trajectories: this version, {BEHAVIOUR_BASE}, another seed",
+        "peer": f"{BEHAVIOUR_BASE} (the behaviour's last change), same run",
         "touch_share": {k: round(s["touch_share"], 4) for k, s in stats.items()},
-        "region_tv_this_vs_previous": round(_tv(this["region_freq"], before["region_freq"]), 4),
+        "region_tv_this_vs_base": round(_tv(this["region_freq"], before["region_freq"]), 4),
         "region_tv_seed_1_vs_seed_2": round(_tv(before["region_freq"], other["region_freq"]), 4),
         "duration_s": {k: round(s["duration_s"], 3) for k, s in stats.items()},
         "hold_s": {k: round(s["hold_s"], 3) for k, s in stats.items()},
@@ -253,25 +259,29 @@ def _statistics_row(versions: dict[str, Path], tmp: Path, n: int) -> dict:
 def run(quick: bool = False) -> list[dict]:
     """The records of the module docstring; without git or the pinned commit, only this version's."""
     n, n_stat = (40, 200) if quick else (TRAJECTORIES, STAT_TRAJECTORIES)
-    previous = _full_hash(PREVIOUS)
+    pinned = {"previous": _full_hash(PREVIOUS), "base": _full_hash(BEHAVIOUR_BASE)}
     out: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench_sim_speed_") as tmp:
-        tmp_p, wt = Path(tmp), Path(tmp) / "previous"
+        tmp_p = Path(tmp)
         versions = {"this": ROOT / "src"}
         git = ["git", "-C", str(ROOT), "worktree"]
-        if previous is not None:
-            subprocess.run(
-                [*git, "add", "--detach", "-q", str(wt), previous], check=True, capture_output=True
-            )
-            versions["previous"] = wt / "src"
+        for name, commit in pinned.items():
+            if commit is not None:
+                wt = tmp_p / name
+                add = [*git, "add", "--detach", "-q", str(wt), commit]
+                subprocess.run(add, check=True, capture_output=True)
+                versions[name] = wt / "src"
         try:
-            out += _speed_rows(versions, tmp_p, n)
+            out += _speed_rows({k: v for k, v in versions.items() if k != "base"}, tmp_p, n)
             out += _skin_rows(tmp_p, n)
-            if "previous" in versions:
+            if "base" in versions:
                 out.append(_statistics_row(versions, tmp_p, n_stat))
         finally:
-            if previous is not None:
-                subprocess.run([*git, "remove", "--force", str(wt)], check=False, capture_output=True)
+            for name in pinned:
+                if name in versions:
+                    subprocess.run(
+                        [*git, "remove", "--force", str(tmp_p / name)], check=False, capture_output=True
+                    )
     out.append(_bound_and_stages(BOUND_TRAJECTORIES))
     return out
 
