@@ -245,8 +245,8 @@ def _statistics_row(versions: dict[str, Path], tmp: Path, n: int) -> dict:
     }
     this, before, other = stats["this"], stats["base"], stats["base, seed 2"]
     return {
-        "name": f"the behaviour's statistics, {n} trajectories: this version, {BEHAVIOUR_BASE}, another seed",
-        "peer": f"{BEHAVIOUR_BASE} (the behaviour's last change), same run",
+        "name": f"the behaviour's statistics, {n} trajectories: this, {BEHAVIOUR_BASE[:7]}, another seed",
+        "peer": f"{BEHAVIOUR_BASE[:7]} (the behaviour's last change), same run",
         "touch_share": {k: round(s["touch_share"], 4) for k, s in stats.items()},
         "region_tv_this_vs_base": round(_tv(this["region_freq"], before["region_freq"]), 4),
         "region_tv_seed_1_vs_seed_2": round(_tv(before["region_freq"], other["region_freq"]), 4),
