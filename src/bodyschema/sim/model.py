@@ -61,14 +61,15 @@ _ALWAYS_TOUCHING = ("shoulder_1", "shoulder_2", "shoulder_3")
 
 #: The URDF palm's skin areas in the hand DH frame (x toward the fingers, y toward the little finger, z
 #: out of the palm for the right hand, mirrored for the left): (x0, x1, y0, y1) in m, by where they are.
-#: They cover the published palm taxels (``taxels.palm_taxels``: x = -38..+0.6 mm, y = -24..+26 mm) and
-#: nothing beyond them by more than about a half pitch (2.5 mm):
+#: They cover the published palm taxels (``taxels.palm_taxels``: x = -38..+0.6 mm, y = -24..+26 mm):
 #: - the cuts between areas are iCub_SIM's palm rectangles' (``skin.ICUB_SIM_PALM_RECTS`` without its
 #:   margins: x = -24 and -14 mm, and y = -5.5 and +10 mm across the distal strip), so that every
 #:   region's taxels lie in its own area;
-#: - the outer edges lie a half pitch beyond the outermost taxels of a region (x = +3 mm distally;
-#:   y = -27 mm on the index side, +24 mm on the little-finger side; y = -1.5 mm below the middle and
-#:   proximal regions, whose thumb side has no taxels); x = -38 mm proximally.
+#: - the outer edges lie about a half pitch (2.5 mm) beyond the outermost taxels of a region: x = +3 mm
+#:   distally, y = -27 mm on the index side and +24 mm on the little-finger side, y = -1.5 mm below
+#:   the middle and proximal regions (whose thumb side has no taxels), x = -38 mm proximally. The one
+#:   exception is the distal strip's index side, which reaches back to iCub_SIM's cut at x = -14 mm,
+#:   5-7 mm beyond its taxels, over taxel 131 (in no region).
 PALM_AREAS: dict[str, tuple[float, float, float, float]] = {
     "distal_index": (-0.014, 0.003, -0.027, -0.0055),
     "distal_centre": (-0.014, 0.003, -0.0055, 0.010),
