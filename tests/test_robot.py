@@ -212,6 +212,19 @@ def _live(srv: LocalServer, model_dir: Path, *args: str) -> subprocess.Popen[str
     )
 
 
+def _stop(proc: subprocess.Popen[str], timeout_s: float = 30.0) -> str:
+    """Ctrl-C (SIGINT) to a running ``live``, and its stderr once it has ended; killed, and the test
+    failed, if it has not ended within ``timeout_s``."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        pytest.fail(f"live did not stop within {timeout_s:g} s of SIGINT: {err[-2000:]}")
+    return err
+
+
 def test_live_predicts_as_offline_predict(server, small_model, taxel_run, measure):
     """play -> live -> a reader: every prediction is the offline predict of its inputs, and its inputs
     are the recorded states."""
@@ -253,8 +266,7 @@ def test_live_predicts_as_offline_predict(server, small_model, taxel_run, measur
     finally:
         reader.close()
         yarp.Network.fini()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(20)
+        err = _stop(proc)
     assert report.messages["joints_leftArm"] > 100
     assert len(got) > 100, err
     read = re.search(r"(\d+) predictions from \d+ left and \d+ right states, (\d+) skin events", err)
@@ -335,9 +347,9 @@ def test_live_survives_a_lost_port_and_a_malformed_bottle(server, small_model):
         for p in ports.values():
             p.close()
         yarp.Network.fini()
-        proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(30)
+    err = _stop(proc)
     assert proc.returncode == 0, err
     assert "lost /test/left:o" in err and err.count("connected /test/left:o") == 2, err
     assert "1 malformed bottles skipped" in err, err
+    assert "stopped by SIGINT" in err, err  # the signal sets a flag that the loop reads
     assert "no message on /test/skin:o" not in err  # never connected: reported as waiting, not stopped

@@ -31,11 +31,14 @@ than 7 numbers) or no ``skinContactList`` is counted and skipped.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -273,7 +276,10 @@ def live(
     say: Callable[[str], None] | None = None,
 ) -> LiveReport:
     """Run the model on the ports (module docstring) until ``duration_s`` has passed, ``max_predictions``
-    are made, or Ctrl-C; ``view`` None shows nothing. Needs YARP's name server."""
+    are made, or Ctrl-C (SIGINT) or SIGTERM; ``view`` None shows nothing. Needs YARP's name server.
+
+    In the main thread the two signals only set a flag that the loop reads between messages (and are
+    given back their handlers after), so that a stop never lands inside a YARP call."""
     path = Path(model_path)
     model = load(path)
     step = _step_of(model, step_s, path)
@@ -297,7 +303,9 @@ def live(
             ports["out"] = out
             if not out.open(f"{prefix}/prediction:o"):
                 raise RobotError(f"cannot open port {prefix}/prediction:o: is another live running?")
-            _loop(yarp, model, ports, src, prefix, step, rep, duration_s, max_predictions, view, note)
+            with _stop_signals() as stop:
+                limits = (duration_s, max_predictions)
+                _loop(yarp, model, ports, src, prefix, step, rep, *limits, view, note, stop)
         except KeyboardInterrupt:
             note("interrupted")
         finally:
@@ -305,6 +313,26 @@ def live(
                 p.interrupt()
                 p.close()
     return rep
+
+
+@contextlib.contextmanager
+def _stop_signals() -> Iterator[list[str]]:
+    """A list that SIGINT and SIGTERM append their names to, for the ``with`` block (in the main thread;
+    elsewhere the list stays empty and Ctrl-C raises ``KeyboardInterrupt`` as usual)."""
+    stop: list[str] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.append(signal.Signals(signum).name)
+
+    before = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
 
 
 def _loop(
@@ -319,6 +347,7 @@ def _loop(
     max_predictions: int | None,
     view: TextIO | None,
     note: Callable[[str], None],
+    stop: list[str],
 ) -> None:
     arms = {"left": _Arm(), "right": _Arm()}
     dst = {k: f"{prefix}/{v}" for k, v in LOCAL_NAMES.items()}
@@ -333,6 +362,9 @@ def _loop(
     next_check = start
     out = ports["out"]
     while True:
+        if stop:
+            note(f"stopped by {stop[0]}")
+            return
         now = time.monotonic()
         if duration_s is not None and now - start >= duration_s:
             return
