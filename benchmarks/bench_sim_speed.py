@@ -252,7 +252,7 @@ def _statistics_row(versions: dict[str, Path], tmp: Path, n: int) -> dict:
         "region_tv_seed_1_vs_seed_2": round(_tv(before["region_freq"], other["region_freq"]), 4),
         "duration_s": {k: round(s["duration_s"], 3) for k, s in stats.items()},
         "hold_s": {k: round(s["hold_s"], 3) for k, s in stats.items()},
-        "target": "touch share >= 0.95; this against previous within the spread between seeds",
+        "target": "touch share >= 0.95; this against the base within the spread between seeds",
     }
 
 

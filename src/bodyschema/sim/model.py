@@ -114,7 +114,7 @@ def palm_tiles(arm: str) -> tuple[tuple[float, float, float, float], ...]:
 #: A contact on iCub_SIM's palm box, or on a URDF palm tile, is on its skin cover (the palm face) when its
 #: outward normal is within 60 deg of the palm normal: the cosine. A box's faces are 90 deg apart, so any
 #: value in (0, 1) tells the palm face from the sides.
-ICUB_SIM_PALM_FACE_COS = 0.5
+PALM_FACE_COS = 0.5
 #: Radius and half thickness (m) of the forearm module markers (visual only; a module is ~3 cm across).
 MODULE_MARKER_SIZE = (0.009, 0.0008)
 
@@ -332,7 +332,7 @@ class SimModel:
     sim_dofadr: dict[str, np.ndarray] = field(default_factory=dict)
     sim_bodies: dict[str, frozenset[int]] = field(default_factory=dict)
     # the URDF palm tiles' geoms (both arms): a contact on one is on its region's skin only on the palm
-    # face (:data:`ICUB_SIM_PALM_FACE_COS`), not on the slab's edges
+    # face (:data:`PALM_FACE_COS`), not on the slab's edges
     palm_tiles: frozenset[int] = frozenset()
     # (arm, hand angles) -> the finger segment geoms' fields for that hand posture (:class:`_FingerGeoms`):
     # a posture's hands take one of a few hand postures, and recomputing their segments was most of the

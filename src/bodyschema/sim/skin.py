@@ -45,9 +45,9 @@ from bodyschema.sim.model import (
     ARM_PREFIX,
     ARMS,
     DEFAULT_MODEL,
-    ICUB_SIM_PALM_FACE_COS,
     N_FINGERTIPS,
     N_PALM_TILES,
+    PALM_FACE_COS,
     PALM_FACE_Z,
     REGION_OFFSET,
     SimModel,
@@ -355,9 +355,9 @@ def skin_contacts(sm: SimModel) -> list[SkinContact]:
 
 def _on_palm_face(sm: SimModel, arm: str, out_link: np.ndarray) -> bool:
     """Whether a contact with outward normal ``out_link`` (hand link frame, unit) is on ``arm``'s palm
-    face: ``out . n_palm >= cos 60 deg`` (:data:`ICUB_SIM_PALM_FACE_COS`), not on a side of the box."""
+    face: ``out . n_palm >= cos 60 deg`` (:data:`PALM_FACE_COS`), not on a side of the box."""
     rot = sm.dh_frame[arm][1]
-    return float(out_link @ (rot[:, 2] * palm_sign(arm))) >= ICUB_SIM_PALM_FACE_COS
+    return float(out_link @ (rot[:, 2] * palm_sign(arm))) >= PALM_FACE_COS
 
 
 def _icub_sim_palm_key(sm: SimModel, arm: str, p_link: np.ndarray, out_link: np.ndarray) -> int:
