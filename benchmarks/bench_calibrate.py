@@ -9,12 +9,20 @@ Method, in one run:
    (:data:`CHECK_TRAJECTORIES` trajectories, seed 999) shared by every body: postures drawn like the
    touches, never used by any fit. The recordings are kept in :data:`WORK` and reused when whole.
 2. **Noise**, per axis: 1 mm on each coordinate of both contact points, 0.05° on every joint.
-3. **Figures** per body (:mod:`bodyschema.calibrate.score`): the touch-region error on the held-out
-   postures with 50, 100 and 1,000 random touches (``dh`` on both arms, with and without the prior), the
-   workspace errors with 1,000, informative against random selection at 50, the ``skin`` setting at
-   1,000 (the taxel skin's CoPs: the recordings are made with ``--skin taxel``), the default body
-   fitted with ``offsets`` alone, and the offsets body's RMS offset error (deg) with 50 and 200
-   touches. Each figure: the median and the worst over the bodies, beside its target.
+3. **Figures** per body (:mod:`bodyschema.calibrate.score`), each the median and the worst over the
+   bodies, beside its target:
+
+   * the touch-region error on the held-out postures with 50, 100 and 1,000 random touches (``dh`` on
+     both arms, with and without the prior);
+   * the workspace errors with 1,000;
+   * informative against random selection at 50 (and informative with the prior);
+   * the same fit on synthetic touches at random postures within the joint limits
+     (:func:`.fit.closing_touches`, the design of the README's "probe" figures), scored on the same
+     held-out postures;
+   * the ``skin`` setting at 1,000 (the taxel skin's CoPs: the recordings are made with ``--skin
+     taxel``), with the skin's depths fitted, as ``calibrate --measure skin`` does, and without;
+   * the default body fitted with ``offsets`` alone;
+   * the offsets body's RMS offset error (deg) with 50 and 200 touches.
 4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
    ``dh`` on both arms (one start) of 50 and of 1,000 touches, after a first fit (which computes the
    parameter set's structural analysis once per process), best of three.
@@ -109,8 +117,16 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     inf = F.select(c, ideal, 50, "informative", dh, seed=k)
     out["touch_region_50_informative"] = tr(F.fit(c, ideal.subset(inf), dh, restarts=1).x)
     out["informative_ratio_50"] = out["touch_region_50_informative"] / out["touch_region_50"]
+    out["touch_region_50_informative_prior"] = tr(F.fit(c, ideal.subset(inf), dh, prior=True, restarts=1).x)
+    # the same fit on touches of another design: random postures within the joint limits, each closing
+    # the chains exactly (fit.closing_touches), with the same noise, scored on the same held-out postures
+    synthetic = observe.with_noise(F.closing_touches(c, x_true, 1000, seed=10 + k), rng, 1.0, 0.05)
+    for n in (50, 100, 1000):
+        out[f"synthetic_touch_region_{n}"] = tr(F.fit(c, synthetic.subset(np.arange(n)), dh, restarts=1).x)
     n_skin = min(1000, len(skin))
-    out["skin_touch_region_1000"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh, restarts=1).x)
+    dh_depth = c.select("dh", "both", depth=True)
+    out["skin_touch_region_1000"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh_depth, restarts=1).x)
+    out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh, restarts=1).x)
     f_off = F.fit(c, ideal.subset(order[:n_max]), off, restarts=1)
     out["offsets_only_on_full_body_touch_region"] = tr(f_off.x)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -59,15 +60,19 @@ def test_analytic_jacobian_matches_finite_differences() -> None:
         q = rng.uniform(*LIMITS[arm], (n, 7))
         link = rng.choice([chain.FOREARM, chain.HAND], n)
         p = rng.normal(size=(n, 3)) * 0.03
-        _, jac = CHAINS.points(x, arm, q, link, p, jacobian=True)
+        normal = rng.normal(size=(n, 3))
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        _, jac = CHAINS.points(x, arm, q, link, p, jacobian=True, normal=normal)
         fd = np.zeros_like(jac)
         for i in range(CHAINS.size):
             d = np.zeros(CHAINS.size)
             d[i] = 1e-5
             fd[:, :, i] = (
-                CHAINS.points(x + d, arm, q, link, p)[0] - CHAINS.points(x - d, arm, q, link, p)[0]
+                CHAINS.points(x + d, arm, q, link, p, normal=normal)[0]
+                - CHAINS.points(x - d, arm, q, link, p, normal=normal)[0]
             ) / 2e-5
         assert np.abs(jac - fd).max() < 1e-6
+        assert np.abs(jac[:, :, CHAINS.is_depth]).max() > 0.5  # the depths move the points, mm per mm
 
 
 def _synthetic_touches(x_true: np.ndarray, n: int, seed: int) -> observe.Touches:
@@ -91,6 +96,50 @@ def test_a_known_perturbation_is_recovered_from_noise_free_touches() -> None:
     assert g.observability.named == []
     assert fitting.group_error(CHAINS, g.x, g.mask, x_off)["offsets"] < 1e-6
     assert np.abs(g.x - x_off).max() < 1e-5
+
+
+def _skin_reported(
+    x_true: np.ndarray, t: observe.Touches, depth_mm: dict[int, float], seed: int
+) -> observe.Touches:
+    """Touches ``t`` as a skin ``depth_mm`` (per link) beneath the surface reports them: at each contact
+    a random world normal, outward on the left and inward on the right, each point moved that deep."""
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=(len(t), 3))
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    point, normal = {}, {}
+    for arm, sign in (("left", 1.0), ("right", -1.0)):
+        normal[arm] = np.zeros((len(t), 3))
+        for k in (chain.FOREARM, chain.HAND):
+            on = t.link[arm] == k
+            _, rot = CHAINS.frame(x_true, arm, t.q[arm][on], k)
+            normal[arm][on] = np.einsum("nji,nj->ni", rot, sign * w[on])
+        h = np.where(t.link[arm] == chain.FOREARM, depth_mm[chain.FOREARM], depth_mm[chain.HAND]) / 1000.0
+        point[arm] = t.point[arm] - h[:, None] * normal[arm]
+    return replace(t, point=point, normal=normal, measure="skin")
+
+
+def test_the_skins_depths_are_recovered_with_the_body() -> None:
+    _, x_true = _truth(4)
+    depth = {chain.FOREARM: 2.5, chain.HAND: -0.8}
+    t = _skin_reported(x_true, _synthetic_touches(x_true, 200, 5), depth, 6)
+    held = _synthetic_touches(x_true, 100, 1)
+    tip = score.fingertip(held)
+    with_depth = fitting.fit(CHAINS, t, CHAINS.select("dh", "both", depth=True), point_mm=0.0, restarts=1)
+    assert with_depth.rms_after < 1e-6
+    assert with_depth.x[CHAINS.depth_index(chain.FOREARM)] == pytest.approx(2.5, abs=1e-5)
+    assert with_depth.x[CHAINS.depth_index(chain.HAND)] == pytest.approx(-0.8, abs=1e-5)
+    assert score.touch_region(CHAINS, with_depth.x, x_true, held, tip)["rms_mm"] < 1e-4
+    assert not any("depth" in c for d in with_depth.observability.named for c, _ in d["components"])
+    # held at zero, the depths bias the body
+    without = fitting.fit(CHAINS, t, CHAINS.select("dh", "both"), point_mm=0.0, restarts=1)
+    assert score.touch_region(CHAINS, without.x, x_true, held, tip)["rms_mm"] > 0.3
+    # closed on a body with depths, the touches close exactly
+    closed = fitting.closed(CHAINS, with_depth.x, t)
+    assert np.abs(fitting.residuals(CHAINS, with_depth.x, closed)[0]).max() < 1e-9
+    # ideal points carry no normals: the depths move nothing and are unobservable, never structural
+    obs = fitting.observability(CHAINS, replace(t, normal=None), CHAINS.select("dh", "both", depth=True))
+    kinds = {d["kind"] for d in obs.named if any("depth" in c for c, _ in d["components"])}
+    assert kinds == {"unseen by these touches"}
 
 
 def test_unobservable_directions_on_constructed_cases() -> None:
@@ -202,6 +251,36 @@ def test_cli_calibrates_offsets_and_writes_its_outputs(tmp_path: Path, sim_recor
     assert truth["after"]["parameter_error"]["offsets"] < truth["before"]["parameter_error"]["offsets"]
     assert main(argv) == 2  # an existing output without --overwrite
     assert main([*argv, "--overwrite"]) == 0
+
+
+def test_skin_touches_carry_the_skins_normals_and_calibrate_fits_its_depths(
+    tmp_path: Path, sim_recording: Path
+) -> None:
+    assert observe.from_recording(sim_recording, "ideal")[0].normal is None
+    skin = observe.from_recording(sim_recording, "skin")[0]
+    x_true = chain.truth_vector(
+        CHAINS, json.loads((sim_recording / "manifest.json").read_text())["true_body"]
+    )
+    world = {}
+    for arm in ("left", "right"):
+        assert np.allclose(np.linalg.norm(skin.normal[arm], axis=1), 1.0)
+        world[arm] = np.zeros((len(skin), 3))
+        for k in (chain.FOREARM, chain.HAND):
+            on = skin.link[arm] == k
+            _, rot = CHAINS.frame(x_true, arm, skin.q[arm][on], k)
+            world[arm][on] = np.einsum("nij,nj->ni", rot, skin.normal[arm][on])
+    # the two skins of a touch face each other
+    assert np.median(-(world["left"] * world["right"]).sum(1)) > 0.9
+    out = tmp_path / "skin"
+    argv = ["calibrate", str(sim_recording), "-o", str(out), "--measure", "skin", "--no-curve", "--prior"]
+    assert main(argv) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["settings"]["skin_depth"] is True
+    depths = [p for p in doc["parameters"] if p["name"].endswith(".depth")]
+    assert len(depths) == 2 and all(p["free"] and "true" not in p for p in depths)
+    assert main([*argv, "--overwrite", "--no-skin-depth"]) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert not any(p["free"] for p in doc["parameters"] if p["name"].endswith(".depth"))
 
 
 def test_touches_of_the_real_recording(real_recording: Path) -> None:

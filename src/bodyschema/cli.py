@@ -144,6 +144,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         frames=args.frames,
         bounds=args.bounds,
         urdf=args.urdf,
+        skin_depth=args.skin_depth,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -493,6 +494,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("ideal", "skin"),
         default="ideal",
         help="contact points: the contact point (ideal) or where the skin reports it",
+    )
+    sp.add_argument(
+        "--skin-depth",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also fit the skin's depth beneath the surface that touches (default: with --measure skin)",
     )
     sp.add_argument(
         "--point-noise", type=float, default=1.0, metavar="MM", help="noise per axis of a point (mm)"

@@ -15,7 +15,15 @@ that perturbs link ``k`` as::
     theta_k' = theta_k(encoder) + x_offset  (the joint offset)
 
 and the forearm skin (``all``) by a frame ``S`` on the forearm: a point ``p`` of it is at
-``Exp(phi_S) p + t_S`` in the forearm frame. Forward kinematics, per arm, link by link::
+``Exp(phi_S) p + t_S`` in the forearm frame. The skin's *depth* (``--skin-depth``) is a measurement's
+parameter, not the body's: the taxels lie ``h`` (mm) beneath the surface that touches, so a point that
+the skin reports at ``p`` with outward normal ``n`` (link frame) was touched at ``p + h n``. There is
+one depth per skin-carrying link, the forearm's and the hand's, shared by both arms (their skins are
+built alike). Shared, both are seen: a touch closes on the sum of its two sides' depths, and a
+forearm-hand touch and a hand-hand one give two different sums; a depth per arm would leave one
+difference (the left arm's deeper and the right's shallower, by as much) unseen.
+
+Forward kinematics, per arm, link by link::
 
     x_k = x_{k-1} + R_{k-1} t_k',   R_k = R_{k-1} Q_k' Rot(a_k, theta_k'),   X = x_k + R_k p
 
@@ -39,9 +47,10 @@ The Jacobian (exact, analytic). For a point ``X`` on link ``m`` and each link ``
     dX/d t_k(d)   = R_p d
     dX/d r_k(d)   = (R_p J_l(phi_k) d) x (X - x_k)
 
-and for the skin frame on the forearm (``F``: the forearm's pose): ``dX/d t_S(d) = R_F d``, ``dX/d
-r_S(d) = (R_F J_l(phi_S) d) x (X - x_F - R_F t_S)``. Each is scaled by the unit (1e-3 m or 1e-3 rad)
-and by 1000 for a residual in mm. Tested against finite differences.
+for the skin frame on the forearm (``F``: the forearm's pose): ``dX/d t_S(d) = R_F d``, ``dX/d
+r_S(d) = (R_F J_l(phi_S) d) x (X - x_F - R_F t_S)``, and for a depth ``dX/dh = R_m n'`` (``n'`` the
+normal in link ``m``'s frame, through the skin frame on a forearm). Each is scaled by the unit (1e-3 m
+or 1e-3 rad) and by 1000 for a residual in mm. Tested against finite differences.
 """
 
 from __future__ import annotations
@@ -64,7 +73,7 @@ MEASURED = (FOREARM, HAND)
 #: The skin frame's link index (a pseudo-link on the forearm).
 SKIN = len(LINKS)
 #: Parameter kinds: what each perturbs.
-KINDS = ("offset", "t", "r", "skin_t", "skin_r")
+KINDS = ("offset", "t", "r", "skin_t", "skin_r", "depth")
 #: Which kinds each ``--params`` whitelist frees.
 WHITELISTS = {
     "offsets": ("offset",),
@@ -88,12 +97,15 @@ class Param:
 
     @property
     def unit(self) -> str:
-        return "mm" if self.kind in ("t", "skin_t") else "mrad"
+        return "mm" if self.kind in ("t", "skin_t", "depth") else "mrad"
 
     @property
     def group(self) -> str:
-        """``offsets``, ``lengths`` or ``angles``, as :mod:`.sim.body_error` names its sizes."""
-        return {"offset": "offsets", "t": "lengths", "skin_t": "lengths"}.get(self.kind, "angles")
+        """``offsets``, ``lengths`` or ``angles``, as :mod:`.sim.body_error` names its sizes, or
+        ``depth`` (the skin's, no part of a body)."""
+        return {"offset": "offsets", "t": "lengths", "skin_t": "lengths", "depth": "depth"}.get(
+            self.kind, "angles"
+        )
 
 
 @dataclass(frozen=True)
@@ -171,8 +183,9 @@ def _perpendicular_basis(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Chains:
-    """Both arms' nominal chains and the full parameter list (both arms, every kind: 86 parameters);
-    a calibration frees a subset and holds the rest at 0 (the nominal body) or at given values."""
+    """Both arms' nominal chains and the full parameter list (both arms, every kind: 88 parameters, of
+    which 2 are the skin's depths); a calibration frees a subset and holds the rest at 0 (the nominal
+    body) or at given values."""
 
     def __init__(self, links: dict[str, tuple[Link, ...]], model: str = "") -> None:
         self.model = model
@@ -198,11 +211,18 @@ class Chains:
             for kind in ("skin_t", "skin_r"):
                 for axis, d in zip("xyz", np.eye(3), strict=True):
                     params.append(Param(f"{arm}.skin.{kind[5]}{axis}", arm, SKIN, kind, tuple(d)))
+        for k in MEASURED:
+            params.append(Param(f"skin.{LINKS[k]}.depth", "both", k, "depth", (0.0, 0.0, 0.0)))
         self.params = tuple(params)
         self._dirs = np.array([p.direction for p in params])
+        #: which parameters are the skin's depths
+        self.is_depth = np.array([p.kind == "depth" for p in params])
+        self._depth = {p.link: i for i, p in enumerate(params) if p.kind == "depth"}
         # per (arm, link): the indices of its translations, rotations and offset (the skin frame's too)
         self._of: dict[tuple[str, int], tuple[list[int], list[int], list[int]]] = {}
         for i, p in enumerate(params):
+            if p.kind == "depth":
+                continue
             t, r, o = self._of.setdefault((p.arm, p.link), ([], [], []))
             (t if p.kind in ("t", "skin_t") else r if p.kind in ("r", "skin_r") else o).append(i)
 
@@ -213,18 +233,24 @@ class Chains:
     def names(self, mask: np.ndarray | None = None) -> list[str]:
         return [p.name for p, m in zip(self.params, self._mask(mask), strict=True) if m]
 
+    def depth_index(self, link: int) -> int:
+        """The index of the skin's depth on ``link`` (:data:`FOREARM` or :data:`HAND`)."""
+        return self._depth[link]
+
     def _mask(self, mask: np.ndarray | None) -> np.ndarray:
         return np.ones(self.size, bool) if mask is None else np.asarray(mask, bool)
 
-    def select(self, params: str, arms: str) -> np.ndarray:
+    def select(self, params: str, arms: str, depth: bool = False) -> np.ndarray:
         """The mask of the parameters a ``--params`` whitelist (``offsets``, ``dh``, ``all``) frees on
-        ``--arm`` (``left``, ``right``, ``both``)."""
+        ``--arm`` (``left``, ``right``, ``both``), with ``depth`` also the skin's depths (both arms')."""
         if params not in WHITELISTS:
             raise CalibrateError(f"--params {params!r}: expected one of {sorted(WHITELISTS)}")
         if arms not in (*ARMS, "both"):
             raise CalibrateError(f"--arm {arms!r}: expected left, right or both")
-        kinds = WHITELISTS[params]
-        return np.array([p.kind in kinds and arms in (p.arm, "both") for p in self.params])
+        kinds = WHITELISTS[params] + (("depth",) if depth else ())
+        return np.array(
+            [p.kind in kinds and (arms in (p.arm, "both") or p.arm == "both") for p in self.params]
+        )
 
     # ------------------------------------------------------------------------- kinematics
 
@@ -256,10 +282,13 @@ class Chains:
         link: np.ndarray,
         p_link: np.ndarray,
         jacobian: bool = False,
+        normal: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Chest-frame positions (n, 3; mm) of n points ``p_link`` (n, 3; m) on ``arm``'s links ``link``
         (n; :data:`FOREARM` or :data:`HAND`, forearm points in its skin frame) at encoder postures
-        ``q_deg`` (n, 7; deg), on body ``x``; with ``jacobian``, also ``dX/dx`` (n, 3, P; mm per unit)."""
+        ``q_deg`` (n, 7; deg), on body ``x``; with ``jacobian``, also ``dX/dx`` (n, 3, P; mm per unit).
+        ``normal`` (n, 3; unit, the points' frames): the skin's outward normals, by which its depths move
+        the points (module docstring); without it the depths move nothing."""
         x = np.asarray(x, float)
         q = np.deg2rad(np.asarray(q_deg, float).reshape(-1, 7))
         link = np.asarray(link, int)
@@ -268,6 +297,11 @@ class Chains:
         frames = self._arm_frames(arm, x, q)
         t_s, phi_s, _ = self.delta(x, arm, SKIN)
         on_forearm = link == FOREARM
+        if normal is not None:
+            depth = {k: x[self._depth[k]] * UNIT for k in MEASURED}
+            h = np.select([link == k for k in MEASURED], [depth[k] for k in MEASURED], 0.0)
+            p = p + h[:, None] * normal
+            normal = np.where(on_forearm[:, None], normal @ exp_so3(phi_s).T, normal)
         p = np.where(on_forearm[:, None], p @ exp_so3(phi_s).T + t_s, p)
         pos_all = np.stack([f[0] for f in frames])  # (7, n, 3)
         rot_all = np.stack([f[1] for f in frames])  # (7, n, 3, 3)
@@ -278,6 +312,11 @@ class Chains:
             return world * 1000.0, None
         jac = np.zeros((n, 3, self.size))
         for i, par in enumerate(self.params):
+            if par.kind == "depth":
+                if normal is not None:
+                    on = (link == par.link)[:, None]
+                    jac[:, :, i] = np.where(on, np.einsum("nij,nj->ni", rk, normal), 0.0)
+                continue
             if par.arm != arm:
                 continue
             d = self._dirs[i]

@@ -1,10 +1,11 @@
 """Self-calibration: nonlinear least squares on the chains that self-touch closes, and its observability.
 
 Residual. Per touch ``i``, both contact points placed in the chest frame by their own arm's chain
-(:meth:`.chain.Chains.points`), ``r_i(x) = X_left,i(x) - X_right,i(x)`` (3 values, mm); the cost is
-``1/2 sum_i |r_i|^2``, plus with a prior (``--prior``, regularised least squares: a Gaussian at the
-nominal body with the perturbation's spread ``s_j``, the build tolerance) ``1/2 sum_j (sigma_r x_j /
-s_j)^2``, where ``sigma_r = sqrt(2) sigma_point`` is the residual's noise per axis (``sigma_point``: the
+(:meth:`.chain.Chains.points`; with the ``skin`` measure each point first moved out along its skin's
+normal by the skin's depth, when that is free), ``r_i(x) = X_left,i(x) - X_right,i(x)`` (3 values, mm);
+the cost is ``1/2 sum_i |r_i|^2``, plus with a prior (``--prior``, regularised least squares: a Gaussian
+at the nominal body with the perturbation's spread ``s_j``, the build tolerance) ``1/2 sum_j (sigma_r
+x_j / s_j)^2``, where ``sigma_r = sqrt(2) sigma_point`` is the residual's noise per axis (``sigma_point``: the
 declared noise of a point per axis, ``--point-noise``; 1 mm when that is 0, as for a real recording,
 whose noise is not added but there).
 
@@ -35,7 +36,7 @@ Woodbury identity.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -50,20 +51,25 @@ from bodyschema.sim.model import ARMS
 #: Relative singular value below which a direction is unobservable.
 RANK_TOL = 1e-6
 #: The build tolerance of the prior and the restarts' spread, per group: uniform sizes (mm, deg) as
-#: :data:`.sim.body_error.DEFAULTS`.
-SPREAD = {"offsets": 2.0, "lengths": 5.0, "angles": 1.0}
+#: :data:`.sim.body_error.DEFAULTS`, and the skin's depth beneath the surface that touches (mm: the
+#: cover over the taxels and the outer shell's distance from them).
+SPREAD = {"offsets": 2.0, "lengths": 5.0, "angles": 1.0, "depth": 5.0}
 SELECTIONS = ("random", "informative")
 
 
 def _size_units(group: str, size: float) -> float:
     """A size (mm or deg) in the parameters' units (mm or mrad)."""
-    return size if group == "lengths" else np.deg2rad(size) / UNIT
+    return size if group in ("lengths", "depth") else np.deg2rad(size) / UNIT
 
 
 def residuals(chains: Chains, x: np.ndarray, t: Touches, jacobian: bool = False) -> tuple[np.ndarray, Any]:
     """``r = X_left - X_right`` (n, 3; mm) and, with ``jacobian``, ``dr/dx`` (n, 3, P)."""
-    xl, jl = chains.points(x, "left", t.q["left"], t.link["left"], t.point["left"], jacobian)
-    xr, jr = chains.points(x, "right", t.q["right"], t.link["right"], t.point["right"], jacobian)
+    n = t.normal or {}
+    xl, jl, xr, jr = (
+        v
+        for arm in ARMS
+        for v in chains.points(x, arm, t.q[arm], t.link[arm], t.point[arm], jacobian, n.get(arm))
+    )
     return xl - xr, (jl - jr if jacobian else None)
 
 
@@ -81,11 +87,16 @@ def _cached(kind: str, chains: Chains, mask: np.ndarray) -> np.ndarray:
 def structural_null(chains: Chains, mask: np.ndarray, n: int = 100, seed: int = 0) -> np.ndarray:
     """An orthonormal basis (columns) of the free directions that move no point of either arm's forearm
     or hand, their whole poses measured, over ``n`` random postures within the joint limits: the
-    redundancy of the parameter set itself."""
-    j = _full_pose(chains, n, seed)[1][:, mask]
+    redundancy of the parameter set itself. The skin's depths are the measurement's, never structural:
+    the basis has no component on them."""
+    body_mask = mask & ~chains.is_depth
+    j = _full_pose(chains, n, seed)[1][:, body_mask]
     _, s, vt = np.linalg.svd(j, full_matrices=True)
     s = np.concatenate([s, np.zeros(vt.shape[0] - len(s))])
-    return vt[s < RANK_TOL * s[0]].T
+    null = vt[s < RANK_TOL * s[0]].T
+    out = np.zeros((int(mask.sum()), null.shape[1]))
+    out[~chains.is_depth[mask]] = null
+    return out
 
 
 def _full_pose(chains: Chains, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -157,15 +168,16 @@ def closed(chains: Chains, x: np.ndarray, t: Touches) -> Touches:
     left chain, in the right link's frame. Their residual is 0, so their Jacobian sees the touches'
     geometry without the gap of a wrong body (across a gap ``g``, a common turn ``w`` of both arms moves
     the residual by ``w x g``, which is no information about the body)."""
-    world, _ = chains.points(x, "left", t.q["left"], t.link["left"], t.point["left"])
+    n = t.normal or {}
+    world, _ = chains.points(x, "left", t.q["left"], t.link["left"], t.point["left"], normal=n.get("left"))
     point = t.point["right"].copy()
     for k in (FOREARM, HAND):
         on = t.link["right"] == k
         pos, rot = chains.frame(x, "right", t.q["right"][on], k)
         point[on] = np.einsum("nji,nj->ni", rot, world[on] - pos) / 1000.0  # skin frame on a forearm
-    return Touches(
-        t.q, t.link, {"left": t.point["left"], "right": point}, t.region, t.time, t.line, t.measure
-    )
+        if "right" in n:  # the point the skin would report there, its depth beneath
+            point[on] -= x[chains.depth_index(k)] * UNIT * n["right"][on]
+    return replace(t, point={"left": t.point["left"], "right": point})
 
 
 def observability(chains: Chains, t: Touches, mask: np.ndarray, x: np.ndarray | None = None) -> Observability:

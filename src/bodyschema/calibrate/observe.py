@@ -14,7 +14,9 @@ link give one point in that link's frame (m), force-weighted (``w_c = |F_c|``):
 A recording of the simulator's taxel skin (``simulate --skin taxel``) has a ``skin_truth`` dump beside
 ``skin_events``, line for line the same events with the exact contact point as CoP. There ``ideal``
 reads the truth dump's CoPs, and ``skin`` the skin's own CoPs: the response-weighted mean of the active
-taxels' positions, as skinManager computes it.
+taxels' positions, as skinManager computes it. With ``skin``, each point also has the skin's outward
+normal there, ``n = sum w_c normal_c / |sum w_c normal_c|`` (the taxel skin's: its response-weighted
+mean taxel normal), along which the fit may move it by the skin's depth (:mod:`.chain`).
 
 A *self-touch* is a run of closing lines on the same pair of links, each within :data:`MAX_GAP_S` of the
 one before; its observation is the run's stillest line (the smallest largest joint speed between the
@@ -70,6 +72,9 @@ class Touches:
     line: np.ndarray
     measure: str = "ideal"
     episode: np.ndarray | None = None  # per observation, its self-touch (0-based, in time order)
+    #: per arm, with the ``skin`` measure: the skin's outward unit normal at the point (n, 3; the point's
+    #: frame; zero where the dump has none), along which the skin's depth moves it (:mod:`.chain`)
+    normal: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self.time)
@@ -84,6 +89,8 @@ class Touches:
             self.time[idx],
             self.line[idx],
             self.measure,
+            None if self.episode is None else self.episode[idx],
+            None if self.normal is None else {a: v[idx] for a, v in self.normal.items()},
         )
 
 
@@ -197,16 +204,18 @@ def from_recording(
         if not all(t_arm[a][0] <= t_skin[r] <= t_arm[a][-1] for a in ARMS):
             counts["skipped_no_joints"] += 1
             continue
-        point, region, link = {}, {}, {}
+        point, region, link, normal = {}, {}, {}, {}
         for arm, k in links:
             mine = [
                 c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (measure == "skin" and fake[c])
             ]
             w = force[mine] + 1e-12
             point[arm] = (w[:, None] * vec[mine, which]).sum(0) / w.sum()
+            normal[arm] = _unit((w[:, None] * vec[mine, 4]).sum(0))
             if dh is not None:
                 pos, rot = dh[arm, k]
                 point[arm] = pos + rot @ point[arm]
+                normal[arm] = rot @ normal[arm]
             regs = [
                 int(body.region_numbers(int(ids[c, 3]), skin.taxels[skin.taxel_offsets[c]])) for c in mine
             ]
@@ -214,7 +223,7 @@ def from_recording(
             link[arm] = k
         counts["closing_lines"] += 1
         speed = max(_speed(t_arm[a], arms[a].values[:, :7], t_skin[r]) for a in ARMS)
-        rows.append((r, link, point, region, speed))
+        rows.append((r, link, point, region, speed, normal))
     runs = _runs(rows, t_skin)
     chosen = list(range(len(rows))) if every_line else [_stillest(rows, run) for run in runs]
     counts["touches"] = len(runs)
@@ -232,8 +241,15 @@ def from_recording(
         line=skin.line_numbers[r_idx],
         measure=measure,
         episode=np.searchsorted(np.array([run[0] for run in runs]), chosen, side="right") - 1,
+        normal={a: np.array([s[5][a] for s in sel]) for a in ARMS} if measure == "skin" else None,
     )
     return touches, counts
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """``v / |v|``, or zero where ``v`` is (a dump without normals)."""
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else np.zeros(3)
 
 
 def _speed(t_arm: np.ndarray, q: np.ndarray, t: float) -> float:

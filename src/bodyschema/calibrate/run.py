@@ -87,10 +87,12 @@ def calibrate(
     frames: str | None = None,
     bounds: float | None = None,
     urdf: str | os.PathLike[str] | None = None,
+    skin_depth: bool | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
-    default: the recording's model)."""
+    default: the recording's model). ``skin_depth``: also fit the skin's depth beneath the surface that
+    touches, per arm and skin-carrying link (:mod:`.chain`; default: with the ``skin`` measure)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
@@ -98,7 +100,8 @@ def calibrate(
     manifest = _manifest(rec)
     model = str(urdf) if urdf is not None else str(manifest.get("model", DEFAULT_MODEL))
     chains = chain.nominal(model)
-    mask = chains.select(params, arm)
+    skin_depth = measure == "skin" if skin_depth is None else skin_depth
+    mask = chains.select(params, arm, depth=skin_depth)
     frames = frames or ("link" if manifest else "dh")
 
     def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
@@ -173,6 +176,7 @@ def calibrate(
             "fit_episodes": fit_episodes,
             "frames": frames,
             "bounds": bounds,
+            "skin_depth": skin_depth,
         },
         "touches": {**counts, "pool": len(pool), "held_out": len(held), "used": n},
         "fit": {
@@ -200,7 +204,7 @@ def calibrate(
             "free": i in free,
             "value": float(f.x[i]),
             "se": se.get(i),
-            **({"true": float(x_true[i])} if x_true is not None else {}),
+            **({"true": float(x_true[i])} if x_true is not None and not chains.is_depth[i] else {}),
         }
         for i, p in enumerate(chains.params)
     ]
@@ -325,16 +329,16 @@ def _figures(
 
     fig, ax = _new(10.0, 4.0)
     a = ax[0, 0]
-    idx = np.flatnonzero(f.mask)
-    if x_true is not None:
-        a.errorbar(
-            np.arange(len(idx)), f.x[idx] - x_true[idx], yerr=f.se, fmt="o", ms=3, label="after (± SE)"
-        )
+    idx, se = np.flatnonzero(f.mask), f.se
+    if x_true is not None:  # the body's parameters: the skin's depths have no truth
+        body_only = ~chains.is_depth[idx]
+        idx, se = idx[body_only], se[body_only]
+        a.errorbar(np.arange(len(idx)), f.x[idx] - x_true[idx], yerr=se, fmt="o", ms=3, label="after (± SE)")
         a.plot(np.arange(len(idx)), -x_true[idx], "x", ms=4, label="before (nominal)")
         a.set_ylabel("error (mm or mrad)")
         a.legend()
     else:
-        a.errorbar(np.arange(len(idx)), f.x[idx], yerr=f.se, fmt="o", ms=3)
+        a.errorbar(np.arange(len(idx)), f.x[idx], yerr=se, fmt="o", ms=3)
         a.set_ylabel("correction (mm or mrad)")
     a.axhline(0.0, color="k", lw=0.5)
     a.set_xticks(np.arange(len(idx)), [chains.params[i].name for i in idx], rotation=90, fontsize=5)
