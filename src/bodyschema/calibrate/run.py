@@ -392,6 +392,14 @@ def _html(path: Path, doc: dict) -> None:
         for d in obs["unobservable_directions"]
     )
     s = doc["settings"]
+    depths = [p for p in doc["parameters"] if p["free"] and p["name"].endswith(".depth")]
+    depth_text = (
+        " The skin's depths beneath the touching surface, fitted: "
+        + ", ".join(f"{html.escape(p['name'])} {p['value']:.2f} ± {p['se']:.2f} mm" for p in depths)
+        + "."
+        if depths
+        else ""
+    )
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td{{padding:2px 8px}}
 tr:nth-child(even){{background:#f3f3f3}}</style></head><body>
@@ -399,7 +407,7 @@ tr:nth-child(even){{background:#f3f3f3}}</style></head><body>
 <p>{html.escape(doc["recording"])}: {doc["touches"]["touches"]} self-touches, {s["touches"]} used
 ({s["select"]}), {doc["touches"]["held_out"]} held out. Parameters <code>{s["params"]}</code> on
 <code>{s["arm"]}</code>{" with the prior" if s["prior"] else ""}; measurement <code>{s["measure"]}</code>,
-noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint.</p>
+noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint.{depth_text}</p>
 <table><tr><th>figure</th><th>before</th><th>after</th></tr>{table}</table>
 <h2>Observability</h2><p>{obs["observable"]} of {obs["parameters"]} free directions observable; condition
 number {obs["condition_number"]:.3g}, O1 {obs["O1_borm_menq"]:.3g}, O4 {obs["O4_noise_amplification"]:.3g}.
