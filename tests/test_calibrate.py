@@ -278,9 +278,11 @@ def test_skin_touches_carry_the_skins_normals_and_calibrate_fits_its_depths(
     assert doc["settings"]["skin_depth"] is True
     depths = [p for p in doc["parameters"] if p["name"].endswith(".depth")]
     assert len(depths) == 2 and all(p["free"] and "true" not in p for p in depths)
+    assert doc["skin_depths"] == depths
     assert main([*argv, "--overwrite", "--no-skin-depth"]) == 0
     doc = json.loads((out / "calibration.json").read_text())
     assert not any(p["free"] for p in doc["parameters"] if p["name"].endswith(".depth"))
+    assert doc["skin_depths"] == []
 
 
 def test_touches_of_the_real_recording(real_recording: Path) -> None:

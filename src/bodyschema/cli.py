@@ -153,8 +153,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         f"{doc['touches']['used']} touches; held-out contact distance "
         f"{ho['before']['rms_mm']:.2f} -> {ho['after']['rms_mm']:.2f} mm RMS"
     )
-    depths = [p for p in doc["parameters"] if p["free"] and p["name"].endswith(".depth")]
-    if depths:
+    if doc["skin_depths"]:
+        depths = doc["skin_depths"]
         _say("skin depth " + ", ".join(f"{p['name']} {p['value']:.2f} ± {p['se']:.2f} mm" for p in depths))
     if "against_truth" in doc:
         b, a = doc["against_truth"]["before"], doc["against_truth"]["after"]

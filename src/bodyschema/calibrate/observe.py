@@ -247,7 +247,7 @@ def from_recording(
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    """``v / |v|``, or zero where ``v`` is (a dump without normals)."""
+    """``v / |v|``, or zero where ``v`` is zero (a dump without normals)."""
     n = float(np.linalg.norm(v))
     return v / n if n > 0 else np.zeros(3)
 

@@ -92,7 +92,8 @@ def calibrate(
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
     default: the recording's model). ``skin_depth``: also fit the skin's depth beneath the surface that
-    touches, per arm and skin-carrying link (:mod:`.chain`; default: with the ``skin`` measure)."""
+    touches, one for the forearms' skin and one for the hands' (:mod:`.chain`; default: with the
+    ``skin`` measure)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
@@ -208,6 +209,8 @@ def calibrate(
         }
         for i, p in enumerate(chains.params)
     ]
+    rows = zip(doc["parameters"], chains.is_depth, strict=True)
+    doc["skin_depths"] = [row for row, depth in rows if depth and row["free"]]
     curve_rows: list[dict] = []
     if x_true is not None:
         tip = score.fingertip(held)
@@ -392,12 +395,13 @@ def _html(path: Path, doc: dict) -> None:
         for d in obs["unobservable_directions"]
     )
     s = doc["settings"]
-    depths = [p for p in doc["parameters"] if p["free"] and p["name"].endswith(".depth")]
     depth_text = (
         " The skin's depths beneath the touching surface, fitted: "
-        + ", ".join(f"{html.escape(p['name'])} {p['value']:.2f} ± {p['se']:.2f} mm" for p in depths)
+        + ", ".join(
+            f"{html.escape(p['name'])} {p['value']:.2f} ± {p['se']:.2f} mm" for p in doc["skin_depths"]
+        )
         + "."
-        if depths
+        if doc["skin_depths"]
         else ""
     )
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
