@@ -298,8 +298,9 @@ class Chains:
         t_s, phi_s, _ = self.delta(x, arm, SKIN)
         on_forearm = link == FOREARM
         if normal is not None:
-            depth = {k: x[self._depth[k]] * UNIT for k in MEASURED}
-            h = np.select([link == k for k in MEASURED], [depth[k] for k in MEASURED], 0.0)
+            h = np.zeros(n)  # each point's depth (m)
+            for k in MEASURED:
+                h[link == k] = x[self._depth[k]] * UNIT
             p = p + h[:, None] * normal
             normal = np.where(on_forearm[:, None], normal @ exp_so3(phi_s).T, normal)
         p = np.where(on_forearm[:, None], p @ exp_so3(phi_s).T + t_s, p)

@@ -210,12 +210,10 @@ def from_recording(
                 c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (measure == "skin" and fake[c])
             ]
             w = force[mine] + 1e-12
-            point[arm] = (w[:, None] * vec[mine, which]).sum(0) / w.sum()
-            normal[arm] = _unit((w[:, None] * vec[mine, 4]).sum(0))
-            if dh is not None:
-                pos, rot = dh[arm, k]
-                point[arm] = pos + rot @ point[arm]
-                normal[arm] = rot @ normal[arm]
+            pos, rot = dh[arm, k] if dh is not None else (np.zeros(3), np.eye(3))
+            point[arm] = pos + rot @ ((w[:, None] * vec[mine, which]).sum(0) / w.sum())
+            if measure == "skin":
+                normal[arm] = rot @ _unit((w[:, None] * vec[mine, 4]).sum(0))
             regs = [
                 int(body.region_numbers(int(ids[c, 3]), skin.taxels[skin.taxel_offsets[c]])) for c in mine
             ]
