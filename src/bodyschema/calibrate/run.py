@@ -320,8 +320,9 @@ def _figures(
 
         a.set_xscale("log")
         a.set_yscale("log")
-        for axis in (a.xaxis, a.yaxis):
+        for axis in (a.xaxis, a.yaxis):  # plain numbers on the log axes' major and minor ticks
             axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(ScalarFormatter())
         a.set_xlabel("touches used by the fit")
         a.set_ylabel("touch-region error, RMS (mm, held out)")
         a.legend()
