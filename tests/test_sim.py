@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -521,6 +522,103 @@ def test_link_poses_of_many_postures_are_mujocos(hands: str) -> None:
                 sm.set_arms(*((q, q_other) if arm == "left" else (q_other, q)))
                 assert np.abs(sm.data.xpos[b] - pos[k]).max() < 1e-14
                 assert np.abs(sm.data.xmat[b].reshape(3, 3) - rot[k]).max() < 1e-14
+
+
+def _surface_points(sm, arm: str) -> np.ndarray:
+    """World points (m) on the arm's collision geoms: the vertices of a mesh geom's hull, the centre
+    and six points of a primitive's bounding sphere."""
+    import mujoco
+
+    m, d = sm.model, sm.data
+    pts = []
+    for g in np.flatnonzero(
+        (sm.geom_arm == ("left", "right").index(arm)) & ((m.geom_contype | m.geom_conaffinity) > 0)
+    ):
+        rot = d.geom_xmat[g].reshape(3, 3)
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = m.geom_dataid[g]
+            local = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+        else:
+            local = np.vstack([np.zeros(3), np.eye(3), -np.eye(3)]) * m.geom_rbound[g]
+        pts.append(d.geom_xpos[g] + local @ rot.T)
+    return np.vstack(pts)
+
+
+@pytest.mark.parametrize("hands", ["urdf", "icub_sim"])
+def test_the_sweep_bounds_how_far_every_point_of_the_arm_moves(hands: str) -> None:
+    """``SimModel.sweep``: along random minimum-jerk moves, no vertex of the arm's collision geometry
+    moves farther from the first posture than the bound; and the bound is not loose: each step's part
+    of it is at most three times the farthest vertex's motion in that step."""
+    sm = get_model(hands=hands)
+    rng = np.random.default_rng(11)
+    for arm in ("left", "right"):
+        sm.set_hands(arm)
+        lo, hi = ik.arm_limits(arm)
+        for _ in range(4):
+            qs = behaviour.min_jerk(rng.uniform(lo, hi), rng.uniform(lo, hi), 1.0, np.linspace(0, 1, 40))
+            bound = sm.sweep(arm, qs)
+            points = []
+            for q in qs:
+                sm.set_arms(*((q, HOME) if arm == "left" else (HOME, q)))
+                points.append(_surface_points(sm, arm))
+            moved = np.array([np.linalg.norm(p - points[0], axis=1).max() for p in points])
+            step = np.array([np.linalg.norm(b - a, axis=1).max() for a, b in itertools.pairwise(points)])
+            assert bound[0] == 0.0 and np.all(moved <= bound + 1e-12)
+            assert np.all(np.diff(bound) <= 3.0 * step + 1e-12)
+    sm.set_hands(None)
+
+
+def _cut_every_point(sm, toucher, q0, q1, other, start) -> float:
+    s = np.linspace(start, 1.0, round((1.0 - start) * behaviour.APPROACH_STEPS) + 1)
+    for si, q in zip(s, behaviour.min_jerk(q0, q1, 1.0, s), strict=True):
+        sm.set_arms(*behaviour._pair(toucher, q, other))
+        sm.collide()
+        d = sm.data
+        if d.ncon and -np.min(d.contact.dist[: d.ncon]) >= behaviour.TOUCH_DEPTH:
+            return float(si)
+    return 1.0
+
+
+def _free_every_point(sm, arm, q0, q1, other, upto) -> bool:
+    n = max(2, int(np.ceil(upto * behaviour.CHECK_MOVE / behaviour.CHECK_DT)))
+    for q in behaviour.min_jerk(q0, q1, 1.0, np.linspace(0.0, upto, n)):
+        sm.set_arms(*behaviour._pair(arm, q, other))
+        sm.collide()
+        if sm.data.ncon:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("hands", ["urdf", "icub_sim"])
+def test_the_planning_scans_answer_as_checking_every_point(monkeypatch, hands: str) -> None:
+    """The approach and path scans skip the points that their bounds clear (``_approach_cut``,
+    ``_path_free``); on every scan of real plans, they answer as checking every point does, and the
+    margins they set are gone afterwards."""
+    sm = get_model(hands=hands)
+    seen = {"cut": [], "free": []}
+    cut, free = behaviour._approach_cut, behaviour._path_free
+
+    def checked_cut(sm, *args):
+        got = cut(sm, *args)
+        assert sm.model.geom_margin.max() == 0.0
+        seen["cut"].append(got == _cut_every_point(sm, *args))
+        return got
+
+    def checked_free(sm, *args):
+        got = free(sm, *args)
+        assert sm.model.geom_margin.max() == 0.0
+        seen["free"].append((got, got == _free_every_point(sm, *args)))
+        return got
+
+    monkeypatch.setattr(behaviour, "_approach_cut", checked_cut)
+    monkeypatch.setattr(behaviour, "_path_free", checked_free)
+    for k, target in enumerate(behaviour.palm_forearm_regions()[::3]):  # until both answers came up
+        behaviour.plan_trajectory(sm, target, np.random.default_rng(k))
+        if k >= 3 and len(seen["cut"]) >= 10 and len({got for got, _ in seen["free"]}) == 2:
+            break
+    assert len(seen["cut"]) >= 10 and all(seen["cut"])
+    assert all(same for _, same in seen["free"])
+    assert {got for got, _ in seen["free"]} == {True, False}  # both answers were tested
 
 
 def test_a_urdf_file_of_the_icub_simulates_as_its_model_name(tmp_path) -> None:

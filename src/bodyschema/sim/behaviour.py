@@ -64,6 +64,9 @@ TARGET_ATTEMPTS = 40
 #: Step (s) of the planning checks along the paths, taken on a move of nominal length CHECK_MOVE (s).
 CHECK_DT = 0.02
 CHECK_MOVE = 3.0
+#: Margin (m) of the moving arm's geoms while a path is scanned for contact (:func:`_path_free`): the
+#: nearest clearance that a check measures.
+CLEARANCE = 0.02
 #: Largest angle (deg) between the finger and the inward normal of a reach (and of its via posture).
 ALIGN_ANGLE = 45.0
 #: Largest distance (m) of the reached fingertip from its goal, and of the via posture's.
@@ -198,18 +201,30 @@ def _final_ok(sm: SimModel, toucher: str, target: int, strict: bool = True, exac
 def _path_free(
     sm: SimModel, arm: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, upto: float
 ) -> bool:
-    """No contact at all along the min-jerk path from q0 to q1 before fraction ``upto`` of it.
+    """No contact at all at the points ``s_k`` of the min-jerk path from q0 to q1 before fraction
+    ``upto`` of it (``CHECK_MOVE / CHECK_DT`` points per unit fraction).
 
-    The samples are checked from the last back: a blocked path is mostly blocked near its end, where
-    the finger nears the other arm, and the answer does not depend on the order."""
+    The result is that of checking every point; most are skipped, where the clearance measured at a
+    checked point leaves no contact possible. The moving arm's geoms carry the margin ``CLEARANCE``
+    while the path is scanned, so that a check reports the distance ``c_i`` between the nearest
+    surfaces within it (``CLEARANCE`` when none are so near; every contact involves the moving arm, as
+    in :func:`_approach_cut`). A distance shrinks no faster than the points move: ``c(s_k) >= c_i -
+    |L_i - L_k|`` (:meth:`.SimModel.sweep`), so the points within ``|L_i - L_k| < c_i`` of a checked
+    one are free. The points are checked from the last back: a blocked path is mostly blocked near its
+    end, where the finger nears the other arm, and the answer does not depend on the order."""
     n = max(2, int(np.ceil(upto * CHECK_MOVE / CHECK_DT)))
-    s = np.linspace(0.0, upto, n)
-    qs = min_jerk(q0, q1, 1.0, s)
-    for q in qs[::-1]:
-        sm.set_arms(*_pair(arm, q, other))
-        sm.collide()
-        if sm.data.ncon:
-            return False
+    qs = min_jerk(q0, q1, 1.0, np.linspace(0.0, upto, n))
+    travel = sm.sweep(arm, qs)
+    d = sm.data
+    with sm.margin(arm, CLEARANCE):
+        k = n - 1
+        while k >= 0:
+            sm.set_arms(*_pair(arm, qs[k], other))
+            sm.collide()
+            clear = float(np.min(d.contact.dist[: d.ncon])) if d.ncon else CLEARANCE
+            if clear <= 0.0:
+                return False
+            k = min(k - 1, int(np.searchsorted(travel, travel[k] - clear, side="right")) - 1)
     return True
 
 
@@ -217,14 +232,27 @@ def _approach_cut(
     sm: SimModel, toucher: str, q0: np.ndarray, q1: np.ndarray, other: np.ndarray, start: float
 ) -> float:
     """Fraction of the move q0 -> q1 at which a contact first penetrates TOUCH_DEPTH (1.0 if never),
-    scanned from fraction ``start`` in steps of 1/``APPROACH_STEPS``."""
+    among the points ``s_k`` from fraction ``start`` in steps of 1/``APPROACH_STEPS``.
+
+    The result is that of checking every point in order; most are skipped, where no point after a
+    checked one can yet penetrate so deep. Every contact involves the moving arm (the target arm is
+    clear of the trunk, and an arm never collides with itself), and a penetration depth grows no faster
+    than the points that make it move: ``p(s_k) <= p(s_i) + L_k - L_i``, where ``L`` bounds the motion
+    of every point of the arm along the move (:meth:`.SimModel.sweep`) and ``p`` is 0 without contact.
+    After a point ``s_i`` checked with depth ``p_i``, the next checked is the first with ``L_k - L_i >=
+    TOUCH_DEPTH - p_i``."""
     s = np.linspace(start, 1.0, round((1.0 - start) * APPROACH_STEPS) + 1)
-    for si, q in zip(s, min_jerk(q0, q1, 1.0, s), strict=True):
-        sm.set_arms(*_pair(toucher, q, other))
+    qs = min_jerk(q0, q1, 1.0, s)
+    travel = sm.sweep(toucher, qs)
+    d = sm.data
+    k = 0
+    while k < len(s):
+        sm.set_arms(*_pair(toucher, qs[k], other))
         sm.collide()
-        d = sm.data
-        if d.ncon and -np.min(d.contact.dist[: d.ncon]) >= TOUCH_DEPTH:
-            return float(si)
+        depth = -float(np.min(d.contact.dist[: d.ncon])) if d.ncon else 0.0
+        if depth >= TOUCH_DEPTH:
+            return float(s[k])
+        k = max(k + 1, int(np.searchsorted(travel, travel[k] + TOUCH_DEPTH - max(depth, 0.0))))
     return 1.0
 
 
@@ -454,7 +482,8 @@ def _approach(
 
     The tests that decide are the same whatever their order, none draws a random number, and each is
     made only when the ones before it pass: on the via route the touch posture (one collision check) is
-    tested before the paths' scans (up to 300)."""
+    tested before the paths' scans, and the last leg's scan, which rejects most via routes (its
+    fingertip meets the skin before the leg's last tenth), before the first leg's."""
     home = body.HOME_DEG[:7]
     cut = _approach_cut(sm, toucher, home, q_reach, other, DIRECT_SCAN_START)
     if _path_free(sm, toucher, home, q_reach, other, max(0.0, cut - DIRECT_MARGIN)):
@@ -469,9 +498,9 @@ def _approach(
     cut = _approach_cut(sm, toucher, via.q, q_reach, other, 0.0)
     if not touches(min_jerk(via.q, q_reach, 1.0, np.array([cut]))[0]):
         return None
-    if not _path_free(sm, toucher, home, via.q, other, 1.0):
-        return None
     if not _path_free(sm, toucher, via.q, q_reach, other, max(0.0, cut - VIA_MARGIN)):
+        return None
+    if not _path_free(sm, toucher, home, via.q, other, 1.0):
         return None
     return [(home.copy(), via.q, 1.0), (via.q, q_reach, cut)]
 

@@ -26,9 +26,10 @@ Units: m and rad inside MuJoCo; the API of the simulator takes deg.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -305,6 +306,11 @@ class _FingerGeoms:
         )
 
 
+#: A chain's bodies that :meth:`SimModel.sweep` bounds: (its last body's name, their indices in
+#: ``_Chain.bodies``, their radii rho_b (m)).
+_Swept = tuple[str, np.ndarray, np.ndarray]
+
+
 @dataclass
 class SimModel:
     """A compiled MuJoCo model of iCub with the simulator's skin; one per process and model name."""
@@ -340,6 +346,8 @@ class SimModel:
     finger_poses: dict[tuple[str, bytes], _FingerGeoms] = field(default_factory=dict)
     # (arm, body name) -> the chain :meth:`link_poses` walks
     chains: dict[tuple[str, str], _Chain] = field(default_factory=dict)
+    # (arm, its hand angles) -> the bodies :meth:`sweep` bounds
+    sweep_bodies: dict[tuple[str, bytes], list[_Swept]] = field(default_factory=dict)
     # a true body that differs from the model (:mod:`.body_error`): the drawn perturbation, and the joint
     # offsets (rad) per arm added to every encoder angle set; empty for the nominal body
     body_truth: dict[str, Any] = field(default_factory=dict)
@@ -420,32 +428,114 @@ class SimModel:
 
         with ``Rot(a, theta) = I + sin(theta) [a]x + (1 - cos(theta)) [a]x^2`` (Rodrigues). The result
         agrees with ``set_arms`` then ``data.xpos``/``data.xmat`` to about 1e-15 (tested)."""
-        key = (arm, body_name)
-        if key not in self.chains:
-            self.chains[key] = _Chain.of(self, arm, body_name)
-        chain = self.chains[key]
+        pos, rot = self.chain_poses(arm, qs_deg, body_name)
+        return pos[:, -1], rot[:, -1]
+
+    def chain_poses(self, arm: str, qs_deg: np.ndarray, body_name: str) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`link_poses`, for every body of the chain down to ``body_name`` (the order of
+        ``_Chain.bodies``, ``body_name`` last): positions (n, B, 3; m) and rotations (n, B, 3, 3)."""
+        chain = self._chain(arm, body_name)
         d = self.data
         qs = np.deg2rad(np.asarray(qs_deg, dtype=np.float64).reshape(-1, 7))
         if self.offset_rad:
             qs = qs + self.offset_rad[arm]
         n = len(qs)
-        pos = np.repeat(d.xpos[chain.root][None, :], n, axis=0)
-        rot = np.repeat(d.xmat[chain.root].reshape(1, 3, 3), n, axis=0)
-        for offset, turn, hinges in chain.links:
-            pos = pos + rot @ offset
-            rot = rot @ turn
-            for anchor, k, k2, col, adr, q0 in hinges:
-                theta = (qs[:, col] if col >= 0 else np.full(n, d.qpos[adr])) - q0
-                at = pos + rot @ anchor
-                rot = rot @ (
-                    np.eye(3) + np.sin(theta)[:, None, None] * k + (1.0 - np.cos(theta))[:, None, None] * k2
-                )
-                pos = at - rot @ anchor
-        return pos, rot
+        # The rotations' rows side by side, ``rows[:, 3 i + r]`` = row r of posture i's rotation (3, 3n):
+        # a link's products with its constant matrices are then one matrix product, and its parts are
+        # contiguous; a link's first hinge is fused with its offset and rotation.
+        theta = np.vstack([qs[:, col] if col >= 0 else np.full(n, d.qpos[adr]) for col, adr in chain.angles])
+        theta -= chain.qpos0[:, None]
+        sin, vers = np.repeat(np.sin(theta), 3, axis=1), np.repeat(1.0 - np.cos(theta), 3, axis=1)
+        pos = np.tile(d.xpos[chain.root], n)  # (3n,): x of posture i at 3 i .. 3 i + 2
+        rows = np.tile(d.xmat[chain.root].reshape(3, 3).T, (1, n))
+        out_pos, out_rot = np.empty((n, len(chain.links), 3)), np.empty((n, len(chain.links), 3, 3))
+        for b, (turn, hinges) in enumerate(chain.links):
+            h = turn @ rows
+            if hinges:  # [R Q | R t | R Q K | R Q K^2 | R Q K c | R Q K^2 c] of the first hinge
+                sn, vr = sin[hinges[0]], vers[hinges[0]]
+                rows = h[0:3] + sn * h[4:7] + vr * h[7:10]
+                pos = pos + h[3] - sn * h[10] - vr * h[11]
+            else:  # [R Q | R t]
+                rows, pos = h[0:3], pos + h[3]
+            for j in hinges[1:]:  # [R K | R K^2 | R K c | R K^2 c] of a further hinge
+                sn, vr = sin[j], vers[j]
+                h = chain.turns[j] @ rows
+                rows = rows + sn * h[0:3] + vr * h[3:6]
+                pos = pos - sn * h[6] - vr * h[7]
+            out_pos[:, b] = pos.reshape(n, 3)
+            out_rot[:, b] = rows.T.reshape(n, 3, 3)
+        return out_pos, out_rot
+
+    def _chain(self, arm: str, body_name: str) -> _Chain:
+        key = (arm, body_name)
+        if key not in self.chains:
+            self.chains[key] = _Chain.of(self, arm, body_name)
+        return self.chains[key]
+
+    def sweep(self, arm: str, qs_deg: np.ndarray) -> np.ndarray:
+        """A bound (m) on how far any point of ``arm``'s collision geometry has moved from the first of
+        the postures ``qs_deg`` (n, 7; deg) of its joints to each, along them: ``L_0 = 0``,
+        ``L_k = L_{k-1} + max_b (|x_b(k) - x_b(k-1)| + |R_b(k) - R_b(k-1)| rho_b)``.
+
+        For a body b at ``x_b``, ``R_b`` (:meth:`chain_poses`) and a point ``c`` of it (body frame)
+        within ``rho_b`` of its origin (``rho_b = max_g |c_g| + r_g`` over its collision geoms, centre
+        ``c_g`` and bounding radius ``r_g``), the point moves by ``|dx_b + dR_b c| <= |dx_b| + |dR_b|
+        rho_b`` between two postures, where the rotation's change has the spectral norm ``|dR_b| = 2
+        sin(theta / 2) = sqrt(3 - tr(R_a^T R_b))`` (theta its angle). The bound between postures i < k is
+        ``L_k - L_i`` by the triangle inequality. It depends on the hands' posture now, which places the
+        finger geoms."""
+        qs = np.asarray(qs_deg, dtype=np.float64).reshape(-1, 7)
+        step = np.zeros(max(0, len(qs) - 1))
+        for leaf, index, rho in self._sweep_bodies(arm):
+            pos, rot = self.chain_poses(arm, qs, leaf)
+            pos, rot = pos[:, index], rot[:, index]
+            dx = np.linalg.norm(pos[1:] - pos[:-1], axis=-1)
+            dr = np.sqrt(np.clip(3.0 - np.einsum("nbij,nbij->nb", rot[1:], rot[:-1]), 0.0, None))
+            step = np.maximum(step, np.max(dx + dr * rho, axis=1))
+        return np.concatenate([[0.0], np.cumsum(step)])
+
+    def _sweep_bodies(self, arm: str) -> list[_Swept]:
+        """The bodies of ``arm`` that carry collision geoms, by chain: ``(leaf body, their indices in
+        the chain's bodies, rho_b (m))`` (:meth:`sweep`); cached per hand posture."""
+        key = (arm, self.hand_deg.get(arm, np.empty(0)).tobytes())
+        if key in self.sweep_bodies:
+            return self.sweep_bodies[key]
+        m = self.model
+        rho: dict[int, float] = {}
+        collides = (m.geom_contype | m.geom_conaffinity) > 0
+        for g in np.flatnonzero((self.geom_arm == ARMS.index(arm)) & collides):
+            b = int(m.geom_bodyid[g])
+            rho[b] = max(rho.get(b, 0.0), float(np.linalg.norm(m.geom_pos[g]) + m.geom_rbound[g]))
+        out, covered = [], set()
+        for leaf in dict.fromkeys([f"{ARM_PREFIX[arm]}_hand", self.hand_body(arm)]):
+            bodies = self._chain(arm, leaf).bodies
+            index = [k for k, b in enumerate(bodies) if b in rho]
+            out.append((leaf, np.array(index, dtype=np.int64), np.array([rho[bodies[k]] for k in index])))
+            covered |= {bodies[k] for k in index}
+        if set(rho) - covered:
+            raise SimError(f"{arm} arm: collision geoms on bodies off its chains: {set(rho) - covered}")
+        if len(self.sweep_bodies) >= FINGER_POSE_CACHE:
+            self.sweep_bodies.clear()
+        self.sweep_bodies[key] = out
+        return out
 
     def collide(self) -> None:
         """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
         mujoco.mj_collision(self.model, self.data)
+
+    @contextlib.contextmanager
+    def margin(self, arm: str, margin: float) -> Iterator[None]:
+        """Within the block, ``arm``'s collision geoms carry the margin ``margin`` (m): MuJoCo then
+        reports every geom pair with one of them that lies closer than ``margin`` (a pair's margin is
+        the larger of its geoms'), with its distance (``contact.dist``, negative when penetrating)."""
+        m = self.model
+        ids = np.flatnonzero((self.geom_arm == ARMS.index(arm)) & ((m.geom_contype | m.geom_conaffinity) > 0))
+        before = m.geom_margin[ids].copy()
+        m.geom_margin[ids] = margin
+        try:
+            yield
+        finally:
+            m.geom_margin[ids] = before
 
     def to_link(self, body_name: str, p_world: np.ndarray) -> np.ndarray:
         """A world point (m) in the frame of ``body_name``."""
@@ -828,14 +918,23 @@ def _add_icub_sim_hand(
 
 @dataclass(frozen=True)
 class _Chain:
-    """The kinematic chain from the last body that no joint of an arm moves (``root``) down to a body:
-    per body its offset and rotation in its parent (``body_pos``, ``body_quat`` as a matrix) and its
-    hinges ``(anchor, [a]x, [a]x^2, column of the arm's 7 joints or -1, qpos address, qpos0)``."""
+    """The kinematic chain from the last body that no joint of an arm moves (``root``) down to a body.
+
+    Per body (``bodies``), its rotation and offset in its parent, ``Q`` and ``t`` (``body_quat`` as a
+    matrix, ``body_pos``), and its hinges, indices into ``angles`` ((column of the arm's 7 joints or
+    -1, qpos address) per hinge), ``qpos0`` and ``turns``. A hinge of axis a (``K = [a]x``) and anchor c
+    turns the body (:meth:`SimModel.link_poses`) by ``x <- x - R (sin theta K c + (1 - cos theta) K^2
+    c)``, ``R <- R (I + sin theta K + (1 - cos theta) K^2)``; ``turns[j] = [K | K^2 | K c | K^2 c]``
+    (3, 8). A body's matrix (``links``: (matrix, hinges)) is ``[Q | t]`` (3, 4) without a hinge, else
+    ``[Q | t | Q turns[first hinge]]`` (3, 12). Both are stored transposed, as :meth:`SimModel.chain_poses`
+    uses them."""
 
     root: int
-    links: list[
-        tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray, int, int, float]]]
-    ]
+    links: list[tuple[np.ndarray, list[int]]]
+    bodies: list[int]
+    angles: list[tuple[int, int]]
+    qpos0: np.ndarray
+    turns: list[np.ndarray]
 
     @classmethod
     def of(cls, sm: SimModel, arm: str, body_name: str) -> _Chain:
@@ -856,7 +955,7 @@ class _Chain:
 
         moved = [any(int(m.jnt_qposadr[j]) in column for j in joints(b)) for b in bodies]
         first = moved.index(True) if any(moved) else len(bodies)
-        links = []
+        links, angles, qpos0, turns = [], [], [], []
         for b in bodies[first:]:
             hinges = []
             for j in joints(b):
@@ -864,12 +963,20 @@ class _Chain:
                     raise SimError(f"body {m.body(b).name}: only hinge joints are supported on an arm chain")
                 a = m.jnt_axis[j] / np.linalg.norm(m.jnt_axis[j])
                 k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+                c = m.jnt_pos[j]
                 adr = int(m.jnt_qposadr[j])
-                hinges.append((m.jnt_pos[j].copy(), k, k @ k, column.get(adr, -1), adr, float(m.qpos0[adr])))
-            turn = np.empty(9)
-            mujoco.mju_quat2Mat(turn, m.body_quat[b])
-            links.append((m.body_pos[b].copy(), turn.reshape(3, 3), hinges))
-        return cls(bodies[first - 1] if first > 0 else 0, links)
+                hinges.append(len(angles))
+                angles.append((column.get(adr, -1), adr))
+                qpos0.append(float(m.qpos0[adr]))
+                turns.append(np.column_stack([k, k @ k, k @ c, k @ k @ c]).T.copy())
+            quat = np.empty(9)
+            mujoco.mju_quat2Mat(quat, m.body_quat[b])
+            head = np.column_stack([quat.reshape(3, 3), m.body_pos[b]])
+            if hinges:
+                head = np.column_stack([head, quat.reshape(3, 3) @ turns[hinges[0]].T])
+            links.append((head.T.copy(), hinges))
+        root = bodies[first - 1] if first > 0 else 0
+        return cls(root, links, bodies[first:], angles, np.array(qpos0), turns)
 
 
 def _frame_from_z(z: np.ndarray) -> np.ndarray:
