@@ -125,13 +125,20 @@ def run_trajectory(
     events: list[list[skin.SkinContact]] = []
     truth: list[list[skin.SkinContact]] | None = [] if skin_mode == "taxel" else None
     touched: set[int] = set()
+    last: tuple[bytes, list[skin.SkinContact], list[skin.SkinContact]] | None = None
     for t, a, b in zip(skin_t, ql, qr, strict=True):
-        sm.set_arms(a, b)
-        sm.collide()
-        if truth is None:
-            cs = skin.skin_contacts(sm) if sm.data.ncon else []
+        posture = a.tobytes() + b.tobytes()
+        if last is not None and last[0] == posture:  # held still (the touch, the rest): felt as before
+            cs, exact = last[1], last[2]
         else:
-            cs, exact = skin.feel_taxels(sm) if sm.data.ncon else ([], [])
+            sm.set_arms(a, b)
+            sm.collide()
+            if truth is None:
+                cs, exact = (skin.skin_contacts(sm) if sm.data.ncon else []), []
+            else:
+                cs, exact = skin.feel_taxels(sm) if sm.data.ncon else ([], [])
+            last = (posture, cs, exact)
+        if truth is not None:
             truth.append(exact)
         events.append(cs)
         if plan.touch_start <= t <= plan.touch_end:
