@@ -68,10 +68,11 @@ CHECK_MOVE = 3.0
 #: nearest clearance that a check measures.
 CLEARANCE = 0.02
 #: What the planning scans' bounds leave for MuJoCo's contact depths, which do not follow the motion
-#: exactly (m): between neighbouring points of real approach scans, a depth grew by up to 0.08 mm more
-#: than the pair moved with iCub_SIM's cylinder fingers on its palm box (the general convex solver's
-#: contact points), and by 4e-10 m with the URDF hands; the clearances never did (12 trajectories each).
-SCAN_SLACK = 0.0005
+#: exactly (m), per hand geometry: between neighbouring points of real approach scans, a depth grew by
+#: up to 0.08 mm more than the pair moved with iCub_SIM's cylinder fingers on its palm box (the general
+#: convex solver's contact points), and by 4e-10 m with the URDF hands' capsules and boxes; the
+#: clearances never did (12 trajectories each).
+SCAN_SLACK = {"urdf": 5e-5, "icub_sim": 5e-4}
 #: Largest angle (deg) between the finger and the inward normal of a reach (and of its via posture).
 ALIGN_ANGLE = 45.0
 #: Largest distance (m) of the reached fingertip from its goal, and of the via posture's.
@@ -215,27 +216,28 @@ def _path_free(
     surfaces within it (``CLEARANCE`` when none are so near; every contact involves the moving arm, as
     in :func:`_approach_cut`). A distance shrinks no faster than the points move: ``c(s_k) >= c_i -
     |L_i - L_k|`` (:meth:`.SimModel.sweep`), so the points within ``|L_i - L_k| < c_i - SCAN_SLACK`` of
-    a checked one are free. A point nearer than ``SCAN_SLACK`` is checked again without the margin,
-    which decides: the distance that a margin gives a pair can differ in sign from the depth that the
-    plain check finds (by 0.1 mm, seen with iCub_SIM's cylinder fingers). The points are checked from
-    the last back: a blocked path is mostly blocked near its end, where the finger nears the other arm,
-    and the answer does not depend on the order."""
+    a checked one are free (the slack of the hands, ``sm.hands``). A point nearer than the slack is
+    checked again without the margin, which decides: the distance that a margin gives a pair can differ
+    in sign from the depth that the plain check finds (by 0.1 mm, seen with iCub_SIM's cylinder
+    fingers). The points are checked from the last back: a blocked path is mostly blocked near its end,
+    where the finger nears the other arm, and the answer does not depend on the order."""
     n = max(2, int(np.ceil(upto * CHECK_MOVE / CHECK_DT)))
     qs = min_jerk(q0, q1, 1.0, np.linspace(0.0, upto, n))
     travel = sm.sweep(arm, qs)
     d = sm.data
+    slack = SCAN_SLACK[sm.hands]
     with sm.margin(arm, CLEARANCE):
         k = n - 1
         while k >= 0:
             sm.set_arms(*_pair(arm, qs[k], other))
             sm.collide()
             clear = float(np.min(d.contact.dist[: d.ncon])) if d.ncon else CLEARANCE
-            if clear < SCAN_SLACK:  # too near to tell by the margin's distance: the plain check decides
+            if clear < slack:  # too near to tell by the margin's distance: the plain check decides
                 with sm.margin(arm, 0.0):
                     sm.collide()
                 if d.ncon:
                     return False
-            k = min(k - 1, int(np.searchsorted(travel, travel[k] - clear + SCAN_SLACK, side="right")) - 1)
+            k = min(k - 1, int(np.searchsorted(travel, travel[k] - clear + slack, side="right")) - 1)
     return True
 
 
@@ -251,10 +253,11 @@ def _approach_cut(
     than the points that make it move: ``p(s_k) <= p(s_i) + L_k - L_i``, where ``L`` bounds the motion
     of every point of the arm along the move (:meth:`.SimModel.sweep`) and ``p`` is 0 without contact.
     After a point ``s_i`` checked with depth ``p_i``, the next checked is the first with ``L_k - L_i >=
-    TOUCH_DEPTH - SCAN_SLACK - p_i``."""
+    TOUCH_DEPTH - SCAN_SLACK - p_i`` (the slack of the hands, ``sm.hands``)."""
     s = np.linspace(start, 1.0, round((1.0 - start) * APPROACH_STEPS) + 1)
     qs = min_jerk(q0, q1, 1.0, s)
     travel = sm.sweep(toucher, qs)
+    reach = TOUCH_DEPTH - SCAN_SLACK[sm.hands]  # how much deeper a contact can go unchecked
     d = sm.data
     k = 0
     while k < len(s):
@@ -263,7 +266,7 @@ def _approach_cut(
         depth = -float(np.min(d.contact.dist[: d.ncon])) if d.ncon else 0.0
         if depth >= TOUCH_DEPTH:
             return float(s[k])
-        k = max(k + 1, int(np.searchsorted(travel, travel[k] + TOUCH_DEPTH - SCAN_SLACK - max(depth, 0.0))))
+        k = max(k + 1, int(np.searchsorted(travel, travel[k] + reach - max(depth, 0.0))))
     return 1.0
 
 
