@@ -19,9 +19,10 @@ Method, in one run on one machine:
    shows as a distance between versions beyond the one between seeds.
 3. **The MuJoCo bound.** This simulator runs :data:`BOUND_TRAJECTORIES` trajectories in this process, on
    one core (``workers=1``), with ``mujoco.mj_kinematics`` and ``mujoco.mj_collision`` counted and their
-   arguments' ``qpos`` kept; the same calls are then replayed bare on the same model (set ``qpos``,
-   call). Share = replay time ÷ the simulator's time: the part of the simulator that is MuJoCo's own.
-   The hands' geometry stays as the last trajectory set it, so collision costs differ a little.
+   arguments' ``qpos`` kept (and the geoms' margins, where a path scan set them); the same calls are
+   then replayed bare on the same model (set ``qpos`` and those margins, call). Share = replay time ÷
+   the simulator's time: the part of the simulator that is MuJoCo's own. The hands' geometry stays as
+   the last trajectory set it, so collision costs differ a little.
 4. **Time per stage** of that same run: planning (``behaviour.plan_trajectory``), recording (the rest
    of ``record.run_trajectory``: sampling the streams and the skin) and writing (the recorder's
    ``flush``: stamps, formatting, the files).
@@ -130,7 +131,8 @@ def _bound_and_stages(trajectories: int) -> dict:
     from bodyschema.sim.model import get_model
 
     sm = get_model()
-    calls: list[tuple[bool, np.ndarray]] = []  # (is a collision check, qpos)
+    # (is a collision check, qpos, the geoms' margins where a scan set them, else None)
+    calls: list[tuple[bool, np.ndarray, np.ndarray | None]] = []
     kin, col = mujoco.mj_kinematics, mujoco.mj_collision
     spent = {"planning": 0.0, "trajectory": 0.0, "writing": 0.0}
 
@@ -145,8 +147,12 @@ def _bound_and_stages(trajectories: int) -> dict:
         return wrapper
 
     plan, run_traj, flush = behaviour.plan_trajectory, record.run_trajectory, record._Recorder.flush
-    mujoco.mj_kinematics = lambda m, d: (calls.append((False, d.qpos.copy())), kin(m, d))[1]
-    mujoco.mj_collision = lambda m, d: (calls.append((True, d.qpos.copy())), col(m, d))[1]
+
+    def margins(m: Any) -> np.ndarray | None:
+        return m.geom_margin.copy() if m.geom_margin.any() else None
+
+    mujoco.mj_kinematics = lambda m, d: (calls.append((False, d.qpos.copy(), None)), kin(m, d))[1]
+    mujoco.mj_collision = lambda m, d: (calls.append((True, d.qpos.copy(), margins(m))), col(m, d))[1]
     behaviour.plan_trajectory = timed("planning", plan)
     record.run_trajectory = timed("trajectory", run_traj)
     record._Recorder.flush = timed("writing", flush)
@@ -160,16 +166,22 @@ def _bound_and_stages(trajectories: int) -> dict:
         behaviour.plan_trajectory, record.run_trajectory, record._Recorder.flush = plan, run_traj, flush
     m, d = sm.model, sm.data
     t0 = time.perf_counter()
-    for is_col, qpos in calls:
+    margined = False
+    for is_col, qpos, margin in calls:
         d.qpos[:] = qpos
+        if is_col and (margin is not None or margined):  # a scan's margins on, or off again
+            m.geom_margin[:] = 0.0 if margin is None else margin
+            margined = margin is not None
         (col if is_col else kin)(m, d)
     bare_s = time.perf_counter() - t0
-    n_col = sum(c for c, _ in calls)
+    m.geom_margin[:] = 0.0
+    n_col = sum(c for c, _, _ in calls)
     return {
         "name": f"simulate {trajectories} trajectories, 1 worker: its MuJoCo calls replayed bare",
         "trajectories": trajectories,
         "mj_kinematics_calls": len(calls) - n_col,
         "mj_collision_calls": n_col,
+        "mj_collision_calls_with_margins": sum(c and g is not None for c, _, g in calls),
         "simulate_s": round(sim_s, 2),
         "mujoco_bare_s": round(bare_s, 2),
         "share_of_mujoco_bound": round(bare_s / sim_s, 3),

@@ -120,6 +120,8 @@ def solve(
     e = residual(c, a, q)
     lam = DAMPING**2
     eye7 = np.eye(7)
+    j = np.vstack([np.zeros((6, 7)), wr * eye7])  # the Jacobian of the residual: position, direction, rest
+    skew = np.zeros((3, 3))
     lo_r, hi_r = np.deg2rad(lo) + 1e-9, np.deg2rad(hi) - 1e-9  # at a limit, within rounding (rad)
     cos_done = np.cos(np.radians(DONE_ANGLE))
     it = 0
@@ -130,10 +132,10 @@ def solve(
             break
         mujoco.mj_comPos(m, d)
         mujoco.mj_jac(m, d, jacp, jacr, c, hb)
-        jp = jacp[:, dofs]
-        skew = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-        ja = -wo * (skew @ jacr[:, dofs])  # d a / d q = omega x a = -[a]x omega
-        j = np.vstack([jp, ja, wr * eye7])
+        j[0:3] = jacp[:, dofs]
+        skew[0, 1], skew[0, 2], skew[1, 2] = -a[2], a[1], -a[0]
+        skew[1, 0], skew[2, 0], skew[2, 1] = a[2], -a[1], a[0]
+        j[3:6] = -wo * (skew @ jacr[:, dofs])  # d a / d q = omega x a = -[a]x omega
         g = j.T @ e
         # active set: a joint at a limit whose descent direction points out of range does not move
         qr = np.deg2rad(q)
