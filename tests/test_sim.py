@@ -531,9 +531,7 @@ def _surface_points(sm, arm: str) -> np.ndarray:
 
     m, d = sm.model, sm.data
     pts = []
-    for g in np.flatnonzero(
-        (sm.geom_arm == ("left", "right").index(arm)) & ((m.geom_contype | m.geom_conaffinity) > 0)
-    ):
+    for g in sm.collision_geoms[arm]:
         rot = d.geom_xmat[g].reshape(3, 3)
         if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
             mesh = m.geom_dataid[g]

@@ -502,8 +502,7 @@ class SimModel:
             return self.sweep_bodies[key]
         m = self.model
         rho: dict[int, float] = {}
-        collides = (m.geom_contype | m.geom_conaffinity) > 0
-        for g in np.flatnonzero((self.geom_arm == ARMS.index(arm)) & collides):
+        for g in self.collision_geoms[arm]:
             b = int(m.geom_bodyid[g])
             rho[b] = max(rho.get(b, 0.0), float(np.linalg.norm(m.geom_pos[g]) + m.geom_rbound[g]))
         out, covered = [], set()
@@ -519,6 +518,14 @@ class SimModel:
         self.sweep_bodies[key] = out
         return out
 
+    @functools.cached_property
+    def collision_geoms(self) -> dict[str, np.ndarray]:
+        """Per arm, the ids of its geoms that collide (``contype`` or ``conaffinity`` set): its links',
+        its hand's primitives."""
+        m = self.model
+        collides = (m.geom_contype | m.geom_conaffinity) > 0
+        return {arm: np.flatnonzero((self.geom_arm == k) & collides) for k, arm in enumerate(ARMS)}
+
     def collide(self) -> None:
         """Run MuJoCo's collision detection on the current posture (fills ``data.contact``)."""
         mujoco.mj_collision(self.model, self.data)
@@ -529,7 +536,7 @@ class SimModel:
         reports every geom pair with one of them that lies closer than ``margin`` (a pair's margin is
         the larger of its geoms'), with its distance (``contact.dist``, negative when penetrating)."""
         m = self.model
-        ids = np.flatnonzero((self.geom_arm == ARMS.index(arm)) & ((m.geom_contype | m.geom_conaffinity) > 0))
+        ids = self.collision_geoms[arm]
         before = m.geom_margin[ids].copy()
         m.geom_margin[ids] = margin
         try:
