@@ -213,14 +213,15 @@ def _path_free(
     The result is that of checking every point; most are skipped, where the clearance measured at a
     checked point leaves no contact possible. The moving arm's geoms carry the margin ``CLEARANCE``
     while the path is scanned, so that a check reports the distance ``c_i`` between the nearest
-    surfaces within it (``CLEARANCE`` when none are so near; every contact involves the moving arm, as
-    in :func:`_approach_cut`). A distance shrinks no faster than the points move: ``c(s_k) >= c_i -
-    |L_i - L_k|`` (:meth:`.SimModel.sweep`), so the points within ``|L_i - L_k| < c_i - SCAN_SLACK`` of
-    a checked one are free (the slack of the hands, ``sm.hands``). A point nearer than the slack is
-    checked again without the margin, which decides: the distance that a margin gives a pair can differ
-    in sign from the depth that the plain check finds (by 0.1 mm, seen with iCub_SIM's cylinder
-    fingers). The points are checked from the last back: a blocked path is mostly blocked near its end,
-    where the finger nears the other arm, and the answer does not depend on the order."""
+    surfaces within it (``CLEARANCE`` when none are so near; parts that stand still keep the margin 0,
+    and they are clear or touch at every point alike). A distance shrinks no faster than the points
+    move: ``c(s_k) >= c_i - |L_i - L_k|`` (m; :meth:`.SimModel.sweep`), so the points within ``|L_i -
+    L_k| < c_i - SCAN_SLACK`` of a checked one are free (the slack of the hands, ``sm.hands``). A point
+    nearer than the slack is checked again without the margin, which decides: the distance that a
+    margin gives a pair can differ in sign from the depth that the plain check finds (by 0.1 mm, seen
+    with iCub_SIM's cylinder fingers). The points are checked from the last back: a blocked path is
+    mostly blocked near its end, where the finger nears the other arm, and the answer does not depend
+    on the order."""
     n = max(2, int(np.ceil(upto * CHECK_MOVE / CHECK_DT)))
     qs = min_jerk(q0, q1, 1.0, np.linspace(0.0, upto, n))
     travel = sm.sweep(arm, qs)
@@ -248,12 +249,12 @@ def _approach_cut(
     among the points ``s_k`` from fraction ``start`` in steps of 1/``APPROACH_STEPS``.
 
     The result is that of checking every point in order; most are skipped, where no point after a
-    checked one can yet penetrate so deep. Every contact involves the moving arm (the target arm is
-    clear of the trunk, and an arm never collides with itself), and a penetration depth grows no faster
-    than the points that make it move: ``p(s_k) <= p(s_i) + L_k - L_i``, where ``L`` bounds the motion
-    of every point of the arm along the move (:meth:`.SimModel.sweep`) and ``p`` is 0 without contact.
-    After a point ``s_i`` checked with depth ``p_i``, the next checked is the first with ``L_k - L_i >=
-    TOUCH_DEPTH - SCAN_SLACK - p_i`` (the slack of the hands, ``sm.hands``)."""
+    checked one can yet penetrate so deep. A penetration depth grows no faster than the points that
+    make it move (a contact between parts that stand still keeps its depth): ``p(s_k) <= p(s_i) + L_k -
+    L_i`` (m), where ``L`` bounds the motion of every point of the arm along the move
+    (:meth:`.SimModel.sweep`) and ``p`` is 0 without contact. After a point ``s_i`` checked with depth
+    ``p_i``, the next checked is the first with ``L_k - L_i >= TOUCH_DEPTH - SCAN_SLACK - p_i`` (the
+    slack of the hands, ``sm.hands``)."""
     s = np.linspace(start, 1.0, round((1.0 - start) * APPROACH_STEPS) + 1)
     qs = min_jerk(q0, q1, 1.0, s)
     travel = sm.sweep(toucher, qs)
