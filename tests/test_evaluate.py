@@ -510,3 +510,22 @@ def test_best_predictor_is_the_best_mean_rank() -> None:
     }
     assert best_predictor(rows) == "b"
     assert best_predictor({"x": {"available": False}}) is None
+
+
+def test_the_experience_curve_writes_a_reference_at_zero_beside_its_log_axis(monkeypatch, tmp_path) -> None:
+    """A reference at 0 (the oracle's localization error) cannot be drawn on a log axis: the panel names
+    it in its corner, and its y range stays that of the data (the line at 0 stretched it to 1e-16)."""
+    from bodyschema.evaluate import figures
+
+    saved = {}
+    monkeypatch.setattr(figures, "_save", lambda fig, path: saved.setdefault("fig", fig) and Path(path))
+    rows = [
+        {"model": "schema_taxels", "hours": h, "joint_rmse_deg_mean": 0.3, "touch_auroc_macro": 0.99,
+         "touch_ap_macro": 0.6, "touch_f1_macro": 0.5, "localization_mm_median": mm}
+        for h, mm in ((1.0, 2.2), (2.0, 1.7), (3.0, 1.5))
+    ]  # fmt: skip
+    refs = {"knn": {"localization_mm_median": 1.4}, "oracle": {"localization_mm_median": 0.0}}
+    figures.fig_experience_curve(rows, refs, tmp_path / "curve.png")
+    ax = saved["fig"].axes[4]
+    assert ax.get_yscale() == "log" and ax.get_ylim()[0] > 0.1
+    assert any("oracle: 0 (off the log axis)" in t.get_text() for t in ax.texts)

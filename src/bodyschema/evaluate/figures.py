@@ -488,7 +488,9 @@ def fig_experience_curve(
     path: str | os.PathLike[str],
 ) -> Path:
     """Test metrics against hours of training experience (h, log scale), one line per model, with the
-    reference predictors ``refs`` (name -> scored summary: no change, k-NN, oracle) as horizontal lines.
+    reference predictors ``refs`` (name -> scored summary: no change, k-NN, oracle) as horizontal lines;
+    on a logarithmic panel, a reference at 0 or below (the oracle's localization error, 0 mm) is written
+    in the panel's corner instead.
 
     ``rows``: curve points with ``model``, ``hours`` and the :data:`CURVE_PANELS` metrics (and
     :data:`LOCALIZATION_PANEL`'s, drawn where some point has it).
@@ -504,12 +506,19 @@ def fig_experience_curve(
         for name, colour in lines.items():
             d = df[(df["model"] == name) & df[key].notna()].sort_values("hours")
             ax.plot(d["hours"], d[key], "o-", color=colour, label=name, lw=1.8, ms=4)
+        off_axis = []  # references at 0 or below, which a log axis cannot show
         for ref, e in refs.items():
             v = e.get(key)
             if v is None:
                 continue
+            if log and float(v) <= 0.0:
+                off_axis.append(f"{ref.replace('_', ' ')}: {float(v):g}")
+                continue
             colour, style = _REF_STYLE.get(ref, ("0.5", "--"))
             ax.axhline(float(v), color=colour, ls=style, lw=1.2, label=ref.replace("_", " "))
+        if off_axis:
+            note = "; ".join(off_axis) + " (off the log axis)"
+            ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=8, color="0.3", va="bottom")
         ax.set_xscale("log")
         ticks = sorted({round(float(h), 2) for h in df["hours"].dropna()}) if len(df) else []
         if ticks:
@@ -532,8 +541,9 @@ def fig_experience_curve(
     for ax in axes[0]:
         for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(lab, h)
-    # the legend in a corner the last panel's lines leave free: scores rise to the upper right, errors fall
-    corner = "upper right" if panels[-1] is LOCALIZATION_PANEL else "lower right"
+    # the legend in a corner the last panel's lines leave free: scores rise to the upper right; the
+    # localization error falls from its first point (a taxel model's curve starts at 1 h, mid-axis)
+    corner = "upper left" if panels[-1] is LOCALIZATION_PANEL else "lower right"
     axes[0][-1].legend(list(handles.values()), list(handles), fontsize=8, loc=corner)
     fig.suptitle("Experience curve: the same held-out test trajectories at every point", fontsize=12)
     return _save(fig, path)
