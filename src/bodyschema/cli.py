@@ -145,6 +145,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         bounds=args.bounds,
         urdf=args.urdf,
         skin_depth=args.skin_depth,
+        skin_surface=args.skin_surface,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -503,6 +504,13 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="also fit the skin's depth beneath the surface that touches (default: with --measure skin)",
+    )
+    sp.add_argument(
+        "--skin-surface",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="move each skin point along its normal onto its link's collision surface in the nominal "
+        "model (default: with --measure skin on the model's link frames)",
     )
     sp.add_argument(
         "--point-noise", type=float, default=1.0, metavar="MM", help="noise per axis of a point (mm)"

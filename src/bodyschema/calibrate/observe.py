@@ -135,12 +135,16 @@ def from_recording(
     every_line: bool = False,
     frames: str = "link",
     model: str | None = None,
+    surface: bool = False,
+    hands: str = "urdf",
 ) -> tuple[Touches, dict]:
     """The self-touches of a recording folder (``joints_leftArm``, ``joints_rightArm``, ``skin_events``)
     with the ``measure`` setting (module docstring), and the counts of what was read and skipped.
     ``every_line``: every closing line is an observation (for a recording whose arms move while they
     touch, as iCub_SIM's do), not only each self-touch's stillest one. ``frames``: the frames of the
-    dump's CoPs (:data:`FRAMES`); ``dh`` ones are moved into the link frames of ``model``."""
+    dump's CoPs (:data:`FRAMES`); ``dh`` ones are moved into the link frames of ``model``. ``surface``
+    (with ``skin``): each point moved along its normal onto its link's collision surface in ``model``
+    with the ``hands`` geometry, the hand posed by its recorded joints (:mod:`.surface`)."""
     if measure not in MEASURES:
         raise CalibrateError(f"--measure {measure!r}: expected one of {list(MEASURES)}")
     if frames not in FRAMES:
@@ -230,18 +234,52 @@ def from_recording(
         return _empty(measure), counts
     sel = [rows[i] for i in chosen]
     r_idx = np.array([s[0] for s in sel])
+    points = {a: np.array([s[2][a] for s in sel]) for a in ARMS}
+    normals = {a: np.array([s[5][a] for s in sel]) for a in ARMS} if measure == "skin" else None
+    if surface and normals is not None:
+        points, counts["skin_points_unmoved"] = _onto_surface(
+            points, sel, normals, arms, t_arm, t_skin[r_idx], model, hands
+        )
     touches = Touches(
         q={a: _interp(t_arm[a], arms[a].values[:, :7], t_skin[r_idx]) for a in ARMS},
         link={a: np.array([s[1][a] for s in sel]) for a in ARMS},
-        point={a: np.array([s[2][a] for s in sel]) for a in ARMS},
+        point=points,
         region={a: np.array([s[3][a] for s in sel]) for a in ARMS},
         time=t_skin[r_idx],
         line=skin.line_numbers[r_idx],
         measure=measure,
         episode=np.searchsorted(np.array([run[0] for run in runs]), chosen, side="right") - 1,
-        normal={a: np.array([s[5][a] for s in sel]) for a in ARMS} if measure == "skin" else None,
+        normal=normals,
     )
     return touches, counts
+
+
+def _onto_surface(
+    points: dict[str, np.ndarray],
+    sel: list,
+    normals: dict[str, np.ndarray],
+    arms: dict,
+    t_arm: dict[str, np.ndarray],
+    t: np.ndarray,
+    model: str | None,
+    hands: str,
+) -> tuple[dict[str, np.ndarray], int]:
+    """The skin points moved onto their links' surfaces (:func:`.surface.onto_surface`), each hand posed
+    by its joints at the arm sample nearest the touch (a hand holds still while it touches), and the
+    count of points left unmoved."""
+    from bodyschema.calibrate import surface
+    from bodyschema.sim.model import DEFAULT_MODEL, get_model
+
+    sm = get_model(model or DEFAULT_MODEL, hands)
+    out, unmoved = {}, 0
+    for a in ARMS:
+        near = np.clip(np.searchsorted(t_arm[a], t), 1, len(t_arm[a]) - 1)
+        near -= (t - t_arm[a][near - 1]) < (t_arm[a][near] - t)
+        hand_deg = arms[a].values[near, 7 : body.ARM_STATE_SIZE]
+        link = np.array([s[1][a] for s in sel])
+        out[a], k = surface.onto_surface(sm, a, link, points[a], normals[a], hand_deg)
+        unmoved += k
+    return out, unmoved
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

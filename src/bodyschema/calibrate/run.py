@@ -88,12 +88,15 @@ def calibrate(
     bounds: float | None = None,
     urdf: str | os.PathLike[str] | None = None,
     skin_depth: bool | None = None,
+    skin_surface: bool | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
     default: the recording's model). ``skin_depth``: also fit the skin's depth beneath the surface that
     touches, one for the forearms' skin and one for the hands' (:mod:`.chain`; default: with the
-    ``skin`` measure)."""
+    ``skin`` measure). ``skin_surface``: move each skin point along its normal onto its link's
+    collision surface in the nominal model (:mod:`.surface`; default: with the ``skin`` measure on the
+    model's link frames, the simulator's; the surface is the recording's ``hands`` geometry)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
@@ -104,9 +107,11 @@ def calibrate(
     skin_depth = measure == "skin" if skin_depth is None else skin_depth
     mask = chains.select(params, arm, depth=skin_depth)
     frames = frames or ("link" if manifest else "dh")
+    skin_surface = measure == "skin" and frames == "link" if skin_surface is None else skin_surface
+    hands = str(manifest.get("hands", "urdf"))
 
     def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
-        return observe.from_recording(path, how, every_line, frames, model)
+        return observe.from_recording(path, how, every_line, frames, model, skin_surface, hands)
 
     found, counts = read(rec, measure)
     if len(found) == 0:
@@ -178,6 +183,7 @@ def calibrate(
             "frames": frames,
             "bounds": bounds,
             "skin_depth": skin_depth,
+            "skin_surface": skin_surface,
         },
         "touches": {**counts, "pool": len(pool), "held_out": len(held), "used": n},
         "fit": {

@@ -1,0 +1,152 @@
+"""Skin points onto the surface that touches: the lines' intervals in convex geoms, and on recordings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import ConvexHull
+
+from bodyschema.calibrate import chain, observe, surface
+from bodyschema.cli import main
+from bodyschema.sim.model import get_model
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _segment_distance(x: np.ndarray, c: np.ndarray, u: np.ndarray, half: float) -> np.ndarray:
+    s = np.clip((x - c) @ u, -half, half)
+    return np.linalg.norm(x - (c + s[..., None] * u), axis=-1)
+
+
+def _check_interval(inside, s_in: np.ndarray, s_out: np.ndarray, p: np.ndarray, n: np.ndarray) -> None:
+    """Against a brute-force scan of each line: the interval is where the line is inside."""
+    s = np.linspace(-0.2, 0.2, 8001)
+    for k in range(len(p)):
+        on = inside(p[k] + s[:, None] * n[k])
+        if not on.any():
+            assert np.isnan(s_in[k]) and np.isnan(s_out[k])
+            continue
+        assert s[on].min() == pytest.approx(s_in[k], abs=1e-4)
+        assert s[on].max() == pytest.approx(s_out[k], abs=1e-4)
+
+
+_vec = st.tuples(*[st.floats(-1.0, 1.0)] * 3).map(np.array).filter(lambda v: np.linalg.norm(v) > 0.1)
+
+
+@settings(max_examples=25, deadline=None)
+@given(u=_vec, half=st.floats(0.0, 0.03), r=st.floats(0.003, 0.02), seed=st.integers(0, 10_000))
+def test_a_capsules_interval_is_where_the_line_is_inside(u, half: float, r: float, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    c, u = rng.normal(0, 0.01, 3), _unit(u)
+    p, n = rng.normal(0, 0.03, (6, 3)), _unit(rng.normal(size=(6, 3)))
+    n[0] = u  # along the axis
+    n[1] = _unit(np.cross(u, rng.normal(size=3)))  # normal to it
+    s_in, s_out = surface.capsule_interval(c, u, half, r, p, n)
+    _check_interval(lambda x: _segment_distance(x, c, u, half) <= r, s_in, s_out, p, n)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_a_polytopes_interval_is_where_the_line_is_inside(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    eq = ConvexHull(rng.normal(0, 0.03, (30, 3))).equations
+    a, b = eq[:, :3], -eq[:, 3]
+    p, n = rng.normal(0, 0.03, (6, 3)), _unit(rng.normal(size=(6, 3)))
+    s_in, s_out = surface.halfspace_interval(a, b, p, n)
+    _check_interval(lambda x: (x @ a.T <= b).all(-1), s_in, s_out, p, n)
+
+
+def _inside_geom(m, g: int):
+    """Membership of geom ``g`` (body frame), computed without :mod:`.surface`: a box's faces, a
+    capsule's segment distance, a mesh's hull by Delaunay triangulation of its vertices."""
+    import mujoco
+    from scipy.spatial import Delaunay
+
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+    rot, c, size = rot.reshape(3, 3), m.geom_pos[g].copy(), m.geom_size[g].copy()
+    kind = m.geom_type[g]
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return lambda x: (np.abs((x - c) @ rot) <= size).all(-1)
+    if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return lambda x: _segment_distance(x, c, rot[:, 2], size[1]) <= size[0]
+    mesh = m.geom_dataid[g]
+    v = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]] @ rot.T + c
+    tri = Delaunay(v)
+    return lambda x: tri.find_simplex(x) >= 0
+
+
+def test_the_simulators_geoms_put_a_point_on_their_surface() -> None:
+    """Each kind of the hand's and forearm's collision geoms (box, capsule, mesh): a point inside, moved
+    onto the surface along any direction, is inside just before it and outside just after."""
+    import mujoco
+
+    sm = get_model()
+    m = sm.model
+    rng = np.random.default_rng(0)
+    kinds = {}
+    for g in [*sm.hand_geoms["left"], sm.forearm_geom["left"]]:
+        kinds.setdefault(int(m.geom_type[g]), g)
+    assert set(kinds) == {
+        mujoco.mjtGeom.mjGEOM_BOX,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        mujoco.mjtGeom.mjGEOM_MESH,
+    }
+    for g in kinds.values():
+        inside = _inside_geom(m, g)
+        p = np.tile(m.geom_pos[g], (20, 1)) + rng.normal(0, 1e-4, (20, 3))
+        assert inside(p).all()
+        n = _unit(rng.normal(size=(20, 3)))
+        t = surface.shift(m, [g], p, n)
+        assert np.isfinite(t).all() and (t > 0).all()
+        assert inside(p + (t - 1e-6)[:, None] * n).all()
+        assert not inside(p + (t + 1e-6)[:, None] * n).any()
+
+
+@pytest.fixture(scope="module")
+def taxel_recording(tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("surface") / "rec"
+    argv = ["simulate", "-o", str(out), "--trajectories", "24", "--seed", "3", "--workers", "1"]
+    assert main(argv) == 0
+    return out
+
+
+def test_the_forearms_skin_points_land_on_the_surface_that_touched(taxel_recording) -> None:
+    """On the simulator's taxel skin, each forearm skin point's error from the exact contact point along
+    the skin's normal varies from touch to touch (the convex hull stands 0-10 mm above the taxels);
+    moved onto the surface, what is left is nearly constant (the contact's half depth)."""
+    ideal = observe.from_recording(taxel_recording, "ideal")[0]
+    plain, _ = observe.from_recording(taxel_recording, "skin")
+    moved, counts = observe.from_recording(taxel_recording, "skin", surface=True)
+    assert counts["skin_points_unmoved"] == 0
+    assert np.array_equal(plain.line, moved.line)
+    _, i_s, i_i = np.intersect1d(plain.line, ideal.line, return_indices=True)
+    spread = {}
+    for name, t in (("plain", plain), ("moved", moved)):
+        along = []
+        for arm in ("left", "right"):
+            on = t.link[arm][i_s] == chain.FOREARM
+            e = t.point[arm][i_s][on] - ideal.point[arm][i_i][on]
+            along.append((e * t.normal[arm][i_s][on]).sum(1))
+        along = np.concatenate(along)
+        assert len(along) >= 5
+        spread[name] = along.std()
+    assert spread["moved"] < 0.5e-3 < spread["plain"]
+    assert spread["moved"] < 0.3 * spread["plain"]
+
+
+def test_calibrate_moves_skin_points_by_default_with_the_skin_measure(tmp_path, taxel_recording) -> None:
+    import json
+
+    out = tmp_path / "cal"
+    argv = ["calibrate", str(taxel_recording), "-o", str(out), "--measure", "skin", "--no-curve", "--prior"]
+    assert main(argv) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["settings"]["skin_surface"] is True and doc["touches"]["skin_points_unmoved"] == 0
+    assert main([*argv, "--overwrite", "--no-skin-surface"]) == 0
+    doc = json.loads((out / "calibration.json").read_text())
+    assert doc["settings"]["skin_surface"] is False and "skin_points_unmoved" not in doc["touches"]
