@@ -20,7 +20,9 @@ Method, in one run:
      (:func:`.fit.closing_touches`, the design of the README's "probe" figures), scored on the same
      held-out postures;
    * the ``skin`` setting at 1,000 (the taxel skin's CoPs: the recordings are made with ``--skin
-     taxel``), with the skin's depths fitted, as ``calibrate --measure skin`` does, and without;
+     taxel``) as ``calibrate --measure skin`` does it: each point moved onto its link's collision
+     surface (:mod:`bodyschema.calibrate.surface`) and the skin's depths fitted; beside it, the depths
+     held at 0, and the points left where the skin reports them;
    * the default body fitted with ``offsets`` alone;
    * the offsets body's RMS offset error (deg) with 50 and 200 touches.
 4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
@@ -91,7 +93,12 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     x_true = chain.truth_vector(c, json.loads((rec / "manifest.json").read_text())["true_body"])
     rng = np.random.default_rng(k)
     ideal = observe.with_noise(observe.from_recording(rec)[0], rng, 1.0, 0.05)
-    skin = observe.with_noise(observe.from_recording(rec, "skin")[0], np.random.default_rng(k), 1.0, 0.05)
+    skin, skin_plain = (
+        observe.with_noise(
+            observe.from_recording(rec, "skin", surface=s)[0], np.random.default_rng(k), 1.0, 0.05
+        )
+        for s in (True, False)
+    )
     dh, off = c.select("dh", "both"), c.select("offsets", "both")
     n_max = min(1000, len(ideal))
     order = F.select(c, ideal, n_max, "random", dh, seed=k)
@@ -127,6 +134,8 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     dh_depth = c.select("dh", "both", depth=True)
     out["skin_touch_region_1000"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh_depth, restarts=1).x)
     out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh, restarts=1).x)
+    plain = skin_plain.subset(np.arange(min(1000, len(skin_plain))))
+    out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, plain, dh_depth, restarts=1).x)
     f_off = F.fit(c, ideal.subset(order[:n_max]), off, restarts=1)
     out["offsets_only_on_full_body_touch_region"] = tr(f_off.x)
 
