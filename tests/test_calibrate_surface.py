@@ -27,8 +27,8 @@ def _check_interval(inside, s_in: np.ndarray, s_out: np.ndarray, p: np.ndarray, 
     s = np.linspace(-0.2, 0.2, 8001)
     for k in range(len(p)):
         on = inside(p[k] + s[:, None] * n[k])
-        if not on.any():
-            assert np.isnan(s_in[k]) and np.isnan(s_out[k])
+        if not on.any():  # missed, or met on less than the scan's step
+            assert np.isnan(s_in[k]) or s_out[k] - s_in[k] < 2 * (s[1] - s[0])
             continue
         assert s[on].min() == pytest.approx(s_in[k], abs=1e-4)
         assert s[on].max() == pytest.approx(s_out[k], abs=1e-4)
@@ -39,14 +39,27 @@ _vec = st.tuples(*[st.floats(-1.0, 1.0)] * 3).map(np.array).filter(lambda v: np.
 
 @settings(max_examples=25, deadline=None)
 @given(u=_vec, half=st.floats(0.0, 0.03), r=st.floats(0.003, 0.02), seed=st.integers(0, 10_000))
-def test_a_capsules_interval_is_where_the_line_is_inside(u, half: float, r: float, seed: int) -> None:
+def test_a_capsules_and_a_cylinders_interval_is_where_the_line_is_inside(
+    u, half: float, r: float, seed: int
+) -> None:
     rng = np.random.default_rng(seed)
     c, u = rng.normal(0, 0.01, 3), _unit(u)
     p, n = rng.normal(0, 0.03, (6, 3)), _unit(rng.normal(size=(6, 3)))
     n[0] = u  # along the axis
     n[1] = _unit(np.cross(u, rng.normal(size=3)))  # normal to it
+    p[2] = c + 0.5 * r * n[1]  # on a line along the axis, within the radius
+    n[2] = u
     s_in, s_out = surface.capsule_interval(c, u, half, r, p, n)
     _check_interval(lambda x: _segment_distance(x, c, u, half) <= r, s_in, s_out, p, n)
+
+    def in_cylinder(x: np.ndarray) -> np.ndarray:
+        axial = (x - c) @ u
+        return (np.abs(axial) <= half) & (np.linalg.norm(x - c - axial[..., None] * u, axis=-1) <= r)
+
+    s_in, s_out = surface.cylinder_interval(c, u, half, r, p, n)
+    if half < 1e-3:  # the scan cannot resolve a thinner cylinder
+        return
+    _check_interval(in_cylinder, s_in, s_out, p, n)
 
 
 @settings(max_examples=25, deadline=None)
@@ -74,28 +87,36 @@ def _inside_geom(m, g: int):
         return lambda x: (np.abs((x - c) @ rot) <= size).all(-1)
     if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
         return lambda x: _segment_distance(x, c, rot[:, 2], size[1]) <= size[0]
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        u = rot[:, 2]
+
+        def in_cylinder(x: np.ndarray) -> np.ndarray:
+            axial = (x - c) @ u
+            radial = np.linalg.norm(x - c - axial[..., None] * u, axis=-1)
+            return (np.abs(axial) <= size[1]) & (radial <= size[0])
+
+        return in_cylinder
     mesh = m.geom_dataid[g]
     v = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]] @ rot.T + c
     tri = Delaunay(v)
     return lambda x: tri.find_simplex(x) >= 0
 
 
-def test_the_simulators_geoms_put_a_point_on_their_surface() -> None:
-    """Each kind of the hand's and forearm's collision geoms (box, capsule, mesh): a point inside, moved
-    onto the surface along any direction, is inside just before it and outside just after."""
+@pytest.mark.parametrize("hands", ["urdf", "icub_sim"])
+def test_the_simulators_geoms_put_a_point_on_their_surface(hands: str) -> None:
+    """Each kind of the hand's and forearm's collision geoms (boxes, the URDF hands' capsules, iCub_SIM's
+    cylinders, the forearm's mesh): a point inside, moved onto the surface along any direction, is
+    inside just before it and outside just after."""
     import mujoco
 
-    sm = get_model()
+    sm = get_model(hands=hands)
     m = sm.model
     rng = np.random.default_rng(0)
     kinds = {}
     for g in [*sm.hand_geoms["left"], sm.forearm_geom["left"]]:
         kinds.setdefault(int(m.geom_type[g]), g)
-    assert set(kinds) == {
-        mujoco.mjtGeom.mjGEOM_BOX,
-        mujoco.mjtGeom.mjGEOM_CAPSULE,
-        mujoco.mjtGeom.mjGEOM_MESH,
-    }
+    finger = mujoco.mjtGeom.mjGEOM_CAPSULE if hands == "urdf" else mujoco.mjtGeom.mjGEOM_CYLINDER
+    assert set(kinds) == {mujoco.mjtGeom.mjGEOM_BOX, finger, mujoco.mjtGeom.mjGEOM_MESH}
     for g in kinds.values():
         inside = _inside_geom(m, g)
         p = np.tile(m.geom_pos[g], (20, 1)) + rng.normal(0, 1e-4, (20, 3))

@@ -14,9 +14,9 @@ link is convex, so the line meets it on one interval ``[s_in, s_out]`` (m):
   ``s_out = min_{a_i.n > 0} (b_i - a_i.p) / (a_i.n)`` and ``s_in = max_{a_i.n < 0}`` of the same;
 * a sphere of centre ``c`` and radius ``r``: the roots of ``|p + s n - c|^2 = r^2``, i.e.
   ``s = -b -+ sqrt(b^2 - |p - c|^2 + r^2)`` with ``b = n.(p - c)``;
-* a capsule (segment ``c +- h u``, radius ``r``): the hull of its two end spheres' intervals and its
-  cylinder's, the roots of ``|w_perp + s n_perp|^2 = r^2`` (``w = p - c``, ``perp``: the part normal
-  to ``u``) within the slab ``|u.(p + s n - c)| <= h``.
+* a cylinder (axis ``c +- h u``, radius ``r``): the roots of ``|w_perp + s n_perp|^2 = r^2``
+  (``w = p - c``, ``perp``: the part normal to ``u``) within the slab ``|u.(p + s n - c)| <= h``;
+* a capsule: the hull of that cylinder's interval and its two end spheres'.
 
 The point's geom is the one whose interval lies nearest ``s = 0`` (containing it, for a point beneath
 the surface), within :data:`MAX_SHIFT`; ``t = s_out`` of that geom. A point with no geom within reach,
@@ -48,7 +48,7 @@ def halfspace_interval(
     ``a x <= b`` (``a`` (f, 3), ``b`` (f,)); NaN where a line misses it."""
     an = n @ a.T
     num = b[None, :] - p @ a.T
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s = num / an
     s_out = np.where(an > _EPS, s, np.inf).min(1)
     s_in = np.where(an < -_EPS, s, -np.inf).max(1)
@@ -66,12 +66,11 @@ def sphere_interval(c: np.ndarray, r: float, p: np.ndarray, n: np.ndarray) -> tu
     return -b - root, -b + root
 
 
-def capsule_interval(
+def cylinder_interval(
     c: np.ndarray, u: np.ndarray, half: float, r: float, p: np.ndarray, n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Interval (m) of the lines ``p + s n`` inside the capsule of axis ``c +- half u`` and radius ``r``
-    (module docstring); NaN where missed."""
-    ends = [sphere_interval(c + k * half * u, r, p, n) for k in (1.0, -1.0)]
+    """Interval (m) of the lines ``p + s n`` inside the cylinder of axis ``c +- half u`` and radius
+    ``r`` (module docstring); NaN where missed."""
     w = p - c
     nu, wu = n @ u, w @ u
     n_perp, w_perp = n - nu[:, None] * u, w - wu[:, None] * u
@@ -79,19 +78,29 @@ def capsule_interval(
     qb = (n_perp * w_perp).sum(1)
     disc = qb * qb - qa * ((w_perp * w_perp).sum(1) - r * r)
     along = np.abs(nu) > _EPS
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         root = np.sqrt(np.where((disc >= 0) & (qa > _EPS), disc, np.nan))
-        c_in, c_out = (-qb - root) / qa, (-qb + root) / qa
+        s_in, s_out = (-qb - root) / qa, (-qb + root) / qa
         s1, s2 = (-half - wu) / nu, (half - wu) / nu
+    # a line along the axis is inside the round part wherever it is within r of the axis
+    axial = (qa <= _EPS) & ((w_perp * w_perp).sum(1) <= r * r)
+    s_in, s_out = np.where(axial, -np.inf, s_in), np.where(axial, np.inf, s_out)
     lo = np.where(along, np.minimum(s1, s2), np.where(np.abs(wu) <= half, -np.inf, np.nan))
     hi = np.where(along, np.maximum(s1, s2), np.inf)
-    c_in, c_out = np.maximum(c_in, lo), np.minimum(c_out, hi)
-    missed = ~(c_in <= c_out)
-    c_in, c_out = np.where(missed, np.nan, c_in), np.where(missed, np.nan, c_out)
-    ins = np.stack([ends[0][0], ends[1][0], c_in])
-    outs = np.stack([ends[0][1], ends[1][1], c_out])
+    s_in, s_out = np.maximum(s_in, lo), np.minimum(s_out, hi)
+    missed = ~(s_in <= s_out)
+    return np.where(missed, np.nan, s_in), np.where(missed, np.nan, s_out)
+
+
+def capsule_interval(
+    c: np.ndarray, u: np.ndarray, half: float, r: float, p: np.ndarray, n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Interval (m) of the lines ``p + s n`` inside the capsule of axis ``c +- half u`` and radius ``r``
+    (module docstring); NaN where missed."""
+    parts = [sphere_interval(c + k * half * u, r, p, n) for k in (1.0, -1.0)]
+    parts.append(cylinder_interval(c, u, half, r, p, n))
     with np.errstate(invalid="ignore"):
-        return np.fmin.reduce(ins, axis=0), np.fmax.reduce(outs, axis=0)
+        return np.fmin.reduce([a for a, _ in parts], axis=0), np.fmax.reduce([b for _, b in parts], axis=0)
 
 
 @functools.lru_cache(maxsize=8)
@@ -118,11 +127,13 @@ def geom_interval(
         return halfspace_interval(a @ rot.T, b + a @ rot.T @ c, p, n)
     if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
         return capsule_interval(c, rot[:, 2], float(size[1]), float(size[0]), p, n)
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return cylinder_interval(c, rot[:, 2], float(size[1]), float(size[0]), p, n)
     if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
         return sphere_interval(c, float(size[0]), p, n)
     raise CalibrateError(
         f"geom {g}: a {mujoco.mjtGeom(kind).name} has no surface rule "
-        "(expected a box, mesh, capsule or sphere)"
+        "(expected a box, mesh, capsule, cylinder or sphere)"
     )
 
 
