@@ -38,6 +38,7 @@ import numpy as np
 from bodyschema import body, yarp
 from bodyschema.calibrate.chain import FOREARM, HAND
 from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.sim.hand import DEFAULT_HANDS
 from bodyschema.sim.model import ARMS
 from bodyschema.sim.record import TRUTH_FOLDER
 
@@ -136,7 +137,7 @@ def from_recording(
     frames: str = "link",
     model: str | None = None,
     surface: bool = False,
-    hands: str = "urdf",
+    hands: str = DEFAULT_HANDS,
 ) -> tuple[Touches, dict]:
     """The self-touches of a recording folder (``joints_leftArm``, ``joints_rightArm``, ``skin_events``)
     with the ``measure`` setting (module docstring), and the counts of what was read and skipped.
@@ -234,15 +235,16 @@ def from_recording(
         return _empty(measure), counts
     sel = [rows[i] for i in chosen]
     r_idx = np.array([s[0] for s in sel])
+    links = {a: np.array([s[1][a] for s in sel]) for a in ARMS}
     points = {a: np.array([s[2][a] for s in sel]) for a in ARMS}
     normals = {a: np.array([s[5][a] for s in sel]) for a in ARMS} if measure == "skin" else None
     if surface and normals is not None:
         points, counts["skin_points_unmoved"] = _onto_surface(
-            points, sel, normals, arms, t_arm, t_skin[r_idx], model, hands
+            links, points, normals, arms, t_arm, t_skin[r_idx], model, hands
         )
     touches = Touches(
         q={a: _interp(t_arm[a], arms[a].values[:, :7], t_skin[r_idx]) for a in ARMS},
-        link={a: np.array([s[1][a] for s in sel]) for a in ARMS},
+        link=links,
         point=points,
         region={a: np.array([s[3][a] for s in sel]) for a in ARMS},
         time=t_skin[r_idx],
@@ -255,8 +257,8 @@ def from_recording(
 
 
 def _onto_surface(
+    links: dict[str, np.ndarray],
     points: dict[str, np.ndarray],
-    sel: list,
     normals: dict[str, np.ndarray],
     arms: dict,
     t_arm: dict[str, np.ndarray],
@@ -265,8 +267,8 @@ def _onto_surface(
     hands: str,
 ) -> tuple[dict[str, np.ndarray], int]:
     """The skin points moved onto their links' surfaces (:func:`.surface.onto_surface`), each hand posed
-    by its joints at the arm sample nearest the touch (a hand holds still while it touches), and the
-    count of points left unmoved."""
+    by its joints (deg) at the arm sample nearest the touch's time ``t`` (s; a hand holds still while
+    it touches), and the count of points left unmoved."""
     from bodyschema.calibrate import surface
     from bodyschema.sim.model import DEFAULT_MODEL, get_model
 
@@ -276,8 +278,7 @@ def _onto_surface(
         near = np.clip(np.searchsorted(t_arm[a], t), 1, len(t_arm[a]) - 1)
         near -= (t - t_arm[a][near - 1]) < (t_arm[a][near] - t)
         hand_deg = arms[a].values[near, 7 : body.ARM_STATE_SIZE]
-        link = np.array([s[1][a] for s in sel])
-        out[a], k = surface.onto_surface(sm, a, link, points[a], normals[a], hand_deg)
+        out[a], k = surface.onto_surface(sm, a, links[a], points[a], normals[a], hand_deg)
         unmoved += k
     return out, unmoved
 

@@ -36,6 +36,7 @@ from bodyschema.calibrate import chain, observe, score
 from bodyschema.calibrate import fit as fitting
 from bodyschema.calibrate import urdf as urdf_file
 from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.sim.hand import DEFAULT_HANDS
 from bodyschema.sim.model import ARMS, DEFAULT_MODEL
 
 #: Touch counts of the calibration curve (those up to the pool's size are fitted).
@@ -108,10 +109,10 @@ def calibrate(
     mask = chains.select(params, arm, depth=skin_depth)
     frames = frames or ("link" if manifest else "dh")
     skin_surface = measure == "skin" and frames == "link" if skin_surface is None else skin_surface
-    hands = str(manifest.get("hands", "urdf"))
+    hands = str(manifest.get("hands", DEFAULT_HANDS))
 
     def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
-        return observe.from_recording(path, how, every_line, frames, model, skin_surface, hands)
+        return observe.from_recording(path, how, every_line, frames, model, surface=skin_surface, hands=hands)
 
     found, counts = read(rec, measure)
     if len(found) == 0:
