@@ -323,13 +323,15 @@ def _figures(
         for how, style in (("random", "o-"), ("informative", "s--")):
             rows = [r for r in curve_rows if r["select"] == how]
             a.plot([r["touches"] for r in rows], [r["touch_region_rms_mm"] for r in rows], style, label=how)
-        from matplotlib.ticker import ScalarFormatter
+        from matplotlib.ticker import NullFormatter, ScalarFormatter
 
         a.set_xscale("log")
         a.set_yscale("log")
-        for axis in (a.xaxis, a.yaxis):  # plain numbers on the log axes' major and minor ticks
-            axis.set_major_formatter(ScalarFormatter())
-            axis.set_minor_formatter(ScalarFormatter())
+        a.set_xticks(sorted({r["touches"] for r in curve_rows}))  # the counts fitted, labelled alone
+        a.xaxis.set_major_formatter(ScalarFormatter())
+        a.xaxis.set_minor_formatter(NullFormatter())
+        a.yaxis.set_major_formatter(ScalarFormatter())  # plain numbers on the error's log axis
+        a.yaxis.set_minor_formatter(ScalarFormatter())
         a.set_xlabel("touches used by the fit")
         a.set_ylabel("touch-region error, RMS (mm, held out)")
         a.legend()
