@@ -20,9 +20,11 @@ Method, in one run:
      (:func:`.fit.closing_touches`, the design of the README's "probe" figures), scored on the same
      held-out postures;
    * the ``skin`` setting at 1,000 (the taxel skin's CoPs: the recordings are made with ``--skin
-     taxel``) as ``calibrate --measure skin`` does it: each point moved onto its link's collision
-     surface (:mod:`bodyschema.calibrate.surface`) and the skin's depths fitted; beside it, the depths
-     held at 0, and the points left where the skin reports them;
+     taxel``) as ``calibrate --measure skin`` does it: the touches that each skin located with at least
+     three taxels (:data:`bodyschema.calibrate.observe.MIN_TAXELS`), each point moved onto its link's
+     collision surface (:mod:`bodyschema.calibrate.surface`) and the skin's depths fitted; beside it,
+     every touch (any number of taxels), the depths held at 0, and the points left where the skin
+     reports them;
    * the default body fitted with ``offsets`` alone;
    * the offsets body's RMS offset error (deg) with 50 and 200 touches.
 4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
@@ -50,7 +52,7 @@ import numpy as np  # noqa: E402
 
 QUICK = "--quick" in sys.argv
 BODIES = 3 if QUICK else 10
-FIT_TRAJECTORIES = 400 if QUICK else 1100
+FIT_TRAJECTORIES = 400 if QUICK else 1600
 OFFSET_TRAJECTORIES = 250
 CHECK_TRAJECTORIES = 400 if QUICK else 1100
 WORK = Path("runs") / "bench-calibrate"
@@ -93,11 +95,14 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     x_true = chain.truth_vector(c, json.loads((rec / "manifest.json").read_text())["true_body"])
     rng = np.random.default_rng(k)
     ideal = observe.with_noise(observe.from_recording(rec)[0], rng, 1.0, 0.05)
-    skin, skin_plain = (
+    skin, skin_plain, skin_all = (
         observe.with_noise(
-            observe.from_recording(rec, "skin", surface=s)[0], np.random.default_rng(k), 1.0, 0.05
+            observe.from_recording(rec, "skin", surface=s, min_taxels=m)[0],
+            np.random.default_rng(k),
+            1.0,
+            0.05,
         )
-        for s in (True, False)
+        for s, m in ((True, observe.MIN_TAXELS), (False, observe.MIN_TAXELS), (True, 0))
     )
     dh, off = c.select("dh", "both"), c.select("offsets", "both")
     n_max = min(1000, len(ideal))
@@ -130,12 +135,16 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     synthetic = observe.with_noise(F.closing_touches(c, x_true, 1000, seed=10 + k), rng, 1.0, 0.05)
     for n in (50, 100, 1000):
         out[f"synthetic_touch_region_{n}"] = tr(F.fit(c, synthetic.subset(np.arange(n)), dh, restarts=1).x)
-    n_skin = min(1000, len(skin))
     dh_depth = c.select("dh", "both", depth=True)
-    out["skin_touch_region_1000"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh_depth, restarts=1).x)
-    out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, skin.subset(np.arange(n_skin)), dh, restarts=1).x)
-    plain = skin_plain.subset(np.arange(min(1000, len(skin_plain))))
-    out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, plain, dh_depth, restarts=1).x)
+
+    def first(t: Any) -> Any:
+        return t.subset(np.arange(min(1000, len(t))))
+
+    out["skin_touches"] = float(len(first(skin)))
+    out["skin_touch_region_1000"] = tr(F.fit(c, first(skin), dh_depth, restarts=1).x)
+    out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, first(skin), dh, restarts=1).x)
+    out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, first(skin_plain), dh_depth, restarts=1).x)
+    out["skin_touch_region_1000_any_taxels"] = tr(F.fit(c, first(skin_all), dh_depth, restarts=1).x)
     f_off = F.fit(c, ideal.subset(order[:n_max]), off, restarts=1)
     out["offsets_only_on_full_body_touch_region"] = tr(f_off.x)
 

@@ -296,6 +296,9 @@ def test_touches_of_the_real_recording(real_recording: Path) -> None:
     gap_link = np.linalg.norm(fitting.residuals(CHAINS, np.zeros(CHAINS.size), t)[0], axis=1)
     gap_dh = np.linalg.norm(fitting.residuals(CHAINS, np.zeros(CHAINS.size), dh)[0], axis=1)
     assert gap_dh.max() < 50.0 < gap_link.min()
+    # iCub_SIM lists a whole region's taxels: every skin line has enough to locate its contact
+    skin, c_skin = observe.from_recording(real_recording, "skin", every_line=True, frames="dh", min_taxels=3)
+    assert c_skin["skipped_few_taxels"] == 0 and len(skin) == c_skin["closing_lines"] > 0
 
 
 def test_calibrating_the_real_recording_closes_its_later_touches(

@@ -1,4 +1,5 @@
-"""Skin points onto the surface that touches: the lines' intervals in convex geoms, and on recordings."""
+"""The skin's contact points: onto the surface that touches (the lines' intervals in convex geoms, and on
+recordings), and only where the skin could locate the contact (enough taxels)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
+from bodyschema import body, yarp
 from bodyschema.calibrate import chain, observe, surface
+from bodyschema.calibrate.errors import CalibrateError
 from bodyschema.cli import main
 from bodyschema.sim.model import get_model
 
@@ -160,6 +163,58 @@ def test_the_forearms_skin_points_land_on_the_surface_that_touched(taxel_recordi
     assert spread["moved"] < 0.3 * spread["plain"]
 
 
+def _taxels_listed(recording, lines: np.ndarray) -> dict[str, np.ndarray]:
+    """Per arm, the taxels that the skin dump's ``lines`` list on that arm's hand and forearm."""
+    dump = yarp.read_skin_dump(recording / "skin_events")
+    row = {int(n): i for i, n in enumerate(dump.line_numbers)}
+    starts = np.concatenate([[0], np.cumsum(dump.n_contacts)])
+    parts = {"left": (body.SkinPart.LEFT_HAND, body.SkinPart.LEFT_FOREARM),
+             "right": (body.SkinPart.RIGHT_HAND, body.SkinPart.RIGHT_FOREARM)}  # fmt: skip
+    out = {a: np.zeros(len(lines), int) for a in parts}
+    for k, line in enumerate(lines):
+        for c in range(starts[row[int(line)]], starts[row[int(line)] + 1]):
+            ids = dump.taxels[dump.taxel_offsets[c] : dump.taxel_offsets[c + 1]]
+            for a, mine in parts.items():
+                if int(dump.contact_ids[c, 3]) in mine and list(ids) != [body.FAKE_TAXEL]:
+                    out[a][k] += len(ids)
+    return out
+
+
+def test_touches_that_too_few_taxels_felt_are_dropped(taxel_recording) -> None:
+    """With ``min_taxels``, a touch stays when each skin lists at least that many taxels on the line
+    observed; the touches dropped are counted, are the others of the same lines, and were located worse:
+    their points lie farther, across the skin, from the exact contact point."""
+    every, c_all = observe.from_recording(taxel_recording, "skin", surface=True)
+    kept, c_kept = observe.from_recording(
+        taxel_recording, "skin", surface=True, min_taxels=observe.MIN_TAXELS
+    )
+    assert c_all["skipped_few_taxels"] == 0 and c_all["observations"] == c_all["touches"]
+    assert c_kept["observations"] + c_kept["skipped_few_taxels"] == c_kept["touches"] == c_all["touches"]
+    assert 0 < c_kept["skipped_few_taxels"] < c_kept["touches"] // 2
+    assert np.isin(kept.line, every.line).all()
+    dropped = np.setdiff1d(every.line, kept.line)
+    assert len(dropped) == c_kept["skipped_few_taxels"]
+    listed_kept, listed_dropped = (
+        _taxels_listed(taxel_recording, kept.line),
+        _taxels_listed(taxel_recording, dropped),
+    )
+    assert all((listed_kept[a] >= observe.MIN_TAXELS).all() for a in ("left", "right"))
+    assert ((listed_dropped["left"] < 3) | (listed_dropped["right"] < 3)).all()
+    ideal = observe.from_recording(taxel_recording, "ideal")[0]
+    _, i_s, i_i = np.intersect1d(every.line, ideal.line, return_indices=True)
+    across = np.zeros(len(i_s))
+    for arm in ("left", "right"):
+        e = every.point[arm][i_s] - ideal.point[arm][i_i]
+        n = every.normal[arm][i_s]
+        across = np.maximum(across, np.linalg.norm(e - (e * n).sum(1)[:, None] * n, axis=1))
+    gone = np.isin(every.line[i_s], dropped)
+    assert np.median(across[gone]) > 1.5 * np.median(across[~gone])
+    # the ideal measure has no taxels to count
+    assert len(observe.from_recording(taxel_recording, "ideal", min_taxels=3)[0]) == len(ideal)
+    with pytest.raises(CalibrateError, match="--min-taxels -1"):
+        observe.from_recording(taxel_recording, "skin", min_taxels=-1)
+
+
 def test_calibrate_moves_skin_points_by_default_with_the_skin_measure(tmp_path, taxel_recording) -> None:
     import json
 
@@ -168,6 +223,8 @@ def test_calibrate_moves_skin_points_by_default_with_the_skin_measure(tmp_path, 
     assert main(argv) == 0
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["settings"]["skin_surface"] is True and doc["touches"]["skin_points_unmoved"] == 0
-    assert main([*argv, "--overwrite", "--no-skin-surface"]) == 0
+    assert doc["settings"]["min_taxels"] == observe.MIN_TAXELS and doc["touches"]["skipped_few_taxels"] > 0
+    assert main([*argv, "--overwrite", "--no-skin-surface", "--min-taxels", "0"]) == 0
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["settings"]["skin_surface"] is False and "skin_points_unmoved" not in doc["touches"]
+    assert doc["settings"]["min_taxels"] == 0 and doc["touches"]["skipped_few_taxels"] == 0

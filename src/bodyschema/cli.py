@@ -146,6 +146,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         urdf=args.urdf,
         skin_depth=args.skin_depth,
         skin_surface=args.skin_surface,
+        **({} if args.min_taxels is None else {"min_taxels": args.min_taxels}),
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]
@@ -511,6 +512,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="move each skin point along its normal onto its link's collision surface in the nominal "
         "model (default: with --measure skin on the model's link frames)",
+    )
+    sp.add_argument(
+        "--min-taxels",
+        type=int,
+        metavar="N",
+        help="with --measure skin, drop the touches where either skin lists fewer than N taxels, too few "
+        "to surround the contact (default 3; 0: no check)",
     )
     sp.add_argument(
         "--point-noise", type=float, default=1.0, metavar="MM", help="noise per axis of a point (mm)"

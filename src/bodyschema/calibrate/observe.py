@@ -25,6 +25,14 @@ interpolated linearly to the line's time (tx when every dump has it) from the ar
 dumps; a line outside either arm's samples is skipped. The torso is not read: it cancels
 (:mod:`.chain`). Noise (:func:`with_noise`) is added per axis: ``N(0, sigma_mm^2)`` on each coordinate
 of both points and ``N(0, sigma_deg^2)`` on each joint angle.
+
+With ``skin``, each skin must have located its contact (``min_taxels``, :data:`MIN_TAXELS`). A CoP is a
+weighted mean of the active taxels' positions, so it can only lie within the polygon that they span: one
+taxel gives its own centre wherever in its receptive field it was pressed, two a point on the segment
+between them. Three taxels, not on a line, are the fewest that can surround a contact on a surface. An
+observation whose line has fewer taxels listed on either arm (over its contacts) is dropped and counted
+(``skipped_few_taxels``). It is judged on the line observed: another line of the same self-touch is
+no stiller, so its joint angles would be interpolated worse.
 """
 
 from __future__ import annotations
@@ -44,6 +52,9 @@ from bodyschema.sim.record import TRUTH_FOLDER
 
 #: Two closing lines further apart than this (s) belong to different self-touches.
 MAX_GAP_S = 0.25
+#: The fewest taxels each arm's skin must list on an observation read with ``skin`` (module docstring):
+#: three, the fewest that surround a point on a surface.
+MIN_TAXELS = 3
 #: The measurement settings.
 MEASURES = ("ideal", "skin")
 #: The frames a dump's CoPs are in: the model's link frames (what the simulator writes) or the iKin DH
@@ -138,6 +149,7 @@ def from_recording(
     model: str | None = None,
     surface: bool = False,
     hands: str = DEFAULT_HANDS,
+    min_taxels: int = 0,
 ) -> tuple[Touches, dict]:
     """The self-touches of a recording folder (``joints_leftArm``, ``joints_rightArm``, ``skin_events``)
     with the ``measure`` setting (module docstring), and the counts of what was read and skipped.
@@ -145,11 +157,16 @@ def from_recording(
     touch, as iCub_SIM's do), not only each self-touch's stillest one. ``frames``: the frames of the
     dump's CoPs (:data:`FRAMES`); ``dh`` ones are moved into the link frames of ``model``. ``surface``
     (with ``skin``): each point moved along its normal onto its link's collision surface in ``model``
-    with the ``hands`` geometry, the hand posed by its recorded joints (:mod:`.surface`)."""
+    with the ``hands`` geometry, the hand posed by its recorded joints (:mod:`.surface`).
+    ``min_taxels`` (with ``skin``): drop the observations where either arm's skin lists fewer taxels
+    (module docstring)."""
     if measure not in MEASURES:
         raise CalibrateError(f"--measure {measure!r}: expected one of {list(MEASURES)}")
     if frames not in FRAMES:
         raise CalibrateError(f"--frames {frames!r}: expected one of {list(FRAMES)}")
+    if min_taxels < 0:
+        raise CalibrateError(f"--min-taxels {min_taxels}: expected a count of at least 0")
+    min_taxels = min_taxels if measure == "skin" else 0
     dh = dh_frames(model or "iCubGazeboV2_5") if frames == "dh" else None
     rec = Path(recording)
     taxel_skin = (rec / TRUTH_FOLDER / "data.log").is_file()
@@ -168,6 +185,7 @@ def from_recording(
     t_arm = {a: d.time(stamp) for a, d in arms.items()}
     ids, vec = skin.contact_ids, skin.contact_vectors
     force = np.linalg.norm(vec[:, 1], axis=1)
+    listed = np.diff(skin.taxel_offsets)  # the taxels each contact lists
     fake = np.array(
         [
             skin.taxels[skin.taxel_offsets[c] : skin.taxel_offsets[c + 1]].tolist() == [body.FAKE_TAXEL]
@@ -184,9 +202,10 @@ def from_recording(
         "skipped_two_links": 0,
         "skipped_other_parts": 0,
         "skipped_no_skin": 0,
+        "skipped_few_taxels": 0,
         "skipped_no_joints": 0,
     }
-    rows = []  # (line row, links, points, regions, joint speed) per closing line
+    rows = []  # (line row, links, points, regions, joint speed, too few taxels) per closing line
     starts = np.concatenate([[0], np.cumsum(skin.n_contacts)])
     for r in np.flatnonzero(skin.n_contacts):
         cs = range(starts[r], starts[r + 1])
@@ -209,11 +228,15 @@ def from_recording(
         if not all(t_arm[a][0] <= t_skin[r] <= t_arm[a][-1] for a in ARMS):
             counts["skipped_no_joints"] += 1
             continue
+        skip_fake = measure == "skin"
+        mine_of = {
+            arm: [c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (skip_fake and fake[c])]
+            for arm in ARMS
+        }
+        few = bool(min_taxels) and any(int(listed[mine_of[a]].sum()) < min_taxels for a in ARMS)
         point, region, link, normal = {}, {}, {}, {}
         for arm, k in links:
-            mine = [
-                c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (measure == "skin" and fake[c])
-            ]
+            mine = mine_of[arm]
             w = force[mine] + 1e-12
             pos, rot = dh[arm, k] if dh is not None else (np.zeros(3), np.eye(3))
             point[arm] = pos + rot @ ((w[:, None] * vec[mine, which]).sum(0) / w.sum())
@@ -226,10 +249,12 @@ def from_recording(
             link[arm] = k
         counts["closing_lines"] += 1
         speed = max(_speed(t_arm[a], arms[a].values[:, :7], t_skin[r]) for a in ARMS)
-        rows.append((r, link, point, region, speed, normal))
+        rows.append((r, link, point, region, speed, normal, few))
     runs = _runs(rows, t_skin)
     chosen = list(range(len(rows))) if every_line else [_stillest(rows, run) for run in runs]
     counts["touches"] = len(runs)
+    counts["skipped_few_taxels"] = sum(rows[i][6] for i in chosen)  # judged on the line observed
+    chosen = [i for i in chosen if not rows[i][6]]
     counts["observations"] = len(chosen)
     if not chosen:
         return _empty(measure), counts

@@ -90,6 +90,7 @@ def calibrate(
     urdf: str | os.PathLike[str] | None = None,
     skin_depth: bool | None = None,
     skin_surface: bool | None = None,
+    min_taxels: int = observe.MIN_TAXELS,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
@@ -97,7 +98,9 @@ def calibrate(
     touches, one for the forearms' skin and one for the hands' (:mod:`.chain`; default: with the
     ``skin`` measure). ``skin_surface``: move each skin point along its normal onto its link's
     collision surface in the nominal model (:mod:`.surface`; default: with the ``skin`` measure on the
-    model's link frames, the simulator's; the surface is the recording's ``hands`` geometry)."""
+    model's link frames, the simulator's; the surface is the recording's ``hands`` geometry).
+    ``min_taxels``: with the ``skin`` measure, drop the touches where either skin lists fewer taxels,
+    which cannot surround the contact (:mod:`.observe`; 0: no check)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
@@ -112,7 +115,9 @@ def calibrate(
     hands = str(manifest.get("hands", DEFAULT_HANDS))
 
     def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
-        return observe.from_recording(path, how, every_line, frames, model, surface=skin_surface, hands=hands)
+        return observe.from_recording(
+            path, how, every_line, frames, model, surface=skin_surface, hands=hands, min_taxels=min_taxels
+        )
 
     found, counts = read(rec, measure)
     if len(found) == 0:
@@ -185,6 +190,7 @@ def calibrate(
             "bounds": bounds,
             "skin_depth": skin_depth,
             "skin_surface": skin_surface,
+            "min_taxels": min_taxels if measure == "skin" else None,
         },
         "touches": {**counts, "pool": len(pool), "held_out": len(held), "used": n},
         "fit": {
