@@ -186,6 +186,7 @@ def from_recording(
     ids, vec = skin.contact_ids, skin.contact_vectors
     force = np.linalg.norm(vec[:, 1], axis=1)
     listed = np.diff(skin.taxel_offsets)  # the taxels each contact lists
+    skip_fake = measure == "skin"  # the skin has no measurement where it lists only the fake taxel
     fake = np.array(
         [
             skin.taxels[skin.taxel_offsets[c] : skin.taxel_offsets[c + 1]].tolist() == [body.FAKE_TAXEL]
@@ -228,7 +229,6 @@ def from_recording(
         if not all(t_arm[a][0] <= t_skin[r] <= t_arm[a][-1] for a in ARMS):
             counts["skipped_no_joints"] += 1
             continue
-        skip_fake = measure == "skin"
         mine_of = {
             arm: [c for c in cs if PART_LINK[int(ids[c, 3])][0] == arm and not (skip_fake and fake[c])]
             for arm in ARMS
