@@ -329,15 +329,17 @@ def _figures(
         for how, style in (("random", "o-"), ("informative", "s--")):
             rows = [r for r in curve_rows if r["select"] == how]
             a.plot([r["touches"] for r in rows], [r["touch_region_rms_mm"] for r in rows], style, label=how)
-        from matplotlib.ticker import NullFormatter, ScalarFormatter
+        from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter, ScalarFormatter
 
         a.set_xscale("log")
         a.set_yscale("log")
         a.set_xticks(sorted({r["touches"] for r in curve_rows}))  # the counts fitted, labelled alone
         a.xaxis.set_major_formatter(ScalarFormatter())
         a.xaxis.set_minor_formatter(NullFormatter())
-        a.yaxis.set_major_formatter(ScalarFormatter())  # plain numbers on the error's log axis
-        a.yaxis.set_minor_formatter(ScalarFormatter())
+        # plain numbers on the error's log axis, close enough that any span of it has two
+        a.yaxis.set_major_locator(LogLocator(subs=(1.0, 1.5, 2.0, 3.0, 5.0, 7.0)))
+        a.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        a.yaxis.set_minor_formatter(NullFormatter())
         a.set_xlabel("touches used by the fit")
         a.set_ylabel("touch-region error, RMS (mm, held out)")
         a.legend()
@@ -420,11 +422,13 @@ def _html(path: Path, doc: dict) -> None:
         if doc["skin_depths"]
         else ""
     )
+    few = doc["touches"].get("skipped_few_taxels", 0)
+    few_text = f" ({few} dropped: fewer than {s['min_taxels']} taxels on a side)" if few else ""
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td{{padding:2px 8px}}
 tr:nth-child(even){{background:#f3f3f3}}</style></head><body>
 <h1>Self-calibration from self-touch</h1>
-<p>{html.escape(doc["recording"])}: {doc["touches"]["touches"]} self-touches, {s["touches"]} used
+<p>{html.escape(doc["recording"])}: {doc["touches"]["touches"]} self-touches{few_text}, {s["touches"]} used
 ({s["select"]}), {doc["touches"]["held_out"]} held out. Parameters <code>{s["params"]}</code> on
 <code>{s["arm"]}</code>{" with the prior" if s["prior"] else ""}; measurement <code>{s["measure"]}</code>,
 noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint.{depth_text}</p>
