@@ -12,6 +12,7 @@ from scipy.spatial import ConvexHull
 from bodyschema import body, yarp
 from bodyschema.calibrate import chain, observe, surface
 from bodyschema.calibrate.errors import CalibrateError
+from bodyschema.calibrate.run import calibrate
 from bodyschema.cli import main
 from bodyschema.sim.model import get_model
 
@@ -182,8 +183,8 @@ def _taxels_listed(recording, lines: np.ndarray) -> dict[str, np.ndarray]:
 
 def test_touches_that_too_few_taxels_felt_are_dropped(taxel_recording) -> None:
     """With ``min_taxels``, a touch stays when each skin lists at least that many taxels on the line
-    observed; the touches dropped are counted, are the others of the same lines, and were located worse:
-    their points lie farther, across the skin, from the exact contact point."""
+    observed. The touches dropped are counted, are exactly those missing from the unfiltered ones, and
+    were located worse: their points lie farther, across the skin, from the exact contact point."""
     every, c_all = observe.from_recording(taxel_recording, "skin", surface=True)
     kept, c_kept = observe.from_recording(
         taxel_recording, "skin", surface=True, min_taxels=observe.MIN_TAXELS
@@ -199,7 +200,7 @@ def test_touches_that_too_few_taxels_felt_are_dropped(taxel_recording) -> None:
         _taxels_listed(taxel_recording, dropped),
     )
     assert all((listed_kept[a] >= observe.MIN_TAXELS).all() for a in ("left", "right"))
-    assert ((listed_dropped["left"] < 3) | (listed_dropped["right"] < 3)).all()
+    assert (np.minimum(listed_dropped["left"], listed_dropped["right"]) < observe.MIN_TAXELS).all()
     ideal = observe.from_recording(taxel_recording, "ideal")[0]
     _, i_s, i_i = np.intersect1d(every.line, ideal.line, return_indices=True)
     across = np.zeros(len(i_s))
@@ -224,6 +225,12 @@ def test_calibrate_moves_skin_points_by_default_with_the_skin_measure(tmp_path, 
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["settings"]["skin_surface"] is True and doc["touches"]["skin_points_unmoved"] == 0
     assert doc["settings"]["min_taxels"] == observe.MIN_TAXELS and doc["touches"]["skipped_few_taxels"] > 0
+    c_used = doc["touches"]["pool"]
+    with pytest.raises(CalibrateError, match=r"touches asked for.*dropped, with fewer than 3 taxels"):
+        calibrate(taxel_recording, tmp_path / "many", measure="skin", touches=c_used + 1, curve=False)
+    with pytest.raises(CalibrateError, match=r"no self-touch left of \d+: \d+ dropped, with fewer than 99"):
+        calibrate(taxel_recording, tmp_path / "none", measure="skin", min_taxels=99, curve=False)
+    assert not (tmp_path / "many").exists() and not (tmp_path / "none").exists()
     assert main([*argv, "--overwrite", "--no-skin-surface", "--min-taxels", "0"]) == 0
     doc = json.loads((out / "calibration.json").read_text())
     assert doc["settings"]["skin_surface"] is False and "skin_points_unmoved" not in doc["touches"]

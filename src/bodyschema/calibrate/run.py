@@ -120,6 +120,10 @@ def calibrate(
         )
 
     found, counts = read(rec, measure)
+    few = counts["skipped_few_taxels"]
+    dropped = f"{few} dropped, with fewer than {min_taxels} taxels on a side (--min-taxels)" if few else ""
+    if len(found) == 0 and few:
+        raise CalibrateError(f"{rec}: no self-touch left of {counts['touches']}: {dropped}")
     if len(found) == 0:
         raise CalibrateError(
             f"{rec}: no self-touch (of {counts['lines']} skin lines, none closes the two arms)"
@@ -148,7 +152,8 @@ def calibrate(
     need = -(-int(mask.sum()) // 3)
     if n > len(pool) or (n < need and not prior):
         raise CalibrateError(
-            f"{rec}: {n} touches asked for, the fit's pool has {len(pool)} (of {len(found)} self-touches); "
+            f"{rec}: {n} touches asked for, the fit's pool has {len(pool)} (of {len(found)} self-touches"
+            f"{'; ' + dropped if dropped else ''}); "
             f"--params {params} on --arm {arm} frees {int(mask.sum())} parameters, which need at least "
             f"{need} touches (3 residuals each) without --prior"
         )
