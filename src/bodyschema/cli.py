@@ -146,7 +146,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         urdf=args.urdf,
         skin_depth=args.skin_depth,
         skin_surface=args.skin_surface,
-        **({} if args.min_taxels is None else {"min_taxels": args.min_taxels}),
+        min_taxels=args.min_taxels,
     )
     ho = doc["held_out_contact_distance"]
     obs = doc["observability"]

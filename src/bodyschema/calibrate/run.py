@@ -90,7 +90,7 @@ def calibrate(
     urdf: str | os.PathLike[str] | None = None,
     skin_depth: bool | None = None,
     skin_surface: bool | None = None,
-    min_taxels: int = observe.MIN_TAXELS,
+    min_taxels: int | None = None,
 ) -> dict[str, Any]:
     """Calibrate from ``recording`` into the folder ``out`` (module docstring); returns calibration.json's
     content. ``urdf``: the nominal body to start from, an iCub URDF file (e.g. an earlier calibration's;
@@ -100,7 +100,8 @@ def calibrate(
     collision surface in the nominal model (:mod:`.surface`; default: with the ``skin`` measure on the
     model's link frames, the simulator's; the surface is the recording's ``hands`` geometry).
     ``min_taxels``: with the ``skin`` measure, drop the touches where either skin lists fewer taxels,
-    which cannot surround the contact (:mod:`.observe`; 0: no check)."""
+    which cannot surround the contact (:mod:`.observe`; default :data:`.observe.MIN_TAXELS`; 0: no
+    check)."""
     rec = Path(recording)
     _io.check_output(out, "calibration", overwrite=overwrite)
     if not 0.0 < holdout < 1.0:
@@ -113,6 +114,7 @@ def calibrate(
     frames = frames or ("link" if manifest else "dh")
     skin_surface = measure == "skin" and frames == "link" if skin_surface is None else skin_surface
     hands = str(manifest.get("hands", DEFAULT_HANDS))
+    min_taxels = observe.MIN_TAXELS if min_taxels is None else min_taxels
 
     def read(path: Path | str | os.PathLike[str], how: str) -> tuple[observe.Touches, dict]:
         return observe.from_recording(
@@ -120,9 +122,8 @@ def calibrate(
         )
 
     found, counts = read(rec, measure)
-    few = counts["skipped_few_taxels"]
-    dropped = f"{few} dropped, with fewer than {min_taxels} taxels on a side (--min-taxels)" if few else ""
-    if len(found) == 0 and few:
+    dropped = _dropped_text(counts, min_taxels)
+    if len(found) == 0 and dropped:
         raise CalibrateError(f"{rec}: no self-touch left of {counts['touches']}: {dropped}")
     if len(found) == 0:
         raise CalibrateError(
@@ -385,6 +386,12 @@ def _figures(
     _save(fig, folder / "residuals.png")
 
 
+def _dropped_text(counts: dict, min_taxels: int | None) -> str:
+    """How many touches the taxel rule dropped (:data:`.observe.MIN_TAXELS`), or "" where none."""
+    few = counts.get("skipped_few_taxels", 0)
+    return f"{few} dropped, with fewer than {min_taxels} taxels on a side by --min-taxels" if few else ""
+
+
 def _html(path: Path, doc: dict) -> None:
     rows = []
     ho = doc["held_out_contact_distance"]
@@ -427,8 +434,8 @@ def _html(path: Path, doc: dict) -> None:
         if doc["skin_depths"]
         else ""
     )
-    few = doc["touches"].get("skipped_few_taxels", 0)
-    few_text = f" ({few} dropped: fewer than {s['min_taxels']} taxels on a side)" if few else ""
+    dropped = _dropped_text(doc["touches"], s["min_taxels"])
+    few_text = f" ({dropped})" if dropped else ""
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}td{{padding:2px 8px}}
 tr:nth-child(even){{background:#f3f3f3}}</style></head><body>
