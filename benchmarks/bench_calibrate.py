@@ -26,7 +26,13 @@ Method, in one run:
      every touch (any number of taxels), the depths held at 0, and the points left where the skin
      reports them;
    * the default body fitted with ``offsets`` alone;
-   * the offsets body's RMS offset error (deg) with 50 and 200 touches.
+   * the offsets body's RMS offset error (deg) with 50 and 200 touches, random and informative;
+   * beside each fit, its *bound*: the error that the noise alone leaves to any fit of the same touches,
+     to first order (:func:`bodyschema.calibrate.fit.error_covariance`, the touch-region's by
+     :func:`bodyschema.calibrate.score.touch_region_bound`; ``_bound`` in the figures' names). A fit at
+     its bound cannot do better on those touches: only other touches, or less noise, can;
+   * once, the bound of the touches that an informative choice takes from :data:`DESIGN_POOL` synthetic
+     touches at random postures (``design``): what other touches could reach.
 4. **Time**, on one core (BLAS threads set to 1 before numpy loads), start-up excluded: a fit of
    ``dh`` on both arms (one start) of 50 and of 1,000 touches, after a first fit (which computes the
    parameter set's structural analysis once per process), best of three.
@@ -53,8 +59,10 @@ import numpy as np  # noqa: E402
 QUICK = "--quick" in sys.argv
 BODIES = 3 if QUICK else 10
 FIT_TRAJECTORIES = 400 if QUICK else 1600
-OFFSET_TRAJECTORIES = 250
+OFFSET_TRAJECTORIES = 400 if QUICK else 1600
 CHECK_TRAJECTORIES = 400 if QUICK else 1100
+#: Synthetic touches that :func:`_design` chooses from.
+DESIGN_POOL = 1000 if QUICK else 4000
 WORK = Path("runs") / "bench-calibrate"
 #: The simulator's skin: ``skin`` reads the taxels' CoPs, ``ideal`` the exact points beside them.
 SKIN = "taxel"
@@ -66,6 +74,8 @@ TARGETS = {
     "skin_touch_region_1000": 1.0,
     "offsets_50_deg": 0.15,
     "offsets_200_deg": 0.1,
+    "offsets_50_informative_deg": 0.15,
+    "offsets_200_informative_deg": 0.1,
     "informative_ratio_50": 0.75,
     "seconds_1000": 1.0,
     "seconds_50": 0.2,
@@ -112,12 +122,21 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     def tr(x: np.ndarray) -> float:
         return score.touch_region(c, x, x_true, held, tip)["rms_mm"]
 
+    def bound(t: Any, f: Any) -> float:
+        """What the noise alone leaves to fit ``f`` of touches ``t`` (the first-order bound)."""
+        cov = F.error_covariance(
+            c, t, f.mask, prior=f.prior, point_mm=1.0, joint_deg=0.05, basis=f.observability.V
+        )
+        return score.touch_region_bound(c, cov, f.mask, held, tip)
+
     out["before_touch_region"] = tr(np.zeros(c.size))
     for n in (50, 100, n_max):
         label = 1000 if n == n_max else n
         for prior in (False, True):
-            f = F.fit(c, ideal.subset(order[:n]), dh, prior=prior, restarts=1)
+            used = ideal.subset(order[:n])
+            f = F.fit(c, used, dh, prior=prior, restarts=1)
             out[f"touch_region_{label}{'_prior' if prior else ''}"] = tr(f.x)
+            out[f"touch_region_{label}{'_prior' if prior else ''}_bound"] = bound(used, f)
         if n == n_max:
             ws = score.workspace(c, f.x, x_true, tip)
             out["workspace_forearm_1000"] = ws["forearm"]["rms_mm"]
@@ -126,22 +145,29 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
             out["before_workspace_forearm"] = ws0["forearm"]["rms_mm"]
             out["before_workspace_hand"] = ws0["hand"]["rms_mm"]
             out["observable"] = float(f.observability.rank)
-    inf = F.select(c, ideal, 50, "informative", dh, seed=k)
-    out["touch_region_50_informative"] = tr(F.fit(c, ideal.subset(inf), dh, restarts=1).x)
+    inf = ideal.subset(F.select(c, ideal, 50, "informative", dh, seed=k))
+    for prior in (False, True):
+        f = F.fit(c, inf, dh, prior=prior, restarts=1)
+        out[f"touch_region_50_informative{'_prior' if prior else ''}"] = tr(f.x)
+        out[f"touch_region_50_informative{'_prior' if prior else ''}_bound"] = bound(inf, f)
     out["informative_ratio_50"] = out["touch_region_50_informative"] / out["touch_region_50"]
-    out["touch_region_50_informative_prior"] = tr(F.fit(c, ideal.subset(inf), dh, prior=True, restarts=1).x)
     # the same fit on touches of another design: random postures within the joint limits, each closing
     # the chains exactly (fit.closing_touches), with the same noise, scored on the same held-out postures
     synthetic = observe.with_noise(F.closing_touches(c, x_true, 1000, seed=10 + k), rng, 1.0, 0.05)
     for n in (50, 100, 1000):
-        out[f"synthetic_touch_region_{n}"] = tr(F.fit(c, synthetic.subset(np.arange(n)), dh, restarts=1).x)
+        used = synthetic.subset(np.arange(n))
+        f = F.fit(c, used, dh, restarts=1)
+        out[f"synthetic_touch_region_{n}"] = tr(f.x)
+        out[f"synthetic_touch_region_{n}_bound"] = bound(used, f)
     dh_depth = c.select("dh", "both", depth=True)
 
     def first(t: Any) -> Any:
         return t.subset(np.arange(min(1000, len(t))))
 
     out["skin_touches"] = float(len(first(skin)))
-    out["skin_touch_region_1000"] = tr(F.fit(c, first(skin), dh_depth, restarts=1).x)
+    f = F.fit(c, first(skin), dh_depth, restarts=1)
+    out["skin_touch_region_1000"] = tr(f.x)
+    out["skin_touch_region_1000_bound"] = bound(first(skin), f)  # the noise's part; the rest is the skin's
     out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, first(skin), dh, restarts=1).x)
     out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, first(skin_plain), dh_depth, restarts=1).x)
     out["skin_touch_region_1000_any_taxels"] = tr(F.fit(c, first(skin_all), dh_depth, restarts=1).x)
@@ -153,8 +179,35 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     t_o = observe.with_noise(observe.from_recording(rec_o)[0], np.random.default_rng(k), 1.0, 0.05)
     out["before_offsets_deg"] = float(np.rad2deg(np.sqrt((x_o[off] ** 2).mean()) * 1e-3))
     for n in (50, 200):
-        f = F.fit(c, t_o.subset(np.arange(min(n, len(t_o)))), off, restarts=1)
-        out[f"offsets_{n}_deg"] = F.group_error(c, f.x, f.mask, x_o)["offsets"]
+        for how in ("random", "informative"):
+            used = t_o.subset(np.arange(n) if how == "random" else F.select(c, t_o, n, how, off, seed=k))
+            f = F.fit(c, used, off, restarts=1)
+            key = f"offsets_{n}{'' if how == 'random' else '_informative'}"
+            out[f"{key}_deg"] = F.group_error(c, f.x, f.mask, x_o)["offsets"]
+            cov = F.error_covariance(c, used, off, point_mm=1.0, joint_deg=0.05, basis=f.observability.V)
+            out[f"{key}_bound_deg"] = F.group_bound(c, cov, off)["offsets"]
+    return out
+
+
+def _design(held: Any, tip: np.ndarray) -> dict[str, float]:
+    """The bound of touches chosen from :data:`DESIGN_POOL` synthetic touches at random postures within
+    the joint limits (:func:`.fit.closing_touches`, nominal body), informatively: what a better
+    behaviour than the double-touch one could reach under the same noise, before any fit."""
+    from bodyschema.calibrate import chain, score
+    from bodyschema.calibrate import fit as F
+
+    c = chain.nominal("iCubGazeboV2_5")
+    pool = F.closing_touches(c, np.zeros(c.size), DESIGN_POOL, seed=77)
+    out = {}
+    for params, counts in (("dh", (50, 100, 1000)), ("offsets", (50, 200))):
+        mask = c.select(params, "both")
+        order = F.select(c, pool, max(counts), "informative", mask)
+        for n in counts:
+            cov = F.error_covariance(c, pool.subset(order[:n]), mask, point_mm=1.0, joint_deg=0.05)
+            if params == "dh":
+                out[f"design_touch_region_{n}_bound"] = score.touch_region_bound(c, cov, mask, held, tip)
+            else:
+                out[f"design_offsets_{n}_bound_deg"] = F.group_bound(c, cov, mask)["offsets"]
     return out
 
 
@@ -186,6 +239,7 @@ def run() -> list[dict]:
     held = observe.from_recording(_recording("check-nominal", CHECK_TRAJECTORIES, 999, None, 0))[0]
     tip = score.fingertip(held)
     per_body = [_body(k, held, tip) for k in range(BODIES)]
+    design = _design(held, tip)
     timing = _timing(held)
     results = []
     keys = sorted({k for b in per_body for k in b})
@@ -202,7 +256,7 @@ def run() -> list[dict]:
         })  # fmt: skip
     results.append({
         "name": "calibrate figures (median and worst over bodies)", "bodies": BODIES,
-        "held_out_postures": len(held), "figures": summary, "timing": timing,
+        "held_out_postures": len(held), "figures": summary, "design": design, "timing": timing,
         "wall_s": time.perf_counter() - t0,
     })  # fmt: skip
     return results

@@ -98,6 +98,51 @@ def test_a_known_perturbation_is_recovered_from_noise_free_touches() -> None:
     assert np.abs(g.x - x_off).max() < 1e-5
 
 
+def test_the_error_bound_is_what_noisy_fits_leave() -> None:
+    """The first-order error bound (fit.error_covariance, score.touch_region_bound) against repeated fits
+    of the same touches under fresh noise (1 mm per point axis, 0.05 deg per joint): without the prior
+    on one body, and with it over bodies drawn with the build tolerance's spread."""
+    _, x_true = _truth(3)
+    draws = 30
+    for params, n, prior in (("offsets", 40, False), ("dh", 60, False), ("dh", 40, True)):
+        mask = CHAINS.select(params, "both")
+        t = _synthetic_touches(np.zeros(CHAINS.size), n, 11)
+        held = _synthetic_touches(np.zeros(CHAINS.size), 150, 12)
+        tip = score.fingertip(held)
+        cov = fitting.error_covariance(CHAINS, t, mask, prior=prior, point_mm=1.0, joint_deg=0.05)
+        bound = score.touch_region_bound(CHAINS, cov, mask, held, tip)
+        rng = np.random.default_rng(0)
+        sizes = fitting._sizes(CHAINS, mask)
+        tr, groups = [], []
+        for _ in range(draws):
+            x = np.where(mask, x_true, 0.0)  # a body the whitelist can express
+            if prior:  # a body drawn as the prior assumes: uniform within the build tolerance
+                x[mask] = rng.uniform(-1.0, 1.0, len(sizes)) * sizes
+            noisy = observe.with_noise(_synthetic_touches(x, n, 11), rng, 1.0, 0.05)
+            f = fitting.fit(CHAINS, noisy, mask, prior=prior, point_mm=1.0, restarts=1)
+            tr.append(score.touch_region(CHAINS, f.x, x, held, tip)["rms_mm"] ** 2)
+            groups.append(fitting.group_error(CHAINS, f.x, mask, x)["offsets"] ** 2)
+        measured = np.sqrt(np.mean(tr))
+        assert 0.8 < measured / bound < 1.25, (params, prior, measured, bound)
+        if params == "offsets":  # every offset is observable: the bound is the parameters' too
+            rms = np.sqrt(np.mean(groups))
+            assert 0.8 < rms / fitting.group_bound(CHAINS, cov, mask)["offsets"] < 1.25
+    # the noise's size scales the bound, and the encoders' noise adds to it
+    t = _synthetic_touches(np.zeros(CHAINS.size), 60, 11)
+    mask = CHAINS.select("dh", "both")
+    at = {
+        (p, q): score.touch_region_bound(
+            CHAINS, fitting.error_covariance(CHAINS, t, mask, point_mm=p, joint_deg=q), mask, held, tip
+        )
+        for p, q in ((1.0, 0.0), (2.0, 0.0), (1.0, 0.05))
+    }
+    assert at[2.0, 0.0] == pytest.approx(2.0 * at[1.0, 0.0])
+    assert at[1.0, 0.05] > at[1.0, 0.0]
+    # and more touches lower it: half of them leave more
+    half = fitting.error_covariance(CHAINS, t.subset(np.arange(30)), mask, point_mm=1.0)
+    assert score.touch_region_bound(CHAINS, half, mask, held, tip) > 1.2 * at[1.0, 0.0]
+
+
 def _skin_reported(
     x_true: np.ndarray, t: observe.Touches, depth_mm: dict[int, float], seed: int
 ) -> observe.Touches:
@@ -249,6 +294,11 @@ def test_cli_calibrates_offsets_and_writes_its_outputs(tmp_path: Path, sim_recor
     assert ho["after"]["rms_mm"] < 0.5 * ho["before"]["rms_mm"]
     truth = doc["against_truth"]
     assert truth["after"]["parameter_error"]["offsets"] < truth["before"]["parameter_error"]["offsets"]
+    # the noise's bound, without the truth: below the error before, and on the curve beside its fits
+    bound = doc["bound"]
+    assert 0.0 < bound["touch_region_rms_mm"] < truth["before"]["touch_region"]["rms_mm"]
+    assert set(bound["parameter_rms"]) == {"offsets"}
+    assert all(r["touch_region_bound_mm"] > 0 for r in doc["calibration_curve"])
     assert main(argv) == 2  # an existing output without --overwrite
     assert main([*argv, "--overwrite"]) == 0
 

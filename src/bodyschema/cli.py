@@ -158,12 +158,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if doc["skin_depths"]:
         depths = doc["skin_depths"]
         _say("skin depth " + ", ".join(f"{p['name']} {p['value']:.2f} ± {p['se']:.2f} mm" for p in depths))
+    expected = f"the noise alone is expected to leave {doc['bound']['touch_region_rms_mm']:.2f}"
     if "against_truth" in doc:
         b, a = doc["against_truth"]["before"], doc["against_truth"]["after"]
         _say(
             f"touch-region error {b['touch_region']['rms_mm']:.2f} -> "
-            f"{a['touch_region']['rms_mm']:.2f} mm RMS"
+            f"{a['touch_region']['rms_mm']:.2f} mm RMS ({expected})"
         )
+    else:
+        _say(f"touch-region error: {expected} mm RMS (no simulated truth to measure it)")
     _say(f"wrote {args.output}/calibration.json, calibrated.urdf and report.html")
     return 0
 

@@ -27,6 +27,16 @@ points drawn uniformly within the perturbation's sizes; the best cost is kept an
 restarts' solutions reported. Standard errors: ``cov = s^2 V (J_z^T J_z)^-1 V^T`` with ``s^2 = 2 cost /
 (3n - r)``.
 
+Error bound. Near the solution the residuals are linear in the body, ``r = r_0 + J_z dz``, and their
+noise per touch has covariance ``S_i = 2 sigma_point^2 I_3 + sigma_q^2 Q_i Q_i^T`` (each point's noise per
+axis, both points; ``Q_i = dr_i/dtheta``, the 14 arm joints' Jacobian, with ``sigma_q`` the encoders'
+noise per joint). Least squares then leaves the error covariance ``C_z = A J_z^T S J_z A`` with ``A =
+(J_z^T J_z)^-1``: the sandwich form, which is ``(J_z^T S^-1 J_z)^-1``, the Cramer-Rao bound, when ``S``
+is a multiple of the identity. With the prior, ``A = (J_z^T J_z + W)^-1`` (``W``: the prior's weights
+squared) and the mean squared error over bodies drawn with the build tolerance's spread ``L`` is
+``A (J_z^T S J_z + W L W) A``. In the parameters ``C = V C_z V^T``: the variance on the observable
+directions (an unobservable direction's error is its true value, which no fit moves).
+
 Pose selection. ``random``: N touches drawn without replacement. ``informative``: greedy D-optimal design
 (maximising the product of the singular values, as O1 does): from ``A = eps I``, each step adds the touch
 ``i`` maximising ``log det(I_3 + J_i A^-1 J_i^T)`` (matrix determinant lemma) and updates ``A^-1`` by the
@@ -60,6 +70,25 @@ SELECTIONS = ("random", "informative")
 def _size_units(group: str, size: float) -> float:
     """A size (mm or deg) in the parameters' units (mm or mrad)."""
     return size if group in ("lengths", "depth") else np.deg2rad(size) / UNIT
+
+
+def _sizes(chains: Chains, mask: np.ndarray) -> np.ndarray:
+    """Each free parameter's perturbation size (:data:`SPREAD`) in the parameters' units."""
+    return np.array(
+        [_size_units(chains.params[i].group, SPREAD[chains.params[i].group]) for i in np.flatnonzero(mask)]
+    )
+
+
+def point_sigma(point_mm: float) -> float:
+    """The declared noise of a point per axis (mm): ``point_mm``, or 1 mm when that is 0 (module
+    docstring)."""
+    return point_mm if point_mm > 0 else 1.0
+
+
+def _prior_weights(sizes: np.ndarray, point_mm: float) -> np.ndarray:
+    """The prior's weights ``sigma_r / s_j`` (module docstring), ``s_j`` the standard deviation of the
+    uniform spread ``sizes`` (``size / sqrt(3)``)."""
+    return np.sqrt(2.0) * point_sigma(point_mm) / (sizes / np.sqrt(3.0))
 
 
 def residuals(chains: Chains, x: np.ndarray, t: Touches, jacobian: bool = False) -> tuple[np.ndarray, Any]:
@@ -278,11 +307,8 @@ def fit(
         )
     obs = observability(chains, t, mask)
     V = obs.V if basis is None else basis
-    sizes = np.array(
-        [_size_units(chains.params[i].group, SPREAD[chains.params[i].group]) for i in np.flatnonzero(mask)]
-    )
-    sigma_r = np.sqrt(2.0) * (point_mm if point_mm > 0 else 1.0)
-    prior_w = sigma_r / (sizes / np.sqrt(3.0))  # the uniform spread's standard deviation
+    sizes = _sizes(chains, mask)
+    prior_w = _prior_weights(sizes, point_mm)
 
     def full(z: np.ndarray) -> np.ndarray:
         x = np.zeros(chains.size)
@@ -340,6 +366,40 @@ def fit(
         nfev=int(sum(r.nfev for r in results)),
         prior=prior,
     )
+
+
+def error_covariance(
+    chains: Chains,
+    t: Touches,
+    mask: np.ndarray,
+    *,
+    prior: bool = False,
+    point_mm: float = 1.0,
+    joint_deg: float = 0.0,
+    basis: np.ndarray | None = None,
+) -> np.ndarray:
+    """The error covariance (p, p; the free parameters' units squared) that a fit of the free
+    parameters ``mask`` to touches ``t`` is expected to leave, to first order (module docstring's
+    *Error bound*); along ``basis`` (default: ``t``'s observable directions) only."""
+    x = np.zeros(chains.size)
+    _, jac = residuals(chains, x, closed(chains, x, t), jacobian=True)
+    V = observability(chains, t, mask).V if basis is None else basis
+    jz = jac[:, :, mask] @ V  # (n, 3, r)
+    # an encoder's error is its joint's offset: the offset columns are dr/dtheta (mm per mrad)
+    jq = jac[:, :, chains.select("offsets", "both")] * (np.deg2rad(joint_deg) / UNIT)  # (n, 3, 14)
+    info = np.einsum("nip,niq->pq", jz, jz)
+    b = np.einsum("niq,nip->nqp", jq, jz)
+    meat = 2.0 * point_sigma(point_mm) ** 2 * info + np.einsum("nqp,nqs->ps", b, b)
+    if prior:
+        sizes = _sizes(chains, mask)
+        w = V.T @ (_prior_weights(sizes, point_mm)[:, None] ** 2 * V)
+        spread = V.T @ ((sizes / np.sqrt(3.0))[:, None] ** 2 * V)
+        a = np.linalg.inv(info + w)
+        mse = a @ (meat + w @ spread @ w) @ a
+    else:
+        a = np.linalg.pinv(info)
+        mse = a @ meat @ a
+    return V @ mse @ V.T
 
 
 def select(chains: Chains, t: Touches, n: int, how: str, mask: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -416,12 +476,21 @@ def closing_touches(chains: Chains, x: np.ndarray, n: int, seed: int = 0) -> Tou
 def group_error(chains: Chains, x: np.ndarray, mask: np.ndarray, x_ref: np.ndarray) -> dict[str, float]:
     """RMS error of body ``x``'s free parameters ``mask`` from a reference ``x_ref`` (the truth as the fit
     expresses it, :func:`in_gauge`), per group (offsets and angles in deg, lengths in mm)."""
-    e = (x - x_ref)[mask]
+    return _per_group(chains, mask, (x - x_ref)[mask] ** 2)
+
+
+def group_bound(chains: Chains, cov: np.ndarray, mask: np.ndarray) -> dict[str, float]:
+    """The RMS error per group that the error covariance ``cov`` (:func:`error_covariance`) predicts:
+    ``sqrt(mean_j C_jj)`` over the group's free parameters (offsets and angles in deg, lengths in mm)."""
+    return _per_group(chains, mask, np.clip(np.diag(cov), 0.0, None))
+
+
+def _per_group(chains: Chains, mask: np.ndarray, sq: np.ndarray) -> dict[str, float]:
     groups = np.array([chains.params[i].group for i in np.flatnonzero(mask)])
     out = {}
     for g in ("offsets", "lengths", "angles"):
         sel = groups == g
         if sel.any():
-            rms = float(np.sqrt((e[sel] ** 2).mean()))
+            rms = float(np.sqrt(sq[sel].mean()))
             out[g] = rms if g == "lengths" else float(np.rad2deg(rms * UNIT))
     return out

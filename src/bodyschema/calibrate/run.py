@@ -172,6 +172,11 @@ def calibrate(
         bounds=bounds,
     )
     zero = np.zeros(chains.size)
+    tip = score.fingertip(held)
+    cov = fitting.error_covariance(
+        chains, pool.subset(chosen), mask, prior=prior, point_mm=point_mm, joint_deg=joint_deg,
+        basis=f.observability.V,
+    )  # fmt: skip
     doc: dict[str, Any] = {
         "format": _io.CALIBRATION_FORMAT,
         "files": ["calibrated.urdf", "report.html", "curve.png", "parameters.png", "residuals.png"],
@@ -212,6 +217,13 @@ def calibrate(
             "before": contact_distance(chains, zero, held),
             "after": contact_distance(chains, f.x, held),
         },
+        # what the touches' declared noise alone leaves, without the truth (fit.error_covariance)
+        "bound": {
+            "touch_region_rms_mm": score.touch_region_bound(chains, cov, mask, held, tip),
+            "parameter_rms": fitting.group_bound(chains, cov, mask),
+            "point_noise_mm": fitting.point_sigma(point_mm),
+            "joint_noise_deg": joint_deg,
+        },
     }
     truth = manifest.get("true_body")
     x_true = chain.truth_vector(chains, truth) if truth else None
@@ -232,10 +244,9 @@ def calibrate(
     doc["skin_depths"] = [row for row, depth in rows if depth and row["free"]]
     curve_rows: list[dict] = []
     if x_true is not None:
-        tip = score.fingertip(held)
         doc["against_truth"] = _truth_scores(chains, f, x_true, held, tip, arm)
         if curve:
-            curve_rows = _curve(chains, pool, held, mask, x_true, tip, prior, point_mm, seed)
+            curve_rows = _curve(chains, pool, held, mask, x_true, tip, prior, point_mm, joint_deg, seed)
             doc["calibration_curve"] = curve_rows
     with _io.output_dir(out, "calibration", overwrite=overwrite) as tmp:
         urdf_file.write(chains, f.x, tmp / "calibrated.urdf")
@@ -271,6 +282,7 @@ def _curve(
     tip: np.ndarray,
     prior: bool,
     point_mm: float,
+    joint_deg: float,
     seed: int,
 ) -> list[dict]:
     need = -(-int(mask.sum()) // 3)
@@ -286,14 +298,20 @@ def _curve(
             else fitting.select(chains, pool, max(counts), "random", mask, seed)
         )
         for c in counts:
-            f = fitting.fit(chains, pool.subset(order[:c]), mask, prior=prior, point_mm=point_mm, restarts=1)
+            used = pool.subset(order[:c])
+            f = fitting.fit(chains, used, mask, prior=prior, point_mm=point_mm, restarts=1)
             tr = score.touch_region(chains, f.x, x_true, held, tip)
+            cov = fitting.error_covariance(
+                chains, used, mask, prior=prior, point_mm=point_mm, joint_deg=joint_deg,
+                basis=f.observability.V,
+            )  # fmt: skip
             rows.append(
                 {
                     "select": how,
                     "touches": c,
                     "touch_region_rms_mm": tr["rms_mm"],
                     "touch_region_max_mm": tr["max_mm"],
+                    "touch_region_bound_mm": score.touch_region_bound(chains, cov, mask, held, tip),
                     "seconds": f.seconds,
                 }
             )
@@ -332,9 +350,12 @@ def _figures(
     fig, ax = _new(6.0, 4.0)
     a = ax[0, 0]
     if curve_rows:
-        for how, style in (("random", "o-"), ("informative", "s--")):
+        for how, style, colour in (("random", "o-", "C0"), ("informative", "s--", "C1")):
             rows = [r for r in curve_rows if r["select"] == how]
-            a.plot([r["touches"] for r in rows], [r["touch_region_rms_mm"] for r in rows], style, label=how)
+            n = [r["touches"] for r in rows]
+            a.plot(n, [r["touch_region_rms_mm"] for r in rows], style, color=colour, label=how)
+            bound = [r["touch_region_bound_mm"] for r in rows]
+            a.plot(n, bound, ":", color=colour, label=f"{how}: expected from the noise")
         from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter, ScalarFormatter
 
         a.set_xscale("log")
@@ -434,6 +455,7 @@ def _html(path: Path, doc: dict) -> None:
         if doc["skin_depths"]
         else ""
     )
+    bound = doc["bound"]
     dropped = _dropped_text(doc["touches"], s["min_taxels"])
     few_text = f" ({dropped})" if dropped else ""
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
@@ -445,6 +467,10 @@ tr:nth-child(even){{background:#f3f3f3}}</style></head><body>
 <code>{s["arm"]}</code>{" with the prior" if s["prior"] else ""}; measurement <code>{s["measure"]}</code>,
 noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint.{depth_text}</p>
 <table><tr><th>figure</th><th>before</th><th>after</th></tr>{table}</table>
+<p>The touches' noise alone ({bound["point_noise_mm"]:g} mm per axis, {bound["joint_noise_deg"]:g} deg per
+joint) is expected to leave a touch-region error of {bound["touch_region_rms_mm"]:.3f} mm RMS on the held-out
+postures, to first order: a bound, found without the truth, that no fit of these touches beats on average
+(one draw of the noise can fall below it). The calibration curve shows it beside each fit.</p>
 <h2>Observability</h2><p>{obs["observable"]} of {obs["parameters"]} free directions observable; condition
 number {obs["condition_number"]:.3g}, O1 {obs["O1_borm_menq"]:.3g}, O4 {obs["O4_noise_amplification"]:.3g}.
 Unobservable, held at their nominal values:</p><ul>{named}</ul>

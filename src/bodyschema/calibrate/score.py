@@ -10,6 +10,13 @@ m) over the touches given, placed by each body's chains.
   A.1), each arm's fingertip in the other's forearm (skin) frame and, separately, in its hand frame.
 * one-arm error: an arm's fingertip in the chest frame over random postures (meaningful when the other
   arm is known: ``--arm left|right``).
+
+The touch-region error's *bound*, without the truth: to first order a body error ``dx`` moves touch
+``i``'s error by ``e_i = G_i dx``, where ``G_i = R_i^T (J_X,i - J_Y,i)``: ``J_X`` the Jacobian of the
+fingertip ``X``, ``J_Y`` that of the point ``Y`` fixed in the touched frame ``(P, R)`` where ``X`` is
+(``d[R^T (X - P)] = R^T (dX - dP - dR R^T (X - P))``). A fit with error covariance ``C``
+(:func:`.fit.error_covariance`) leaves ``E|e_i|^2 = tr(G_i C G_i^T)``; the bound is ``sqrt(mean_i
+E|e_i|^2)`` (mm), the RMS that the touches' noise leaves.
 """
 
 from __future__ import annotations
@@ -68,6 +75,27 @@ def touch_region(chains: Chains, x: np.ndarray, x_true: np.ndarray, t: Touches, 
         a = [t.q[src][sel], tip, dst, t.q[dst][sel], t.link[dst][sel]]
         errs.append(_in_frame(chains, x, src, a[0], *a[1:]) - _in_frame(chains, x_true, src, a[0], *a[1:]))
     return _stats(np.vstack(errs))
+
+
+def touch_region_bound(
+    chains: Chains, cov: np.ndarray, mask: np.ndarray, t: Touches, tip: np.ndarray
+) -> float:
+    """The touch-region RMS (mm) over the touches ``t`` that a fit of the free parameters ``mask`` with
+    error covariance ``cov`` leaves, to first order (module docstring), at the nominal body."""
+    x = np.zeros(chains.size)
+    sq = []
+    for src in ARMS:
+        dst = "right" if src == "left" else "left"
+        sel = t.link[src] == HAND
+        if not sel.any():
+            continue
+        q_src, q_dst, link = t.q[src][sel], t.q[dst][sel], t.link[dst][sel]
+        y = _in_frame(chains, x, src, q_src, tip, dst, q_dst, link) / 1000.0
+        _, jx = chains.points(x, src, q_src, np.full(len(y), HAND), np.tile(tip, (len(y), 1)), jacobian=True)
+        _, jy = chains.points(x, dst, q_dst, link, y, jacobian=True)
+        g = (jx - jy)[:, :, mask]  # R^T drops out of the trace
+        sq.append(np.einsum("nip,pq,niq->n", g, cov, g))
+    return float(np.sqrt(np.concatenate(sq).mean()))
 
 
 def workspace(
