@@ -295,6 +295,8 @@ def _say_calibration(folder: Path) -> None:
     if "against_truth" in doc:
         b, a = (doc["against_truth"][k]["touch_region"]["rms_mm"] for k in ("before", "after"))
         line += f"; touch-region error {b:.2f} -> {a:.2f} mm RMS"
+    if "bound" in doc:  # a calibration of an earlier release has none
+        line += f" (the noise alone is expected to leave {doc['bound']['touch_region_rms_mm']:.2f})"
     _say(f"{line} ({folder / 'report.html'})")
 
 

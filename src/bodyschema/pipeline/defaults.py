@@ -74,10 +74,12 @@ METRICS = {
 }
 #: The result columns of a calibration trial (one whose settings name a ``calibrate_*`` setting): from
 #: its ``calibration.json``, the held-out contact distance after the fit (mm RMS), the touch-region error
-#: against the simulated truth (mm RMS; NaN without one) and the fit's time (s).
+#: against the simulated truth (mm RMS; NaN without one), the one that the touches' noise is expected to
+#: leave (mm RMS, the first-order bound, no truth needed) and the fit's time (s).
 CALIBRATION_METRICS = {
     "contact_distance_mm": ("held_out_contact_distance", "after", "rms_mm"),
     "touch_region_mm": ("against_truth", "after", "touch_region", "rms_mm"),
+    "touch_region_bound_mm": ("bound", "touch_region_rms_mm"),
     "fit_s": ("fit", "seconds"),
 }
 #: Calibration settings that a calibration trial does not name.
