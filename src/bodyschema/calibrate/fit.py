@@ -378,7 +378,7 @@ def error_covariance(
     joint_deg: float = 0.0,
     basis: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The error covariance (p, p; the free parameters' units squared) that a fit of the free
+    """The error covariance (p, p; the free parameters' units squared: mm^2, mrad^2) that a fit of the free
     parameters ``mask`` to touches ``t`` is expected to leave, to first order (module docstring's
     *Error bound*); along ``basis`` (default: ``t``'s observable directions) only."""
     x = np.zeros(chains.size)

@@ -64,16 +64,26 @@ def _stats(e: np.ndarray) -> dict[str, float]:
     return {"rms_mm": float(np.sqrt((d**2).mean())), "max_mm": float(d.max()), "n": len(d)}
 
 
-def touch_region(chains: Chains, x: np.ndarray, x_true: np.ndarray, t: Touches, tip: np.ndarray) -> dict:
-    """The touch-region error (module docstring) over the touches ``t``."""
-    errs = []
+def _hand_touches(t: Touches) -> list[tuple[str, np.ndarray, str, np.ndarray, np.ndarray]]:
+    """Per arm whose hand touched in ``t``: ``(src, q_src, dst, q_dst, link)``, the touching arm and its
+    angles (deg), the touched arm, its angles and the link it was touched on (a hand-hand touch counts
+    both ways)."""
+    out = []
     for src in ARMS:
         dst = "right" if src == "left" else "left"
         sel = t.link[src] == HAND
-        if not sel.any():
-            continue
-        a = [t.q[src][sel], tip, dst, t.q[dst][sel], t.link[dst][sel]]
-        errs.append(_in_frame(chains, x, src, a[0], *a[1:]) - _in_frame(chains, x_true, src, a[0], *a[1:]))
+        if sel.any():
+            out.append((src, t.q[src][sel], dst, t.q[dst][sel], t.link[dst][sel]))
+    return out
+
+
+def touch_region(chains: Chains, x: np.ndarray, x_true: np.ndarray, t: Touches, tip: np.ndarray) -> dict:
+    """The touch-region error (module docstring) over the touches ``t``."""
+    errs = [
+        _in_frame(chains, x, src, q_src, tip, dst, q_dst, link)
+        - _in_frame(chains, x_true, src, q_src, tip, dst, q_dst, link)
+        for src, q_src, dst, q_dst, link in _hand_touches(t)
+    ]
     return _stats(np.vstack(errs))
 
 
@@ -81,16 +91,12 @@ def touch_region_bound(
     chains: Chains, cov: np.ndarray, mask: np.ndarray, t: Touches, tip: np.ndarray
 ) -> float:
     """The touch-region RMS (mm) over the touches ``t`` that a fit of the free parameters ``mask`` with
-    error covariance ``cov`` leaves, to first order (module docstring), at the nominal body."""
+    error covariance ``cov`` (mm^2 and mrad^2, :func:`.fit.error_covariance`) leaves, to first order
+    (module docstring), at the nominal body."""
     x = np.zeros(chains.size)
     sq = []
-    for src in ARMS:
-        dst = "right" if src == "left" else "left"
-        sel = t.link[src] == HAND
-        if not sel.any():
-            continue
-        q_src, q_dst, link = t.q[src][sel], t.q[dst][sel], t.link[dst][sel]
-        y = _in_frame(chains, x, src, q_src, tip, dst, q_dst, link) / 1000.0
+    for src, q_src, dst, q_dst, link in _hand_touches(t):
+        y = _in_frame(chains, x, src, q_src, tip, dst, q_dst, link) / 1000.0  # m, in the touched frame
         _, jx = chains.points(x, src, q_src, np.full(len(y), HAND), np.tile(tip, (len(y), 1)), jacobian=True)
         _, jy = chains.points(x, dst, q_dst, link, y, jacobian=True)
         g = (jx - jy)[:, :, mask]  # R^T drops out of the trace
