@@ -14,7 +14,9 @@ Method, in one run:
 
    * the touch-region error on the held-out postures with 50, 100 and 1,000 random touches (``dh`` on
      both arms, with and without the prior);
-   * the workspace errors with 1,000;
+   * the workspace errors with 1,000 (with and without the prior), each with its bound
+     (:func:`bodyschema.calibrate.score.workspace_bound`), and on body 0 the error directions that make
+     most of it (:func:`bodyschema.calibrate.score.workspace_directions`): the floor, explained;
    * informative against random selection at 50 (and informative with the prior);
    * the same fit on synthetic touches at random postures within the joint limits
      (:func:`.fit.closing_touches`, the design of the README's "probe" figures), scored on the same
@@ -24,7 +26,9 @@ Method, in one run:
      three taxels (:data:`bodyschema.calibrate.observe.MIN_TAXELS`), each point moved onto its link's
      collision surface (:mod:`bodyschema.calibrate.surface`) and the skin's depths fitted; beside it,
      every touch (any number of taxels), the depths held at 0, and the points left where the skin
-     reports them;
+     reports them; and the skin's points as it reports them, with no noise added to them (their own
+     error is the skin's measurement noise), the encoders' noise alone, with and without the prior
+     (``skin_own``);
    * the default body fitted with ``offsets`` alone;
    * the offsets body's RMS offset error (deg) with 50 and 200 touches, random and informative;
    * beside each fit, its *bound*: the error that the noise alone leaves to any fit of the same touches,
@@ -72,6 +76,8 @@ TARGETS = {
     "touch_region_1000": 0.2,
     "workspace_forearm_1000": 1.2,
     "skin_touch_region_1000": 1.0,
+    "skin_own_touch_region_1000": 1.0,
+    "skin_own_touch_region_1000_prior": 1.0,
     "offsets_50_deg": 0.15,
     "offsets_200_deg": 0.1,
     "offsets_50_informative_deg": 0.15,
@@ -105,14 +111,15 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     x_true = chain.truth_vector(c, json.loads((rec / "manifest.json").read_text())["true_body"])
     rng = np.random.default_rng(k)
     ideal = observe.with_noise(observe.from_recording(rec)[0], rng, 1.0, 0.05)
-    skin, skin_plain, skin_all = (
-        observe.with_noise(
-            observe.from_recording(rec, "skin", surface=s, min_taxels=m)[0],
-            np.random.default_rng(k),
-            1.0,
-            0.05,
-        )
+    skin_raw, skin_plain, skin_all = (
+        observe.from_recording(rec, "skin", surface=s, min_taxels=m)[0]
         for s, m in ((True, observe.MIN_TAXELS), (False, observe.MIN_TAXELS), (True, 0))
+    )
+    # the skin's points with the issue's noise added on top, and as the skin reports them (their own
+    # error alone), both with the encoders' noise
+    skin, skin_plain, skin_all, skin_own = (
+        observe.with_noise(t, np.random.default_rng(k), point_mm, 0.05)
+        for t, point_mm in ((skin_raw, 1.0), (skin_plain, 1.0), (skin_all, 1.0), (skin_raw, 0.0))
     )
     dh, off = c.select("dh", "both"), c.select("offsets", "both")
     n_max = min(1000, len(ideal))
@@ -122,12 +129,21 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     def tr(x: np.ndarray) -> float:
         return score.touch_region(c, x, x_true, held, tip)["rms_mm"]
 
-    def bound(t: Any, f: Any) -> float:
-        """What the noise alone leaves to fit ``f`` of touches ``t`` (the first-order bound)."""
-        cov = F.error_covariance(
-            c, t, f.mask, prior=f.prior, point_mm=1.0, joint_deg=0.05, basis=f.observability.V
+    def cov_of(t: Any, f: Any, point_mm: float = 1.0) -> np.ndarray:
+        return F.error_covariance(
+            c, t, f.mask, prior=f.prior, point_mm=point_mm, joint_deg=0.05, basis=f.observability.V
         )
-        return score.touch_region_bound(c, cov, f.mask, held, tip)
+
+    def bound(t: Any, f: Any, point_mm: float = 1.0) -> float:
+        """What the noise alone leaves to fit ``f`` of touches ``t`` (the first-order bound)."""
+        return score.touch_region_bound(c, cov_of(t, f, point_mm), f.mask, held, tip)
+
+    def workspace(t: Any, f: Any, key: str) -> None:
+        """The workspace errors of fit ``f`` of touches ``t``, and their bounds, as ``key``'s figures."""
+        ws, wb = score.workspace(c, f.x, x_true, tip), score.workspace_bound(c, cov_of(t, f), f.mask, tip)
+        for frame in ("forearm", "hand"):
+            out[key.format(frame=frame)] = ws[frame]["rms_mm"]
+            out[key.format(frame=frame) + "_bound"] = wb[frame]
 
     out["before_touch_region"] = tr(np.zeros(c.size))
     for n in (50, 100, n_max):
@@ -137,14 +153,12 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
             f = F.fit(c, used, dh, prior=prior, restarts=1)
             out[f"touch_region_{label}{'_prior' if prior else ''}"] = tr(f.x)
             out[f"touch_region_{label}{'_prior' if prior else ''}_bound"] = bound(used, f)
-        if n == n_max:
-            ws = score.workspace(c, f.x, x_true, tip)
-            out["workspace_forearm_1000"] = ws["forearm"]["rms_mm"]
-            out["workspace_hand_1000"] = ws["hand"]["rms_mm"]
-            ws0 = score.workspace(c, np.zeros(c.size), x_true, tip)
-            out["before_workspace_forearm"] = ws0["forearm"]["rms_mm"]
-            out["before_workspace_hand"] = ws0["hand"]["rms_mm"]
-            out["observable"] = float(f.observability.rank)
+            if n == n_max:
+                workspace(used, f, "workspace_{frame}_1000" + ("_prior" if prior else ""))
+                out["observable"] = float(f.observability.rank)
+    ws0 = score.workspace(c, np.zeros(c.size), x_true, tip)
+    out["before_workspace_forearm"] = ws0["forearm"]["rms_mm"]
+    out["before_workspace_hand"] = ws0["hand"]["rms_mm"]
     inf = ideal.subset(F.select(c, ideal, 50, "informative", dh, seed=k))
     for prior in (False, True):
         f = F.fit(c, inf, dh, prior=prior, restarts=1)
@@ -159,6 +173,7 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
         f = F.fit(c, used, dh, restarts=1)
         out[f"synthetic_touch_region_{n}"] = tr(f.x)
         out[f"synthetic_touch_region_{n}_bound"] = bound(used, f)
+    workspace(used, f, "synthetic_workspace_{frame}_1000")
     dh_depth = c.select("dh", "both", depth=True)
 
     def first(t: Any) -> Any:
@@ -168,6 +183,11 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
     f = F.fit(c, first(skin), dh_depth, restarts=1)
     out["skin_touch_region_1000"] = tr(f.x)
     out["skin_touch_region_1000_bound"] = bound(first(skin), f)  # the noise's part; the rest is the skin's
+    for prior in (False, True):
+        key = f"skin_own_touch_region_1000{'_prior' if prior else ''}"
+        f = F.fit(c, first(skin_own), dh_depth, prior=prior, restarts=1)
+        out[key] = tr(f.x)
+        out[f"{key}_bound"] = bound(first(skin_own), f, point_mm=0.0)  # the encoders' part
     out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, first(skin), dh, restarts=1).x)
     out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, first(skin_plain), dh_depth, restarts=1).x)
     out["skin_touch_region_1000_any_taxels"] = tr(F.fit(c, first(skin_all), dh_depth, restarts=1).x)
@@ -184,8 +204,7 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
             f = F.fit(c, used, off, restarts=1)
             key = f"offsets_{n}{'' if how == 'random' else '_informative'}"
             out[f"{key}_deg"] = F.group_error(c, f.x, f.mask, x_o)["offsets"]
-            cov = F.error_covariance(c, used, off, point_mm=1.0, joint_deg=0.05, basis=f.observability.V)
-            out[f"{key}_bound_deg"] = F.group_bound(c, cov, off)["offsets"]
+            out[f"{key}_bound_deg"] = F.group_bound(c, cov_of(used, f), off)["offsets"]
     return out
 
 
@@ -206,9 +225,25 @@ def _design(held: Any, tip: np.ndarray) -> dict[str, float]:
             cov = F.error_covariance(c, pool.subset(order[:n]), mask, point_mm=1.0, joint_deg=0.05)
             if params == "dh":
                 out[f"design_touch_region_{n}_bound"] = score.touch_region_bound(c, cov, mask, held, tip)
+                for frame, v in score.workspace_bound(c, cov, mask, tip).items():
+                    out[f"design_workspace_{frame}_{n}_bound"] = v
             else:
                 out[f"design_offsets_{n}_bound_deg"] = F.group_bound(c, cov, mask)["offsets"]
     return out
+
+
+def _directions(held: Any, tip: np.ndarray) -> dict[str, list[dict]]:
+    """Body 0's 1,000 random touches (as :func:`_body` draws them): the error directions that make most
+    of their workspace bound in each frame (:func:`bodyschema.calibrate.score.workspace_directions`)."""
+    from bodyschema.calibrate import chain, observe, score
+    from bodyschema.calibrate import fit as F
+
+    c = chain.nominal("iCubGazeboV2_5")
+    t = observe.from_recording(_recording("default-0", FIT_TRAJECTORIES, 100, "default", 0))[0]
+    dh = c.select("dh", "both")
+    used = t.subset(F.select(c, t, min(1000, len(t)), "random", dh, seed=0))
+    cov = F.error_covariance(c, used, dh, point_mm=1.0, joint_deg=0.05)
+    return {frame: score.workspace_directions(c, cov, dh, held, tip, frame) for frame in ("forearm", "hand")}
 
 
 def _timing(held: Any) -> dict[str, float]:
@@ -240,6 +275,7 @@ def run() -> list[dict]:
     tip = score.fingertip(held)
     per_body = [_body(k, held, tip) for k in range(BODIES)]
     design = _design(held, tip)
+    directions = _directions(held, tip)
     timing = _timing(held)
     results = []
     keys = sorted({k for b in per_body for k in b})
@@ -256,7 +292,8 @@ def run() -> list[dict]:
         })  # fmt: skip
     results.append({
         "name": "calibrate figures (median and worst over bodies)", "bodies": BODIES,
-        "held_out_postures": len(held), "figures": summary, "design": design, "timing": timing,
+        "held_out_postures": len(held), "figures": summary, "design": design,
+        "workspace_directions": directions, "timing": timing,
         "wall_s": time.perf_counter() - t0,
     })  # fmt: skip
     return results

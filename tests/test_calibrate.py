@@ -113,7 +113,8 @@ def test_the_error_bound_is_what_noisy_fits_leave() -> None:
         bound = score.touch_region_bound(CHAINS, cov, mask, held, tip)
         rng = np.random.default_rng(0)
         sizes = fitting._sizes(CHAINS, mask)
-        tr, groups = [], []
+        ws_bound = score.workspace_bound(CHAINS, cov, mask, tip, n=300)
+        tr, groups, ws = [], [], []
         for _ in range(draws):
             x = np.where(mask, x_true, 0.0)  # a body the whitelist can express
             if prior:  # a body drawn as the prior assumes: uniform within the build tolerance
@@ -122,8 +123,13 @@ def test_the_error_bound_is_what_noisy_fits_leave() -> None:
             f = fitting.fit(CHAINS, noisy, mask, prior=prior, point_mm=1.0, restarts=1)
             tr.append(score.touch_region(CHAINS, f.x, x, held, tip)["rms_mm"] ** 2)
             groups.append(fitting.group_error(CHAINS, f.x, mask, x)["offsets"] ** 2)
+            w = score.workspace(CHAINS, f.x, x, tip, n=300)
+            ws.append([w[k]["rms_mm"] ** 2 for k in ("forearm", "hand")])
         measured = np.sqrt(np.mean(tr))
         assert 0.8 < measured / bound < 1.25, (params, prior, measured, bound)
+        # the same on the workspace's random postures, in both frames
+        for k, ms in zip(("forearm", "hand"), np.mean(ws, axis=0), strict=True):
+            assert 0.8 < np.sqrt(ms) / ws_bound[k] < 1.25, (params, prior, k, np.sqrt(ms), ws_bound[k])
         if params == "offsets":  # every offset is observable: the bound is the parameters' too
             rms = np.sqrt(np.mean(groups))
             assert 0.8 < rms / fitting.group_bound(CHAINS, cov, mask)["offsets"] < 1.25
@@ -141,6 +147,53 @@ def test_the_error_bound_is_what_noisy_fits_leave() -> None:
     # and more touches lower it: half of them leave more
     half = fitting.error_covariance(CHAINS, t.subset(np.arange(30)), mask, point_mm=1.0)
     assert score.touch_region_bound(CHAINS, half, mask, held, tip) > 1.2 * at[1.0, 0.0]
+
+
+def test_the_workspace_bound_splits_into_directions() -> None:
+    """score.workspace_directions: its directions, all of them, make the workspace bound squared and the
+    touch-region bound squared exactly (they split the covariance); largest first; and touches at one
+    wrist posture leave the wrist directions to the workspace."""
+    mask = CHAINS.select("dh", "both")
+    t = _synthetic_touches(np.zeros(CHAINS.size), 80, 11)
+    held = _synthetic_touches(np.zeros(CHAINS.size), 150, 12)
+    tip = score.fingertip(held)
+    cov = fitting.error_covariance(CHAINS, t, mask, point_mm=1.0, joint_deg=0.05)
+    for frame in ("forearm", "hand"):
+        dirs = score.workspace_directions(CHAINS, cov, mask, held, tip, frame, k=int(mask.sum()), n=300)
+        ws = [d["workspace_rms_mm"] for d in dirs]
+        assert ws == sorted(ws, reverse=True)
+        assert np.sqrt(np.sum(np.square(ws))) == pytest.approx(
+            score.workspace_bound(CHAINS, cov, mask, tip, n=300)[frame]
+        )
+        assert np.sqrt(sum(d["touch_region_rms_mm"] ** 2 for d in dirs)) == pytest.approx(
+            score.touch_region_bound(CHAINS, cov, mask, held, tip)
+        )
+        assert sum(d["share"] for d in dirs) == pytest.approx(1.0)
+    # touches whose wrists turn through 5 % of their range (error_covariance closes them): the hand
+    # frame's worst direction is a wrist's, far larger in the workspace than on those touches
+    still = t.subset(np.arange(len(t)))
+    for a in ("left", "right"):
+        still.q[a][:, 4:] *= 0.05
+    cov_still = fitting.error_covariance(CHAINS, still, mask, point_mm=1.0)
+    top = score.workspace_directions(CHAINS, cov_still, mask, still, tip, "hand", k=1, n=300)[0]
+    assert any(name.split(".")[1] in ("forearm", "wrist_1", "hand") for name, _ in top["components"][:1])
+    assert top["workspace_rms_mm"] > 5 * top["touch_region_rms_mm"]
+    # unseen=True: the unobservable directions' own error. Where they are only the structural ones and
+    # the rigid motions of both arms (touches at random postures), no relative error moves; where the
+    # wrists never turn, their directions are unseen and the workspace bound grows by their tolerance
+    cov_all = fitting.error_covariance(CHAINS, t, mask, point_mm=1.0, joint_deg=0.05, unseen=True)
+    assert score.workspace_bound(CHAINS, cov_all, mask, tip, n=300) == pytest.approx(
+        score.workspace_bound(CHAINS, cov, mask, tip, n=300)
+    )
+    fixed = t.subset(np.arange(len(t)))
+    for a in ("left", "right"):
+        fixed.q[a][:, 4:] = 0.0
+    seen, every = (
+        fitting.error_covariance(CHAINS, fixed, mask, point_mm=1.0, unseen=u) for u in (False, True)
+    )
+    assert fitting.observability(CHAINS, fixed, mask).rank < fitting.observability(CHAINS, t, mask).rank
+    wb_seen, wb_every = (score.workspace_bound(CHAINS, c, mask, tip, n=300)["hand"] for c in (seen, every))
+    assert wb_every > 2 * wb_seen
 
 
 def _skin_reported(
@@ -299,6 +352,13 @@ def test_cli_calibrates_offsets_and_writes_its_outputs(tmp_path: Path, sim_recor
     assert 0.0 < bound["touch_region_rms_mm"] < truth["before"]["touch_region"]["rms_mm"]
     assert set(bound["parameter_rms"]) == {"offsets"}
     assert all(r["touch_region_bound_mm"] > 0 for r in doc["calibration_curve"])
+    # and in the workspace, split into the directions it lies in, named by the offsets
+    for frame in ("forearm", "hand"):
+        assert bound["workspace_rms_mm"][frame] > 0
+        dirs = bound["workspace_directions"][frame]
+        assert len(dirs) == 3 and 0 < sum(d["share"] for d in dirs) <= 1 + 1e-9
+        assert all(name.endswith(".offset") for d in dirs for name, _ in d["components"])
+    assert "see barely or not at all" in " ".join((out / "report.html").read_text().split())
     assert main(argv) == 2  # an existing output without --overwrite
     assert main([*argv, "--overwrite"]) == 0
 

@@ -246,7 +246,10 @@ def test_a_calibration_sweep(local_ray: object, tmp_path: Path) -> None:
     assert result["ran"] == 2 and result["failed"] == []
     df = pd.read_parquet(out / "results.parquet")
     assert sorted(df["calibrate_select"]) == ["informative", "random"]
-    for col in ("contact_distance_mm", "touch_region_mm", "touch_region_bound_mm", "fit_s"):
+    for col in (
+        "contact_distance_mm", "touch_region_mm", "touch_region_bound_mm", "workspace_forearm_mm",
+        "workspace_forearm_bound_mm", "fit_s",
+    ):  # fmt: skip
         assert df[col].notna().all() and (df[col] > 0).all(), col
     # one recording for both trials, no dataset, and the calibration's figures
     assert len([p for p in (out / "recordings").iterdir() if not p.name.startswith(".")]) == 1

@@ -165,10 +165,24 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             f"touch-region error {b['touch_region']['rms_mm']:.2f} -> "
             f"{a['touch_region']['rms_mm']:.2f} mm RMS ({expected})"
         )
+        _say(
+            f"workspace error in the forearm / hand frame {a['workspace']['forearm']['rms_mm']:.2f} / "
+            f"{a['workspace']['hand']['rms_mm']:.2f} mm RMS (expected from the noise and the unobserved "
+            f"directions: {_workspace_bound(doc)})"
+        )
     else:
         _say(f"touch-region error: {expected} mm RMS (no simulated truth to measure it)")
+        _say(
+            "workspace error in the forearm / hand frame: the noise and the unobserved directions are "
+            f"expected to leave {_workspace_bound(doc)}"
+        )
     _say(f"wrote {args.output}/calibration.json, calibrated.urdf and report.html")
     return 0
+
+
+def _workspace_bound(doc: dict) -> str:
+    w = doc["bound"]["workspace_rms_mm"]
+    return f"{w['forearm']:.2f} / {w['hand']:.2f} mm RMS"
 
 
 def cmd_prepare(args: argparse.Namespace) -> int:

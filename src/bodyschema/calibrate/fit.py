@@ -79,6 +79,12 @@ def _sizes(chains: Chains, mask: np.ndarray) -> np.ndarray:
     )
 
 
+def _tolerance_var(sizes: np.ndarray) -> np.ndarray:
+    """The variance (units^2) of parameters drawn uniformly within ``+-sizes``, the build tolerance:
+    ``s^2 / 3``."""
+    return sizes**2 / 3.0
+
+
 def point_sigma(point_mm: float) -> float:
     """The declared noise of a point per axis (mm): ``point_mm``, or 1 mm when that is 0 (module
     docstring)."""
@@ -248,16 +254,18 @@ def _name_null(chains: Chains, mask: np.ndarray, null: np.ndarray) -> list[dict]
         u, s, _ = np.linalg.svd(inside, full_matrices=False)
         part = u[:, s > 0.5]
         for v in part.T:
-            out.append(_describe(kind, v, names))
+            out.append(describe(kind, v, names))
         remaining = remaining - part @ (part.T @ remaining)
         u, s, _ = np.linalg.svd(remaining, full_matrices=False)
         remaining = u[:, s > 0.5]
     for v in remaining.T:
-        out.append(_describe("unseen by these touches", v, names))
+        out.append(describe("unseen by these touches", v, names))
     return out
 
 
-def _describe(kind: str, v: np.ndarray, names: list[str]) -> dict:
+def describe(kind: str, v: np.ndarray, names: list[str]) -> dict:
+    """A direction ``v`` of the parameters ``names`` by its ``kind`` and its (at most 4) components of
+    at least 0.1, largest first."""
     order = np.argsort(-np.abs(v))
     top = [(names[i], round(float(v[i]), 3)) for i in order[:4] if abs(v[i]) >= 0.1]
     return {"kind": kind, "components": top}
@@ -377,10 +385,15 @@ def error_covariance(
     point_mm: float = 1.0,
     joint_deg: float = 0.0,
     basis: np.ndarray | None = None,
+    unseen: bool = False,
 ) -> np.ndarray:
     """The error covariance (p, p; the free parameters' units squared: mm^2, mrad^2) that a fit of the free
     parameters ``mask`` to touches ``t`` is expected to leave, to first order (module docstring's
-    *Error bound*); along ``basis`` (default: ``t``'s observable directions) only."""
+    *Error bound*); along ``basis`` (default: ``t``'s observable directions) only, or with ``unseen``
+    also across the rest: no fit moves a direction that the touches do not observe, so its error is the
+    body's own, of the build tolerance's spread ``L``, ``P L P`` with ``P = I - V V^T``. A structural
+    redundancy or a rigid motion of both arms moves no relative point, so only the directions that the
+    touches leave unseen add to a relative error."""
     x = np.zeros(chains.size)
     _, jac = residuals(chains, x, closed(chains, x, t), jacobian=True)
     V = observability(chains, t, mask).V if basis is None else basis
@@ -393,13 +406,17 @@ def error_covariance(
     if prior:
         sizes = _sizes(chains, mask)
         w = V.T @ (_prior_weights(sizes, point_mm)[:, None] ** 2 * V)
-        spread = V.T @ ((sizes / np.sqrt(3.0))[:, None] ** 2 * V)
+        spread = V.T @ (_tolerance_var(sizes)[:, None] * V)
         a = np.linalg.inv(info + w)
         mse = a @ (meat + w @ spread @ w) @ a
     else:
         a = np.linalg.pinv(info)
         mse = a @ meat @ a
-    return V @ mse @ V.T
+    out = V @ mse @ V.T
+    if unseen:
+        rest = np.eye(len(V)) - V @ V.T
+        out = out + rest @ np.diag(_tolerance_var(_sizes(chains, mask))) @ rest
+    return out
 
 
 def select(chains: Chains, t: Touches, n: int, how: str, mask: np.ndarray, seed: int = 0) -> np.ndarray:

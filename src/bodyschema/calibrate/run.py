@@ -173,10 +173,10 @@ def calibrate(
     )
     zero = np.zeros(chains.size)
     tip = score.fingertip(held)
-    cov = fitting.error_covariance(
-        chains, pool.subset(chosen), mask, prior=prior, point_mm=point_mm, joint_deg=joint_deg,
-        basis=f.observability.V,
-    )  # fmt: skip
+    noise = {"prior": prior, "point_mm": point_mm, "joint_deg": joint_deg, "basis": f.observability.V}
+    cov, cov_all = (
+        fitting.error_covariance(chains, pool.subset(chosen), mask, unseen=u, **noise) for u in (False, True)
+    )
     doc: dict[str, Any] = {
         "format": _io.CALIBRATION_FORMAT,
         "files": ["calibrated.urdf", "report.html", "curve.png", "parameters.png", "residuals.png"],
@@ -220,6 +220,13 @@ def calibrate(
         # what the touches' declared noise alone leaves, without the truth (fit.error_covariance)
         "bound": {
             "touch_region_rms_mm": score.touch_region_bound(chains, cov, mask, held, tip),
+            # in the workspace, with the unobservable directions' own error (the build tolerance's), and
+            # where it comes from: the directions these touches see barely or not at all
+            "workspace_rms_mm": score.workspace_bound(chains, cov_all, mask, tip),
+            "workspace_directions": {
+                frame: score.workspace_directions(chains, cov_all, mask, held, tip, frame)
+                for frame in ("forearm", "hand")
+            },
             "parameter_rms": fitting.group_bound(chains, cov, mask),
             "point_noise_mm": fitting.point_sigma(point_mm),
             "joint_noise_deg": joint_deg,
@@ -456,6 +463,14 @@ def _html(path: Path, doc: dict) -> None:
         else ""
     )
     bound = doc["bound"]
+    ws_bound = bound["workspace_rms_mm"]
+    ws_named = "".join(
+        f"<li>{frame} frame: {d['workspace_rms_mm']:.2f} mm in the workspace, "
+        f"{d['touch_region_rms_mm']:.2f} mm on the touches ({100 * d['share']:.0f} % of the bound squared): "
+        f"{html.escape(', '.join(f'{w:+.2f} {n}' for n, w in d['components']))}</li>"
+        for frame, dirs in bound["workspace_directions"].items()
+        for d in dirs
+    )
     dropped = _dropped_text(doc["touches"], s["min_taxels"])
     few_text = f" ({dropped})" if dropped else ""
     text = f"""<!doctype html><html><head><meta charset="utf-8"><title>bodyschema calibration</title>
@@ -470,7 +485,13 @@ noise {s["point_noise_mm"]} mm per axis and {s["joint_noise_deg"]} deg per joint
 <p>The touches' noise alone ({bound["point_noise_mm"]:g} mm per axis, {bound["joint_noise_deg"]:g} deg per
 joint) is expected to leave a touch-region error of {bound["touch_region_rms_mm"]:.3f} mm RMS on the held-out
 postures, to first order: a bound, found without the truth, that no fit of these touches beats on average
-(one draw of the noise can fall below it). The calibration curve shows it beside each fit.</p>
+(one draw of the noise can fall below it). The calibration curve shows it beside each fit. Over random
+postures within the joint limits, the noise and the directions that the touches do not observe (their
+error the build tolerance's) leave {ws_bound["forearm"]:.3f} mm RMS in the other arm's forearm frame and
+{ws_bound["hand"]:.3f} mm in its hand frame. Most of that lies in error directions that these touches see
+barely or not at all (the bound's largest parts, with their RMS in the workspace and on the held-out
+touches):</p>
+<ul>{ws_named}</ul>
 <h2>Observability</h2><p>{obs["observable"]} of {obs["parameters"]} free directions observable; condition
 number {obs["condition_number"]:.3g}, O1 {obs["O1_borm_menq"]:.3g}, O4 {obs["O4_noise_amplification"]:.3g}.
 Unobservable, held at their nominal values:</p><ul>{named}</ul>

@@ -80,6 +80,8 @@ CALIBRATION_METRICS = {
     "contact_distance_mm": ("held_out_contact_distance", "after", "rms_mm"),
     "touch_region_mm": ("against_truth", "after", "touch_region", "rms_mm"),
     "touch_region_bound_mm": ("bound", "touch_region_rms_mm"),
+    "workspace_forearm_mm": ("against_truth", "after", "workspace", "forearm", "rms_mm"),
+    "workspace_forearm_bound_mm": ("bound", "workspace_rms_mm", "forearm"),
     "fit_s": ("fit", "seconds"),
 }
 #: Calibration settings that a calibration trial does not name.
