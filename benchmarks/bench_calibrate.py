@@ -187,7 +187,8 @@ def _body(k: int, held: Any, tip: np.ndarray) -> dict[str, float]:
         key = f"skin_own_touch_region_1000{'_prior' if prior else ''}"
         f = F.fit(c, first(skin_own), dh_depth, prior=prior, restarts=1)
         out[key] = tr(f.x)
-        out[f"{key}_bound"] = bound(first(skin_own), f, point_mm=0.0)  # the encoders' part
+        # as calibrate reports it where no point noise is declared: 1 mm per axis assumed
+        out[f"{key}_bound"] = bound(first(skin_own), f, point_mm=0.0)
     out["skin_touch_region_1000_no_depth"] = tr(F.fit(c, first(skin), dh, restarts=1).x)
     out["skin_touch_region_1000_no_surface"] = tr(F.fit(c, first(skin_plain), dh_depth, restarts=1).x)
     out["skin_touch_region_1000_any_taxels"] = tr(F.fit(c, first(skin_all), dh_depth, restarts=1).x)
