@@ -178,19 +178,18 @@ def test_the_workspace_bound_splits_into_directions() -> None:
     top = score.workspace_directions(CHAINS, cov_still, mask, still, tip, "hand", k=1, n=300)[0]
     assert any(name.split(".")[1] in ("forearm", "wrist_1", "hand") for name, _ in top["components"][:1])
     assert top["workspace_rms_mm"] > 5 * top["touch_region_rms_mm"]
-    # unseen=True: the unobservable directions' own error. Where they are only the structural ones and
+    # unseen_covariance: the unobservable directions' own error. Where they are only the structural ones and
     # the rigid motions of both arms (touches at random postures), no relative error moves; where the
     # wrists never turn, their directions are unseen and the workspace bound grows by their tolerance
-    cov_all = fitting.error_covariance(CHAINS, t, mask, point_mm=1.0, joint_deg=0.05, unseen=True)
+    cov_all = cov + fitting.unseen_covariance(CHAINS, mask, fitting.observability(CHAINS, t, mask).V)
     assert score.workspace_bound(CHAINS, cov_all, mask, tip, n=300) == pytest.approx(
         score.workspace_bound(CHAINS, cov, mask, tip, n=300)
     )
     fixed = t.subset(np.arange(len(t)))
     for a in ("left", "right"):
         fixed.q[a][:, 4:] = 0.0
-    seen, every = (
-        fitting.error_covariance(CHAINS, fixed, mask, point_mm=1.0, unseen=u) for u in (False, True)
-    )
+    seen = fitting.error_covariance(CHAINS, fixed, mask, point_mm=1.0)
+    every = seen + fitting.unseen_covariance(CHAINS, mask, fitting.observability(CHAINS, fixed, mask).V)
     assert fitting.observability(CHAINS, fixed, mask).rank < fitting.observability(CHAINS, t, mask).rank
     wb_seen, wb_every = (score.workspace_bound(CHAINS, c, mask, tip, n=300)["hand"] for c in (seen, every))
     assert wb_every > 2 * wb_seen

@@ -385,15 +385,11 @@ def error_covariance(
     point_mm: float = 1.0,
     joint_deg: float = 0.0,
     basis: np.ndarray | None = None,
-    unseen: bool = False,
 ) -> np.ndarray:
     """The error covariance (p, p; the free parameters' units squared: mm^2, mrad^2) that a fit of the free
     parameters ``mask`` to touches ``t`` is expected to leave, to first order (module docstring's
-    *Error bound*); along ``basis`` (default: ``t``'s observable directions) only, or with ``unseen``
-    also across the rest: no fit moves a direction that the touches do not observe, so its error is the
-    body's own, of the build tolerance's spread ``L``, ``P L P`` with ``P = I - V V^T``. A structural
-    redundancy or a rigid motion of both arms moves no relative point, so only the directions that the
-    touches leave unseen add to a relative error."""
+    *Error bound*); along ``basis`` (default: ``t``'s observable directions) only (the rest:
+    :func:`unseen_covariance`)."""
     x = np.zeros(chains.size)
     _, jac = residuals(chains, x, closed(chains, x, t), jacobian=True)
     V = observability(chains, t, mask).V if basis is None else basis
@@ -412,11 +408,18 @@ def error_covariance(
     else:
         a = np.linalg.pinv(info)
         mse = a @ meat @ a
-    out = V @ mse @ V.T
-    if unseen:
-        rest = np.eye(len(V)) - V @ V.T
-        out = out + rest @ np.diag(_tolerance_var(_sizes(chains, mask))) @ rest
-    return out
+    return V @ mse @ V.T
+
+
+def unseen_covariance(chains: Chains, mask: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """The error covariance (p, p; mm^2, mrad^2) of the free parameters ``mask`` off the observable
+    directions ``basis`` (``V``, orthonormal columns): no fit moves a direction that the touches do not
+    observe, so its error is the body's own, of the build tolerance's spread ``L``: ``P L P`` with ``P =
+    I - V V^T``. Added to :func:`error_covariance`'s, it gives the whole error's. A structural redundancy
+    or a rigid motion of both arms moves no relative point, so only the directions that the touches leave
+    unseen add to a relative error."""
+    rest = np.eye(len(basis)) - basis @ basis.T
+    return rest @ np.diag(_tolerance_var(_sizes(chains, mask))) @ rest
 
 
 def select(chains: Chains, t: Touches, n: int, how: str, mask: np.ndarray, seed: int = 0) -> np.ndarray:

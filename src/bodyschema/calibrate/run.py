@@ -173,10 +173,11 @@ def calibrate(
     )
     zero = np.zeros(chains.size)
     tip = score.fingertip(held)
-    noise = {"prior": prior, "point_mm": point_mm, "joint_deg": joint_deg, "basis": f.observability.V}
-    cov, cov_all = (
-        fitting.error_covariance(chains, pool.subset(chosen), mask, unseen=u, **noise) for u in (False, True)
-    )
+    cov = fitting.error_covariance(
+        chains, pool.subset(chosen), mask, prior=prior, point_mm=point_mm, joint_deg=joint_deg,
+        basis=f.observability.V,
+    )  # fmt: skip
+    cov_all = cov + fitting.unseen_covariance(chains, mask, f.observability.V)
     doc: dict[str, Any] = {
         "format": _io.CALIBRATION_FORMAT,
         "files": ["calibrated.urdf", "report.html", "curve.png", "parameters.png", "residuals.png"],

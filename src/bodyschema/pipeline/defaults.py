@@ -75,7 +75,8 @@ METRICS = {
 #: The result columns of a calibration trial (one whose settings name a ``calibrate_*`` setting): from
 #: its ``calibration.json``, the held-out contact distance after the fit (mm RMS), the touch-region error
 #: against the simulated truth (mm RMS; NaN without one), the one that the touches' noise is expected to
-#: leave (mm RMS, the first-order bound, no truth needed) and the fit's time (s).
+#: leave (mm RMS, the first-order bound, no truth needed), the workspace error in the forearm frame
+#: against the truth and its bound (mm RMS) and the fit's time (s).
 CALIBRATION_METRICS = {
     "contact_distance_mm": ("held_out_contact_distance", "after", "rms_mm"),
     "touch_region_mm": ("against_truth", "after", "touch_region", "rms_mm"),
