@@ -116,6 +116,15 @@ def _check_artefacts(out: Path, metrics: dict[str, Any]) -> None:
     assert not re.search(r'src="(?!data:)', html)
     assert "Per-region touch" in html and "left_index_tip" in html
     assert len(on_disk["touch_per_region"]) == 42
+    # each predictor's touch by kind of region splits the test's regions and positives among the kinds
+    assert "Touch by kind of region" in html
+    positives = sum(r["positives"] for r in on_disk["touch_per_region"])
+    touched = sum(r["positives"] > 0 for r in on_disk["touch_per_region"])
+    for name, e in on_disk["predictors"].items():
+        if e.get("available"):
+            by = e["touch_by_kind"]
+            assert sum(k["positives"] for k in by.values()) == positives, name
+            assert sum(k["regions"] for k in by.values()) == touched, name
 
 
 @pytest.fixture
@@ -408,6 +417,11 @@ def test_every_predictor_goes_through_the_one_scoring_function(synthetic_run, tm
     assert hours == sorted(hours) and hours[0] >= 0.003 and rows[-1]["requested_hours"] is None
     assert [r["train_pairs"] for r in rows] == sorted(r["train_pairs"] for r in rows)
     assert (tmp_path / "out" / "curve.csv").is_file()
+    header = (tmp_path / "out" / "curve.csv").read_text().splitlines()[0].split(",")
+    assert {"touch_ap_fingertip", "touch_ap_palm", "touch_ap_forearm"} <= set(header)
+    # the model's own point: its table row's AP per kind of region
+    by_kind = m["predictors"]["fast"]["touch_by_kind"]
+    assert [rows[-1][f"touch_ap_{k}"] for k in by_kind] == [e["ap"] for e in by_kind.values()]
     assert m["figures"]["experience"] == FIGURES["experience"][0]
     assert (tmp_path / "out" / FIGURES["experience"][0]).read_bytes()[:4] == b"\x89PNG"
 
@@ -453,7 +467,7 @@ def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run)
     are those of the full scoring."""
     from bodyschema.coding import DECODERS
     from bodyschema.evaluate import scoring
-    from bodyschema.evaluate.curve import COLUMNS
+    from bodyschema.evaluate.curve import SCORED
     from bodyschema.evaluate.loading import Data
     from bodyschema.evaluate.predictors import ModelPredictor
 
@@ -463,9 +477,8 @@ def test_a_curve_point_is_scored_on_the_models_own_decoding_alone(synthetic_run)
     full = scoring.score(ModelPredictor("m", fm), data, fm.codec)
     own = scoring.score(ModelPredictor("m", fm, decodings=False), data, fm.codec)
     assert set(full.outputs.decodings) == set(DECODERS) and own.outputs.decodings == {}
-    kept = COLUMNS[5:10]
-    assert "joint_rmse_deg_mean" in kept and "touch_ap_macro" in kept
-    assert {k: own.metrics[k] for k in kept} == {k: full.metrics[k] for k in kept}
+    assert "joint_rmse_deg_mean" in SCORED and "touch_ap_macro" in SCORED and "touch_ap_palm" in SCORED
+    assert {k: own.metrics.get(k) for k in SCORED} == {k: full.metrics.get(k) for k in SCORED}
 
 
 def test_further_datasets_are_labelled_with_the_main_models_touch_target(synthetic_run, tmp_path: Path):

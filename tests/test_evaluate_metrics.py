@@ -147,6 +147,30 @@ def test_touch_metrics_undefined_regions_are_null_and_left_out_of_macro() -> Non
     json.dumps(out, allow_nan=False)  # every number is finite or null
 
 
+def test_macro_by_kind_hand_computed() -> None:
+    """Per kind of region: the mean AP and AUROC of its regions with positives, and what they count."""
+    from bodyschema import body
+
+    labels = np.zeros((4, 42))
+    scores = np.zeros((4, 42))
+    labels[[0, 1], 0] = 1  # left index tip: ranked perfectly (AP 1, AUROC 1)
+    scores[:, 0] = [0.9, 0.8, 0.1, 0.0]
+    labels[[0], 5] = 1  # left palm 1: its positive ranked second of four (AP 1/2, AUROC 2/3)
+    scores[:, 5] = [0.5, 0.7, 0.1, 0.0]
+    labels[[2, 3], 26] = 1  # right palm 1: both positives ranked last (AP (1/3 + 2/4) / 2, AUROC 0)
+    scores[:, 26] = [0.9, 0.8, 0.2, 0.1]
+    table = mt.touch_metrics(scores, labels, body.REGION_NAMES)["per_region"]
+    out = mt.macro_by_kind(table, [r.kind for r in body.REGIONS])
+    assert body.REGIONS[5].kind == "palm" and body.REGIONS[26].kind == "palm"
+    assert out["fingertip"] == {"auroc": 1.0, "ap": 1.0, "regions": 1, "positives": 2}
+    assert out["palm"]["ap"] == pytest.approx((0.5 + (1 / 3 + 2 / 4) / 2) / 2)
+    assert out["palm"]["auroc"] == pytest.approx((2 / 3 + 0.0) / 2)
+    assert (out["palm"]["regions"], out["palm"]["positives"]) == (2, 3)
+    assert out["forearm"] == {"auroc": None, "ap": None, "regions": 0, "positives": 0}
+    with pytest.raises(mt.EvaluateError, match="kinds for 42 regions"):
+        mt.macro_by_kind(table, ["palm"])
+
+
 # ---------------------------------------------------------------------------------------------------
 # MSE and joint errors
 

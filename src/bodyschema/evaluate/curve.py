@@ -26,7 +26,8 @@ from bodyschema.evaluate.loading import Data, load_model
 from bodyschema.evaluate.metrics import EvaluateError
 from bodyschema.evaluate.predictors import ModelPredictor
 
-#: Columns of a curve point (``curve.csv``): hours in h, RMSE in deg, wall time in s.
+#: Columns of a curve point (``curve.csv``): hours in h, RMSE in deg, wall time in s; the touch AP macro
+#: over all regions and over each kind of region (:func:`bodyschema.evaluate.metrics.macro_by_kind`).
 COLUMNS = (
     "model",
     "recipe",
@@ -36,6 +37,9 @@ COLUMNS = (
     "joint_rmse_deg_mean",
     "touch_auroc_macro",
     "touch_ap_macro",
+    "touch_ap_fingertip",
+    "touch_ap_palm",
+    "touch_ap_forearm",
     "touch_f1_macro",
     "onset_rate",
     "taxel_auroc_macro",
@@ -46,7 +50,7 @@ COLUMNS = (
 )
 #: The columns that come from the point's scores (:func:`bodyschema.evaluate.scoring.score`); the taxel
 #: ones are None on a dataset without per-taxel bits, or for a model without taxel outputs.
-SCORED = COLUMNS[5:13]
+SCORED = COLUMNS[5:16]
 
 
 def _point(

@@ -195,6 +195,31 @@ def macro(values: Sequence[float | None]) -> tuple[float | None, int]:
     return (finite_or_none(np.mean(ok)) if ok else None), len(ok)
 
 
+#: The kinds of region (:attr:`bodyschema.body.Region.kind`) that :func:`macro_by_kind` averages over.
+REGION_KINDS = ("fingertip", "palm", "forearm")
+
+
+def macro_by_kind(table: Sequence[dict[str, Any]], kinds: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """The macro AUROC and AP of :func:`per_region_table`'s rows over each kind of region: for each kind
+    of :data:`REGION_KINDS`, the mean over the rows of that kind where each is defined (regions with
+    positives), how many regions that was (``regions``) and their positives. ``kinds``: the kind of each
+    row's region, in the table's order."""
+    if len(kinds) != len(table):
+        raise EvaluateError(f"macro_by_kind: {len(kinds)} kinds for {len(table)} regions; expected one each")
+    out: dict[str, dict[str, Any]] = {}
+    for kind in REGION_KINDS:
+        rows = [r for r, k in zip(table, kinds, strict=True) if k == kind]
+        ap, n = macro([r["ap"] for r in rows])
+        auc, _n = macro([r["auroc"] for r in rows])
+        out[kind] = {
+            "auroc": auc,
+            "ap": ap,
+            "regions": n,
+            "positives": int(sum(r["positives"] for r in rows)),
+        }
+    return out
+
+
 def touch_metrics(
     scores: np.ndarray,
     labels: np.ndarray,

@@ -15,6 +15,7 @@ from typing import Any
 
 from bodyschema._io import atomic_open
 from bodyschema.coding import DECODERS
+from bodyschema.evaluate.metrics import REGION_KINDS
 from bodyschema.evaluate.taxels import PARTS
 from bodyschema.model.thresholds import ONSET_RECALL
 
@@ -149,6 +150,9 @@ def _curve_table(rows: Sequence[Mapping[str, Any]]) -> str:
         ("RMSE (deg)", "joint_rmse_deg_mean"),
         ("AUROC", "touch_auroc_macro"),
         ("AP", "touch_ap_macro"),
+        ("AP fingertips", "touch_ap_fingertip"),
+        ("AP palms", "touch_ap_palm"),
+        ("AP forearms", "touch_ap_forearm"),
         ("F1 @thr.", "touch_f1_macro"),
         ("onsets", "onset_rate"),
         ("taxel AUROC", "taxel_auroc_macro"),
@@ -218,6 +222,33 @@ def _header(m: Mapping[str, Any]) -> list[str]:
         f"{ONSET_RECALL:.0%} of the region's touch onsets there). Onsets: share of per-region touch "
         "onsets with a predicted touch within one record. Best: "
         f"{html.escape(str(m.get('best_rule', '')))}.</p>",
+        *_kind_table(m.get("predictors") or {}),
+    ]
+
+
+def _kind_table(predictors: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Each predictor's touch AP and AUROC macro over each kind of region (``touch_by_kind``), with the
+    regions touched in test and their positive pairs (the same test labels for every predictor: the
+    first one's counts)."""
+    rows, counts = [], {}
+    for name, e in predictors.items():
+        by = e.get("touch_by_kind") if e.get("available") else None
+        if not by:
+            continue
+        counts = counts or by
+        rows.append([name, *((by.get(k) or {}).get(w) for k in REGION_KINDS for w in ("ap", "auroc"))])
+    if not rows:
+        return []
+    said = "; ".join(
+        f"{k}s: {_fmt((counts.get(k) or {}).get('regions'))} regions, "
+        f"{_fmt((counts.get(k) or {}).get('positives'))} positive pairs"
+        for k in REGION_KINDS
+    )
+    head = ["predictor", *(f"{k}s {w}" for k in REGION_KINDS for w in ("AP", "AUROC"))]
+    return [
+        "<h3>Touch by kind of region</h3>",
+        f"<p>AP and AUROC macro over the regions of each kind touched in the test pairs ({said}).</p>",
+        _table(head, rows),
     ]
 
 

@@ -68,7 +68,8 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
     ``codec``: the output codec that predictors without an output code of their own are encoded with for
     the MSE (eq. 4.2). Metrics: ``test_mse`` (all, joints, touch), next-joint RMSE and MAE (deg; the
     predictor's own decoding, and each decoding it offers), touch AUROC/AP/F1 (:func:`mt.touch_metrics`,
-    F1 at 0.5 and at the predictor's thresholds), touch onsets predicted per region within one record
+    F1 at 0.5 and at the predictor's thresholds; their macro AUROC and AP per kind of region,
+    ``touch_by_kind``, :func:`mt.macro_by_kind`), touch onsets predicted per region within one record
     (:func:`mt.onset_hits`), and the anticipation of touch onsets (:func:`mt.touch_onset_leads`, on the
     predictor's decisions); ``predict_s``: its prediction's wall time, s. On a dataset with per-taxel
     bits, also the taxel-level metrics (:func:`bodyschema.evaluate.taxels.score_taxels`: per-taxel
@@ -99,6 +100,10 @@ def score(predictor: pr.Predictor, data: Data, codec: Any) -> Scored:
     m["touch"] = tm
     for key in ("auroc_macro", "ap_macro", "f1_micro_at_0.5", "f1_macro_at_0.5", "f1_micro", "f1_macro"):
         m[f"touch_{key}"] = tm[key]
+    by_kind = mt.macro_by_kind(tm["per_region"], [r.kind for r in body.REGIONS])
+    m["touch_by_kind"] = by_kind
+    for kind, e in by_kind.items():
+        m[f"touch_ap_{kind}"] = e["ap"]
     m["thresholds"] = [float(t) for t in predictor.thresholds]
     m["onsets"] = mt.onset_hits(data.touch[te], out.touched, data.trajectory[te])
     m["onset_rate"] = m["onsets"]["rate"]
@@ -171,7 +176,7 @@ def summary(m: Mapping[str, Any]) -> dict[str, Any]:
         "joint_rmse_deg_mean", "joint_mae_deg_mean", *(f"joint_rmse_deg_mean_{d}" for d in DECODERS),
         "touch_auroc_macro", "touch_ap_macro", "touch_f1_macro_at_0.5", "touch_f1_micro_at_0.5",
         "touch_f1_macro", "touch_f1_micro", "onset_rate", "anticipation_ms_median", "fit_s", "predict_s",
-        *tx.SUMMARY_KEYS,
+        "touch_by_kind", *tx.SUMMARY_KEYS,
     )  # fmt: skip
     out = {k: m.get(k) for k in keep if k in m}
     o = m.get("onsets") or {}
