@@ -50,7 +50,7 @@ COLUMNS = (
 )
 #: The columns that come from the point's scores (:func:`bodyschema.evaluate.scoring.score`); the taxel
 #: ones are None on a dataset without per-taxel bits, or for a model without taxel outputs.
-SCORED = COLUMNS[5:16]
+SCORED = COLUMNS[COLUMNS.index("joint_rmse_deg_mean") : COLUMNS.index("train_s")]
 
 
 def _point(
